@@ -1,0 +1,70 @@
+//! `handeyectl status`: one status snapshot, as text or JSON.
+
+use handeye_core::ipc::{rest_reason, Mode, Status};
+use serde_json::json;
+
+/// The JSON object for a status snapshot.
+pub fn to_json(s: &Status) -> serde_json::Value {
+    let target = if s.target_set == 1 {
+        json!(s.target)
+    } else {
+        serde_json::Value::Null
+    };
+    json!({
+        "mode": Mode::name(s.mode),
+        "rest_reason": rest_reason::name(s.rest_reason),
+        "target": target,
+        "feature": s.feature,
+        "error": s.error,
+        "regime": s.regime,
+        "cycles": s.cycles,
+        "deadline_misses": s.deadline_misses,
+        "plant_connected": s.plant_connected == 1,
+        "feature_age_us": if s.feature_age_us == u64::MAX { serde_json::Value::Null } else { json!(s.feature_age_us) },
+        "rejected_features": s.rejected_features,
+        "faults": s.faults,
+        "last_accel": s.last_accel,
+        "hand_vel_estimate": s.hand_vel_estimate,
+        "collected": s.collected,
+        "collect_target": s.collect_target,
+        "contract_version": s.contract_version,
+    })
+}
+
+/// Human-readable lines.
+pub fn to_text(s: &Status) -> String {
+    let mut out = String::new();
+    let reason = if s.mode == Mode::Rest as u32 {
+        format!(" ({})", rest_reason::name(s.rest_reason))
+    } else {
+        String::new()
+    };
+    out += &format!("mode             {}{}\n", Mode::name(s.mode), reason);
+    if s.target_set == 1 {
+        out += &format!(
+            "target           [{:.6}, {:.6}, {:.6}]\n",
+            s.target[0], s.target[1], s.target[2]
+        );
+    } else {
+        out += "target           none\n";
+    }
+    out += &format!(
+        "feature          [{:.6}, {:.6}, {:.6}]\n",
+        s.feature[0], s.feature[1], s.feature[2]
+    );
+    out += &format!("error            {:.3e}\n", s.error);
+    out += &format!("regime           {}\n", s.regime);
+    out += &format!("plant connected  {}\n", s.plant_connected == 1);
+    if s.feature_age_us == u64::MAX {
+        out += "feature age      none received\n";
+    } else {
+        out += &format!("feature age      {} us\n", s.feature_age_us);
+    }
+    out += &format!("cycles           {}\n", s.cycles);
+    out += &format!("deadline misses  {}\n", s.deadline_misses);
+    out += &format!("rejected feats   {}\n", s.rejected_features);
+    if s.collect_target > 0 {
+        out += &format!("collected        {}/{}\n", s.collected, s.collect_target);
+    }
+    out
+}

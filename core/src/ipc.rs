@@ -1,0 +1,516 @@
+//! The wire contract between `sim-plant` (or a real plant), `handeyed` and `handeyectl`.
+//!
+//! Every payload is `#[repr(C)]`, `Copy`, fixed-size, made only of `u32`, `u64` and `f64`, and
+//! carries an explicit iceoryx2 `type_name`, so that a plant written in another language can
+//! match it from `docs/ipc.md` alone. All services live under a configurable prefix (default
+//! `handeye/`). Time stamps are CLOCK_MONOTONIC nanoseconds; features are normalised image
+//! coordinates (focal length 1); accelerations are m/s² in the arm's base frame.
+
+use iceoryx2::prelude::*;
+
+/// The iceoryx2 service flavour used by every handeye process (inter-process, shared memory).
+pub type IoxService = iceoryx2::service::ipc::Service;
+
+/// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
+pub const CONTRACT_VERSION: u32 = 1;
+
+/// Service name suffixes, appended to the configured prefix.
+pub mod service {
+    /// plant → daemon: [`super::FeatureSample`], publish-subscribe.
+    pub const FEATURES: &str = "features";
+    /// daemon → plant: [`super::Command`], publish-subscribe.
+    pub const COMMANDS: &str = "commands";
+    /// plant → observers: [`super::GroundTruth`], publish-subscribe. The controller never reads it.
+    pub const GROUND_TRUTH: &str = "ground_truth";
+    /// daemon → observers: [`super::Status`], publish-subscribe, 20 Hz.
+    pub const STATUS: &str = "status";
+    /// daemon → client during collect: [`super::TrainingSample`], publish-subscribe.
+    pub const SAMPLES: &str = "samples";
+    /// client ⇄ daemon: [`super::Request`] / [`super::Response`], request-response.
+    pub const CONTROL: &str = "control";
+}
+
+/// Feature validity flag values ([`FeatureSample::valid`]).
+pub mod validity {
+    /// The feature could not be measured (object out of view, behind the camera, lost track).
+    pub const INVALID: u32 = 0;
+    /// The feature is a valid measurement.
+    pub const VALID: u32 = 1;
+}
+
+/// One camera measurement of the object's image features, published by the plant.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::FeatureSample")]
+pub struct FeatureSample {
+    /// Frame counter, strictly increasing by one per captured frame, starting at 1.
+    pub seq: u64,
+    /// Exposure (capture) time, CLOCK_MONOTONIC, nanoseconds.
+    pub capture_time_ns: u64,
+    /// `[x, y, z]`: x, y = normalised image coordinates of the feature point (focal length 1);
+    /// z = the stick's length in the image, in the same normalised units.
+    pub feature: [f64; 3],
+    /// [`validity::VALID`] or [`validity::INVALID`].
+    pub valid: u32,
+    /// Zero; reserved for future use.
+    pub reserved: u32,
+}
+
+/// What the plant must do with a [`Command`] ([`Command::mode`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum CommandMode {
+    /// Bring the arm to rest within its own limits; `accel` is zero and must be ignored.
+    Rest = 0,
+    /// Track: apply `accel` until the next command.
+    Track = 1,
+    /// Exploration for sample collection: apply `accel` (object must be static or constant velocity).
+    Collect = 2,
+}
+
+impl CommandMode {
+    /// Decodes a wire value; unknown values decode to `None` (a plant must then rest).
+    pub fn from_u32(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Rest),
+            1 => Some(Self::Track),
+            2 => Some(Self::Collect),
+            _ => None,
+        }
+    }
+}
+
+/// An end-effector acceleration command, published by the daemon every servo cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::Command")]
+pub struct Command {
+    /// Command counter, strictly increasing by one per servo cycle, starting at 1.
+    pub seq: u64,
+    /// `seq` of the newest [`FeatureSample`] this command was computed from (0: none yet).
+    pub feature_seq: u64,
+    /// Capture time of that feature sample (CLOCK_MONOTONIC ns), for end-to-end latency.
+    pub feature_capture_time_ns: u64,
+    /// Time the command was sent (CLOCK_MONOTONIC ns).
+    pub send_time_ns: u64,
+    /// End-effector acceleration ΔT_h = [ΔT_hX, ΔT_hY, ΔT_hZ], m/s², base frame.
+    /// Always finite and within the daemon's configured limit.
+    pub accel: [f64; 3],
+    /// A [`CommandMode`] value.
+    pub mode: u32,
+    /// Zero; reserved.
+    pub reserved: u32,
+}
+
+/// Ground truth from a simulated plant, for observers and metrics only.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::GroundTruth")]
+pub struct GroundTruth {
+    /// Physics step counter.
+    pub step: u64,
+    /// Simulation time of this state (CLOCK_MONOTONIC ns).
+    pub time_ns: u64,
+    /// End-effector (hand) position T_h, metres, base frame.
+    pub hand_pos: [f64; 3],
+    /// End-effector velocity, m/s, base frame.
+    pub hand_vel: [f64; 3],
+    /// Object feature-point position, metres, base frame.
+    pub object_pos: [f64; 3],
+    /// `seq` of the last command the plant applied (0: none).
+    pub last_command_seq: u64,
+    /// 1 while the plant's command watchdog (or a Rest command) is bringing the arm to rest.
+    pub resting: u32,
+    /// Zero; reserved.
+    pub reserved: u32,
+}
+
+/// One training sample (s, V, ΔV, ΔT_h), streamed by the daemon while collecting.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::TrainingSample")]
+pub struct TrainingSample {
+    /// 1-based index of the sample in this collection run.
+    pub index: u64,
+    /// Capture time of the centre frame (CLOCK_MONOTONIC ns).
+    pub time_ns: u64,
+    /// Feature s(k) = [x, y, z], normalised image units.
+    pub s: [f64; 3],
+    /// Feature velocity V(k) = [u, v, w], normalised units per second.
+    pub v: [f64; 3],
+    /// Feature acceleration ΔV(k) = [Δu, Δv, Δw], normalised units per second².
+    pub dv: [f64; 3],
+    /// Commanded end-effector acceleration ΔT_h(k), m/s².
+    pub accel: [f64; 3],
+}
+
+/// Kinds of client request ([`Request::kind`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum RequestKind {
+    /// Read the status; never disturbs the loop.
+    Status = 0,
+    /// Set the desired feature to [`Request::target`] and track.
+    SetTarget = 1,
+    /// Clear the target and bring the arm to rest.
+    Stop = 2,
+    /// Start collecting [`Request::count`] samples with random seed [`Request::seed`].
+    Collect = 3,
+}
+
+impl RequestKind {
+    /// Decodes a wire value.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Status),
+            1 => Some(Self::SetTarget),
+            2 => Some(Self::Stop),
+            3 => Some(Self::Collect),
+            _ => None,
+        }
+    }
+}
+
+/// A client request to the daemon.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::Request")]
+pub struct Request {
+    /// A [`RequestKind`] value.
+    pub kind: u32,
+    /// Zero; reserved.
+    pub reserved: u32,
+    /// Desired feature [x*, y*, z*] for `SetTarget`, normalised image units.
+    pub target: [f64; 3],
+    /// Number of samples for `Collect`.
+    pub count: u64,
+    /// Random seed for `Collect`.
+    pub seed: u64,
+}
+
+/// Result codes of a [`Response`].
+pub mod result {
+    /// Done.
+    pub const OK: u32 = 0;
+    /// Unknown request kind.
+    pub const UNKNOWN_REQUEST: u32 = 1;
+    /// A target component is not finite.
+    pub const TARGET_NOT_FINITE: u32 = 2;
+    /// A target component lies outside the configured feature range.
+    pub const TARGET_OUT_OF_RANGE: u32 = 3;
+    /// Collect requested with count 0 or above the configured maximum.
+    pub const BAD_COUNT: u32 = 4;
+    /// The servo loop's command queue is full; try again.
+    pub const BUSY: u32 = 5;
+    /// A collect run is in progress; stop it first.
+    pub const COLLECTING: u32 = 6;
+}
+
+/// Operating mode reported in [`Status::mode`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Mode {
+    /// The arm is commanded to rest (see [`Status::rest_reason`]).
+    Rest = 0,
+    /// Tracking the target.
+    Track = 1,
+    /// Collecting training samples.
+    Collect = 2,
+}
+
+impl Mode {
+    /// Lower-case name used by the CLI and JSON.
+    pub fn name(v: u32) -> &'static str {
+        match v {
+            0 => "rest",
+            1 => "track",
+            2 => "collect",
+            _ => "unknown",
+        }
+    }
+}
+
+/// Why the arm is at rest ([`Status::rest_reason`]).
+pub mod rest_reason {
+    /// Not resting.
+    pub const NONE: u32 = 0;
+    /// No target has been set.
+    pub const NO_TARGET: u32 = 1;
+    /// The newest feature is older than the configured maximum age (plant lost or camera stalled).
+    pub const FEATURE_STALE: u32 = 2;
+    /// The newest feature is flagged invalid (object out of view).
+    pub const FEATURE_INVALID: u32 = 3;
+    /// A client asked to stop.
+    pub const STOPPED: u32 = 4;
+    /// The mapping produced a non-finite output; the command was replaced by rest.
+    pub const FAULT: u32 = 5;
+    /// A collect run finished.
+    pub const COLLECT_DONE: u32 = 6;
+    /// The daemon is shutting down.
+    pub const SHUTDOWN: u32 = 7;
+
+    /// Name used by the CLI and JSON.
+    pub fn name(v: u32) -> &'static str {
+        match v {
+            NONE => "none",
+            NO_TARGET => "no-target",
+            FEATURE_STALE => "feature-stale",
+            FEATURE_INVALID => "feature-invalid",
+            STOPPED => "stopped",
+            FAULT => "fault",
+            COLLECT_DONE => "collect-done",
+            SHUTDOWN => "shutdown",
+            _ => "unknown",
+        }
+    }
+}
+
+/// A snapshot of the daemon's state. Published on [`service::STATUS`] and returned in every
+/// [`Response`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::Status")]
+pub struct Status {
+    /// [`CONTRACT_VERSION`].
+    pub contract_version: u32,
+    /// A [`Mode`] value.
+    pub mode: u32,
+    /// A [`rest_reason`] value.
+    pub rest_reason: u32,
+    /// 1 when a target is set.
+    pub target_set: u32,
+    /// Desired feature [x*, y*, z*].
+    pub target: [f64; 3],
+    /// Newest valid feature used by the loop.
+    pub feature: [f64; 3],
+    /// Euclidean feature error d = |s - s*| (0 when no target or no feature).
+    pub error: f64,
+    /// Velocity-generator regime in force: 0 none, 1 approach, 2 slow-down, 3 PI.
+    pub regime: u32,
+    /// 1 when a feature younger than the configured maximum age has been received.
+    pub plant_connected: u32,
+    /// Age of the newest feature at the last cycle, microseconds (u64::MAX: none yet).
+    pub feature_age_us: u64,
+    /// Servo cycles run since start.
+    pub cycles: u64,
+    /// Deadlines missed since start (cycles skipped by the skip policy).
+    pub deadline_misses: u64,
+    /// Feature samples rejected (non-finite, out of range, reordered, from the future).
+    pub rejected_features: u64,
+    /// Commands replaced by rest because the mapping output was not finite.
+    pub faults: u64,
+    /// Last commanded acceleration, m/s².
+    pub last_accel: [f64; 3],
+    /// Dead-reckoned hand velocity from the daemon's own commands, m/s.
+    pub hand_vel_estimate: [f64; 3],
+    /// Samples produced by the current (or last) collect run.
+    pub collected: u64,
+    /// Samples requested by the current (or last) collect run.
+    pub collect_target: u64,
+    /// Time of this snapshot (CLOCK_MONOTONIC ns).
+    pub time_ns: u64,
+}
+
+/// The daemon's answer to a [`Request`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::Response")]
+pub struct Response {
+    /// A [`result`] code.
+    pub result: u32,
+    /// Zero; reserved.
+    pub reserved: u32,
+    /// Status after the request was accepted.
+    pub status: Status,
+}
+
+/// Where the processes meet: the service-name prefix and the iceoryx2 instance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IpcSettings {
+    /// Prefix of every service name, e.g. `handeye/`.
+    pub service_prefix: String,
+    /// iceoryx2 `global.prefix` (file-name prefix of its resources).
+    pub iceoryx2_prefix: String,
+    /// iceoryx2 root directory; empty for iceoryx2's default (`/tmp/iceoryx2/`).
+    pub iceoryx2_root: String,
+}
+
+impl Default for IpcSettings {
+    fn default() -> Self {
+        Self {
+            service_prefix: "handeye/".into(),
+            iceoryx2_prefix: "iox2_".into(),
+            iceoryx2_root: String::new(),
+        }
+    }
+}
+
+/// Errors while setting up IPC.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// A configured name is not acceptable to iceoryx2.
+    #[error("invalid iceoryx2 name {value:?} for {what}: {reason}")]
+    InvalidName {
+        /// Which setting.
+        what: &'static str,
+        /// Offending value.
+        value: String,
+        /// Why.
+        reason: String,
+    },
+    /// iceoryx2 refused to create the node.
+    #[error("cannot create iceoryx2 node: {0}")]
+    Node(String),
+    /// iceoryx2 refused to create or open a service or port.
+    #[error("cannot open service {service:?}: {reason}")]
+    Service {
+        /// Full service name.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+}
+
+impl IpcSettings {
+    /// Full service name for `suffix`.
+    pub fn service_name(&self, suffix: &str) -> String {
+        format!("{}{}", self.service_prefix, suffix)
+    }
+
+    /// The iceoryx2 config for this instance.
+    pub fn iceoryx2_config(&self) -> Result<iceoryx2::config::Config, IpcError> {
+        let mut cfg = iceoryx2::config::Config::default();
+        cfg.global.prefix =
+            self.iceoryx2_prefix
+                .as_str()
+                .try_into()
+                .map_err(|e| IpcError::InvalidName {
+                    what: "ipc.iceoryx2_prefix",
+                    value: self.iceoryx2_prefix.clone(),
+                    reason: format!("{e:?}"),
+                })?;
+        if !self.iceoryx2_root.is_empty() {
+            let mut root = self.iceoryx2_root.clone();
+            if !root.ends_with('/') {
+                root.push('/');
+            }
+            let path: iceoryx2::prelude::Path =
+                root.as_str()
+                    .try_into()
+                    .map_err(|e| IpcError::InvalidName {
+                        what: "ipc.iceoryx2_root",
+                        value: self.iceoryx2_root.clone(),
+                        reason: format!("{e:?}"),
+                    })?;
+            cfg.global.set_root_path(&path);
+        }
+        Ok(cfg)
+    }
+
+    /// Creates an `ipc::Service` node for this instance with signal handling left to the caller.
+    pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, IpcError> {
+        let cfg = self.iceoryx2_config()?;
+        let node_name: NodeName = name.try_into().map_err(|e| IpcError::InvalidName {
+            what: "node name",
+            value: name.into(),
+            reason: format!("{e:?}"),
+        })?;
+        NodeBuilder::new()
+            .config(&cfg)
+            .name(&node_name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| IpcError::Node(format!("{e:?}")))
+    }
+
+    /// Parses the full name of service `suffix`.
+    pub fn iox_service_name(&self, suffix: &str) -> Result<ServiceName, IpcError> {
+        let full = self.service_name(suffix);
+        full.as_str().try_into().map_err(|e| IpcError::InvalidName {
+            what: "ipc.service_prefix",
+            value: full.clone(),
+            reason: format!("{e:?}"),
+        })
+    }
+}
+
+/// Publish-subscribe settings shared by every process, so that whoever opens first creates the
+/// service with the same properties: safe overflow (a publisher never blocks), newest-sample
+/// buffers and room for observers.
+pub mod qos {
+    /// Subscriber buffer for latest-value streams (features, commands, ground truth, status).
+    pub const LATEST_BUFFER: usize = 4;
+    /// Subscriber buffer for the sample stream (must not lose samples at the collect rate).
+    pub const SAMPLE_BUFFER: usize = 1024;
+    /// Maximum subscribers per stream (daemon, recorder, observers, tests).
+    pub const MAX_SUBSCRIBERS: usize = 16;
+    /// Maximum publishers per stream (one owner plus one being restarted).
+    pub const MAX_PUBLISHERS: usize = 4;
+    /// Maximum nodes per service.
+    pub const MAX_NODES: usize = 32;
+    /// Maximum concurrent clients on the control service.
+    pub const MAX_CLIENTS: usize = 16;
+}
+
+/// Opens (or creates) a latest-value publish-subscribe service with the contract's QoS.
+pub fn open_stream<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    settings: &IpcSettings,
+    suffix: &str,
+    buffer: usize,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    IpcError,
+> {
+    let name = settings.iox_service_name(suffix)?;
+    node.service_builder(&name)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(buffer)
+        .history_size(0)
+        .max_subscribers(qos::MAX_SUBSCRIBERS)
+        .max_publishers(qos::MAX_PUBLISHERS)
+        .max_nodes(qos::MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: settings.service_name(suffix),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// Opens (or creates) the control request-response service.
+pub fn open_control(
+    node: &Node<ipc::Service>,
+    settings: &IpcSettings,
+) -> Result<
+    iceoryx2::service::port_factory::request_response::PortFactory<
+        ipc::Service,
+        Request,
+        (),
+        Response,
+        (),
+    >,
+    IpcError,
+> {
+    let name = settings.iox_service_name(service::CONTROL)?;
+    node.service_builder(&name)
+        .request_response::<Request, Response>()
+        .max_clients(qos::MAX_CLIENTS)
+        .max_nodes(qos::MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: settings.service_name(service::CONTROL),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// Receives every queued sample and returns the newest (latest-value semantics).
+pub fn take_newest<T: core::fmt::Debug + ZeroCopySend + Copy>(
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+) -> Option<T> {
+    let mut newest = None;
+    while let Ok(Some(sample)) = sub.receive() {
+        newest = Some(*sample);
+    }
+    newest
+}

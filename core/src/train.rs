@@ -1,0 +1,1236 @@
+//! Offline trainer for the learned inverse visual mapping ([`crate::network::Mlp`]).
+//!
+//! The controller needs a network that maps planned feature motion (s, V, ΔV) to the
+//! end-effector acceleration ΔT_h. Its weights are fitted once, offline, to the samples
+//! collected by random exploration (`handeyectl collect`), and this module is that fit. It
+//! exists in the core crate, not in the client, so that the fit is a pure, tested, seeded
+//! function of its inputs: the same sample set and [`TrainOptions`] always give bit-identical
+//! weights on the same machine and build.
+//!
+//! # Method
+//!
+//! * The samples are shuffled with a `ChaCha8Rng` seeded from [`TrainOptions::seed`] and split
+//!   into a training and a validation part ([`TrainOptions::validation_fraction`]).
+//! * Inputs and outputs are standardised with the per-column mean and (population) standard
+//!   deviation of the **training** part; a constant column gets scale 1. These statistics
+//!   become the network's input/output normalisation, so the network works in physical units.
+//! * The loss is the mean squared error of the normalised outputs, averaged over samples and
+//!   the three outputs.
+//! * The hidden layer is initialised with Nguyen–Widrow, the output layer with Xavier/Glorot
+//!   uniform weights and zero bias, from the same seeded generator.
+//! * The optimiser is full-batch L-BFGS (history [`LBFGS_HISTORY`], two-loop recursion) with a
+//!   strong-Wolfe line search (bracketing and zoom with safeguarded cubic interpolation,
+//!   Nocedal & Wright, algorithms 3.5/3.6). The history is dropped whenever the L-BFGS
+//!   direction is not a descent direction or the line search fails.
+//!
+//! Levenberg–Marquardt (MATLAB's `trainlm`) was the reference; at the paper's scale its JᵀJ
+//! costs ~2.5 GFLOP per iteration, whereas an L-BFGS iteration is a few MFLOP, so many more
+//! iterations are affordable and reach at least the same loss in practice.
+//!
+//! The batch forward and backward passes are nalgebra matrix products over all samples at once
+//! (samples are columns), into work buffers that are allocated once before the loop.
+
+use crate::network::{Mlp, TrainingInfo, INPUTS, MAX_HIDDEN, OUTPUTS};
+use crate::samples::{Sample, HEADER};
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Fewest samples [`train`] accepts.
+pub const MIN_SAMPLES: usize = 10;
+/// Exclusive upper bound of [`TrainOptions::validation_fraction`].
+pub const MAX_VALIDATION_FRACTION: f64 = 0.9;
+/// Number of (s, y) pairs kept by L-BFGS.
+pub const LBFGS_HISTORY: usize = 10;
+/// Training stops when the gradient norm (normalised loss) falls below this.
+pub const GRADIENT_TOLERANCE: f64 = 1e-12;
+/// Training stops when the loss has not decreased by more than [`STALL_RELATIVE`] (relative)
+/// during this many consecutive iterations.
+pub const STALL_WINDOW: usize = 200;
+/// Relative loss decrease that counts as progress for [`STALL_WINDOW`].
+pub const STALL_RELATIVE: f64 = 1e-12;
+/// Name recorded as [`TrainReport::optimizer`] and [`TrainingInfo::optimizer`].
+pub const OPTIMIZER_NAME: &str = "lbfgs";
+
+/// Smallest column standard deviation used as a scale; below it the scale is 1.
+const SCALE_FLOOR: f64 = 1e-12;
+/// Armijo (sufficient decrease) constant.
+const WOLFE_C1: f64 = 1e-4;
+/// Curvature constant (0.9 is the usual choice for quasi-Newton methods).
+const WOLFE_C2: f64 = 0.9;
+/// Most function evaluations in one line search.
+const MAX_LINE_EVALS: usize = 30;
+/// Step growth factor while bracketing.
+const EXPAND: f64 = 4.0;
+/// Largest step tried while bracketing.
+const MAX_STEP: f64 = 1e20;
+
+/// Settings of [`train`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainOptions {
+    /// Hidden tanh units H, 1..=[`MAX_HIDDEN`].
+    pub hidden: usize,
+    /// Maximum number of L-BFGS iterations (one iteration = one line-searched step), ≥ 1.
+    pub iterations: usize,
+    /// Seed of the train/validation split and of the weight initialisation.
+    pub seed: u64,
+    /// Fraction of the samples held out for validation, in the open interval (0, 0.9).
+    pub validation_fraction: f64,
+}
+
+impl Default for TrainOptions {
+    /// H = 40, 20000 iterations, seed 1, 15 % validation (the paper's set-up).
+    fn default() -> Self {
+        Self {
+            hidden: 40,
+            iterations: 20000,
+            seed: 1,
+            validation_fraction: 0.15,
+        }
+    }
+}
+
+/// Outcome of [`train`]. MSEs are in normalised output units (see the module doc).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainReport {
+    /// L-BFGS iterations actually run (fewer than requested if training converged early).
+    pub iterations_run: usize,
+    /// Final training MSE, normalised units.
+    pub train_mse: f64,
+    /// Final validation MSE, normalised units.
+    pub validation_mse: f64,
+    /// Final validation RMS error per output (ax, ay, az), physical units m/s².
+    pub validation_rms: [f64; 3],
+    /// Samples in the training part.
+    pub train_samples: usize,
+    /// Samples in the validation part.
+    pub validation_samples: usize,
+    /// Optimiser name, [`OPTIMIZER_NAME`].
+    pub optimizer: String,
+}
+
+/// A progress report, delivered about every 1 % of the requested iterations and once for the
+/// last iteration run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    /// Iterations completed so far.
+    pub iteration: usize,
+    /// Iterations requested ([`TrainOptions::iterations`]).
+    pub total: usize,
+    /// Current training MSE, normalised units.
+    pub train_mse: f64,
+    /// Current validation MSE, normalised units.
+    pub validation_mse: f64,
+}
+
+/// Why [`train`] refused or failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrainError {
+    /// Not enough samples to train at all.
+    #[error("too few samples: found {found}, need at least {needed}")]
+    TooFewSamples {
+        /// Samples given.
+        found: usize,
+        /// Samples required.
+        needed: usize,
+    },
+    /// The validation fraction rounds to zero validation samples.
+    #[error(
+        "validation fraction {fraction} of {samples} samples leaves no validation sample; \
+         collect more samples or raise the validation fraction"
+    )]
+    NoValidationSamples {
+        /// Samples given.
+        samples: usize,
+        /// The requested fraction.
+        fraction: f64,
+    },
+    /// [`TrainOptions::hidden`] is outside 1..=[`MAX_HIDDEN`].
+    #[error("hidden units must be in 1..={max}, found {found}")]
+    HiddenOutOfRange {
+        /// Requested hidden units.
+        found: usize,
+        /// Largest accepted value.
+        max: usize,
+    },
+    /// [`TrainOptions::iterations`] is zero.
+    #[error("iterations must be at least 1, found 0")]
+    ZeroIterations,
+    /// [`TrainOptions::validation_fraction`] is not in (0, 0.9).
+    #[error("validation fraction must be in the open interval (0, {max}), found {found}")]
+    BadValidationFraction {
+        /// Requested fraction.
+        found: f64,
+        /// Exclusive upper bound.
+        max: f64,
+    },
+    /// A sample contains NaN or infinity.
+    #[error("sample {index} (0-based) has a non-finite {part} value")]
+    NonFiniteSample {
+        /// 0-based sample index.
+        index: usize,
+        /// "input" or "output".
+        part: &'static str,
+    },
+    /// A column's mean or standard deviation overflows (values of absurd magnitude).
+    #[error("sample column {column}: mean or standard deviation is not finite (values too large)")]
+    NonFiniteStatistics {
+        /// Column name from the sample-file header (x … az).
+        column: &'static str,
+    },
+    /// The loss became NaN or infinite (divergence or overflow).
+    #[error(
+        "training diverged: the loss became non-finite at iteration {iteration} \
+         (are the sample values of a sane magnitude?)"
+    )]
+    NonFiniteLoss {
+        /// Iteration at which it happened (0 = the initial weights).
+        iteration: usize,
+    },
+}
+
+/// Fits an [`Mlp`] with `opts.hidden` hidden units to `samples`.
+///
+/// `progress` is called about every 1 % of `opts.iterations` and once for the last iteration
+/// run. The returned network holds the **final** weights of the optimisation, not the weights
+/// of the best validation MSE: with full-batch L-BFGS on a small network the validation error
+/// is monitored and reported, not used for early stopping. Its [`Mlp::training`] is filled in
+/// except for `source`, which the caller sets.
+///
+/// Deterministic: the same samples and options give bit-identical weights (on the same machine
+/// and build; kernels may differ between CPUs).
+pub fn train(
+    samples: &[Sample],
+    opts: &TrainOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Mlp, TrainReport), TrainError> {
+    let n_val = check(samples, opts)?;
+    let h = opts.hidden;
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+
+    // Seeded split.
+    let mut order: Vec<usize> = (0..samples.len()).collect();
+    shuffle(&mut order, &mut rng);
+    let (val_idx, train_idx) = order.split_at(n_val);
+    let train_set: Vec<&Sample> = train_idx.iter().map(|&i| &samples[i]).collect();
+    let val_set: Vec<&Sample> = val_idx.iter().map(|&i| &samples[i]).collect();
+    let norm = Normalisation::of(&train_set);
+    norm.check()?;
+
+    let mut train_batch = Batch::new(&train_set, &norm, h);
+    let mut val_batch = Batch::new(&val_set, &norm, h);
+
+    let mut theta = DVector::from_vec(initial_parameters(h, &mut rng));
+    let (iterations_run, train_mse) =
+        minimise(&mut train_batch, &mut val_batch, &mut theta, opts, progress)?;
+
+    let validation_mse = val_batch.forward(theta.as_slice());
+    let rms_norm = val_batch.residual_rms();
+    let mut validation_rms = [0.0; OUTPUTS];
+    for (k, rms) in validation_rms.iter_mut().enumerate() {
+        *rms = rms_norm[k] * norm.out_scale[k];
+    }
+
+    let mut mlp = network_from(theta.as_slice(), h, &norm);
+    mlp.training = TrainingInfo {
+        samples: samples.len(),
+        iterations: iterations_run,
+        seed: opts.seed,
+        optimizer: OPTIMIZER_NAME.into(),
+        train_mse,
+        validation_mse,
+        validation_rms,
+        source: String::new(),
+    };
+    let report = TrainReport {
+        iterations_run,
+        train_mse,
+        validation_mse,
+        validation_rms,
+        train_samples: train_set.len(),
+        validation_samples: val_set.len(),
+        optimizer: OPTIMIZER_NAME.into(),
+    };
+    Ok((mlp, report))
+}
+
+/// Validates options and samples; returns the number of validation samples.
+fn check(samples: &[Sample], opts: &TrainOptions) -> Result<usize, TrainError> {
+    if opts.hidden == 0 || opts.hidden > MAX_HIDDEN {
+        return Err(TrainError::HiddenOutOfRange {
+            found: opts.hidden,
+            max: MAX_HIDDEN,
+        });
+    }
+    if opts.iterations == 0 {
+        return Err(TrainError::ZeroIterations);
+    }
+    let f = opts.validation_fraction;
+    if !(f > 0.0 && f < MAX_VALIDATION_FRACTION) {
+        return Err(TrainError::BadValidationFraction {
+            found: f,
+            max: MAX_VALIDATION_FRACTION,
+        });
+    }
+    if samples.len() < MIN_SAMPLES {
+        return Err(TrainError::TooFewSamples {
+            found: samples.len(),
+            needed: MIN_SAMPLES,
+        });
+    }
+    // f < 0.9 and n ≥ 10 leave at least one training sample.
+    let n_val = (f * samples.len() as f64).round() as usize;
+    if n_val == 0 {
+        return Err(TrainError::NoValidationSamples {
+            samples: samples.len(),
+            fraction: f,
+        });
+    }
+    for (index, s) in samples.iter().enumerate() {
+        if s.input.iter().any(|v| !v.is_finite()) {
+            return Err(TrainError::NonFiniteSample {
+                index,
+                part: "input",
+            });
+        }
+        if s.output.iter().any(|v| !v.is_finite()) {
+            return Err(TrainError::NonFiniteSample {
+                index,
+                part: "output",
+            });
+        }
+    }
+    Ok(n_val)
+}
+
+/// Uniform integer in 0..n (n ≥ 1), unbiased by rejection. Written out (instead of using
+/// `rand`'s distributions) so the split depends only on the ChaCha8 stream.
+fn below(rng: &mut ChaCha8Rng, n: usize) -> usize {
+    let n = n as u64;
+    let zone = (u64::MAX / n) * n;
+    loop {
+        let v = rng.next_u64();
+        if v < zone {
+            return (v % n) as usize;
+        }
+    }
+}
+
+/// Uniform f64 in [-1, 1) from the top 53 bits of one draw.
+fn uniform_pm1(rng: &mut ChaCha8Rng) -> f64 {
+    let u = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+    2.0 * u - 1.0
+}
+
+/// Fisher–Yates shuffle.
+fn shuffle(v: &mut [usize], rng: &mut ChaCha8Rng) {
+    for i in (1..v.len()).rev() {
+        let j = below(rng, i + 1);
+        v.swap(i, j);
+    }
+}
+
+/// Per-column statistics of the training part, used as the network's normalisation.
+struct Normalisation {
+    in_mean: [f64; INPUTS],
+    in_scale: [f64; INPUTS],
+    out_mean: [f64; OUTPUTS],
+    out_scale: [f64; OUTPUTS],
+}
+
+impl Normalisation {
+    fn of(set: &[&Sample]) -> Self {
+        fn column(set: &[&Sample], get: impl Fn(&Sample) -> f64) -> (f64, f64) {
+            let n = set.len() as f64;
+            let mean = set.iter().map(|s| get(s)).sum::<f64>() / n;
+            let var = set.iter().map(|s| (get(s) - mean).powi(2)).sum::<f64>() / n;
+            let sd = var.sqrt();
+            (mean, if sd > SCALE_FLOOR { sd } else { 1.0 })
+        }
+        let mut out = Self {
+            in_mean: [0.0; INPUTS],
+            in_scale: [1.0; INPUTS],
+            out_mean: [0.0; OUTPUTS],
+            out_scale: [1.0; OUTPUTS],
+        };
+        for i in 0..INPUTS {
+            (out.in_mean[i], out.in_scale[i]) = column(set, |s| s.input[i]);
+        }
+        for k in 0..OUTPUTS {
+            (out.out_mean[k], out.out_scale[k]) = column(set, |s| s.output[k]);
+        }
+        out
+    }
+
+    /// Rejects statistics that overflowed.
+    fn check(&self) -> Result<(), TrainError> {
+        let columns = self.in_mean.iter().zip(&self.in_scale);
+        let columns = columns.chain(self.out_mean.iter().zip(&self.out_scale));
+        for ((mean, scale), column) in columns.zip(HEADER.split(',')) {
+            if !(mean.is_finite() && scale.is_finite()) {
+                return Err(TrainError::NonFiniteStatistics { column });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Parameter vector layout: `[W1a | W2aᵀ]`, both column-major, where
+/// `W1a = [W1 b1]` is H × (9 + 1) and `W2aᵀ = [W2 b2]ᵀ` is (H + 1) × 3. With a row of ones
+/// appended to the inputs and to the hidden activations, the biases are ordinary weights and
+/// their gradients fall out of the same matrix products.
+fn layer1_len(h: usize) -> usize {
+    h * (INPUTS + 1)
+}
+
+/// Total number of parameters, 13·H + 3.
+fn parameter_count(h: usize) -> usize {
+    layer1_len(h) + (h + 1) * OUTPUTS
+}
+
+/// Views of the two layers inside a parameter vector.
+fn layers(theta: &[f64], h: usize) -> (DMatrixView<'_, f64>, DMatrixView<'_, f64>) {
+    let (p1, p2) = theta.split_at(layer1_len(h));
+    (
+        DMatrixView::from_slice(p1, h, INPUTS + 1),
+        DMatrixView::from_slice(p2, h + 1, OUTPUTS),
+    )
+}
+
+/// Nguyen–Widrow hidden layer, Xavier/Glorot uniform output layer, zero output bias.
+fn initial_parameters(h: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    let mut theta = vec![0.0; parameter_count(h)];
+    let (p1, p2) = theta.split_at_mut(layer1_len(h));
+    let mut w1 = DMatrixViewMut::from_slice(p1, h, INPUTS + 1);
+    let beta = 0.7 * (h as f64).powf(1.0 / INPUTS as f64);
+    for i in 0..h {
+        let mut norm2 = 0.0;
+        for c in 0..INPUTS {
+            let w = uniform_pm1(rng);
+            w1[(i, c)] = w;
+            norm2 += w * w;
+        }
+        let norm = norm2.sqrt();
+        if norm > 0.0 {
+            for c in 0..INPUTS {
+                w1[(i, c)] *= beta / norm;
+            }
+        }
+        w1[(i, INPUTS)] = beta * uniform_pm1(rng);
+    }
+    let mut w2t = DMatrixViewMut::from_slice(p2, h + 1, OUTPUTS);
+    let limit = (6.0 / (h + OUTPUTS) as f64).sqrt();
+    for k in 0..OUTPUTS {
+        for i in 0..h {
+            w2t[(i, k)] = limit * uniform_pm1(rng);
+        }
+        w2t[(h, k)] = 0.0;
+    }
+    theta
+}
+
+/// The inference network for a parameter vector.
+fn network_from(theta: &[f64], h: usize, norm: &Normalisation) -> Mlp {
+    let (w1a, w2at) = layers(theta, h);
+    let w1 = w1a.columns(0, INPUTS).into_owned();
+    let b1 = w1a.column(INPUTS).into_owned();
+    let w2 = w2at.rows(0, h).transpose();
+    let b2 = w2at.row(h).transpose();
+    Mlp::from_parts(
+        DVector::from_column_slice(&norm.in_mean),
+        DVector::from_column_slice(&norm.in_scale),
+        DVector::from_column_slice(&norm.out_mean),
+        DVector::from_column_slice(&norm.out_scale),
+        w1,
+        b1,
+        w2,
+        b2,
+    )
+}
+
+/// tanh(x) to within a few 1e-16 (absolute) of `f64::tanh`, written so that the compiler
+/// vectorises it: the activation loop is ~80 % of the training time with libm's scalar tanh.
+///
+/// tanh|x| = (1 − e) / (1 + e) with e = exp(−2|x|); exp by Cody–Waite reduction
+/// (−2|x| = k·ln 2 + r, |r| ≤ ln 2 / 2), a degree-13 Taylor polynomial for exp(r) and 2^k built
+/// from the exponent bits. For |x| ≥ 20, tanh rounds to ±1 in f64, so the argument is clamped
+/// there. NaN propagates; the sign (including −0) is restored with `copysign`.
+#[inline(always)]
+fn tanh(x: f64) -> f64 {
+    /// 1.5 · 2⁵²: adding it rounds to an integer held in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    const LOG2_E: f64 = std::f64::consts::LOG2_E;
+    /// ln 2 split so that k · LN2_HI is exact for |k| < 2¹¹ (fdlibm's constants).
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000); // 6.931471803691238e-1
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76); // 1.9082149292705877e-10
+    let y = -2.0 * x.abs();
+    let y = if y < -40.0 { -40.0 } else { y };
+    let kd = y * LOG2_E + SHIFT;
+    let bits = kd.to_bits();
+    let k = kd - SHIFT;
+    let r = y - k * LN2_HI - k * LN2_LO;
+    // exp(r) = Σ cₙ rⁿ with cₙ = 1/n!, n ≤ 13 (truncation error < 5e-18 for |r| ≤ 0.35),
+    // evaluated by Estrin's scheme: a short dependency chain keeps the vector units busy.
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let q0 = 1.0 + r;
+    let q1 = 1.0 / 2.0 + r * (1.0 / 6.0);
+    let q2 = 1.0 / 24.0 + r * (1.0 / 120.0);
+    let q3 = 1.0 / 720.0 + r * (1.0 / 5_040.0);
+    let q4 = 1.0 / 40_320.0 + r * (1.0 / 362_880.0);
+    let q5 = 1.0 / 3_628_800.0 + r * (1.0 / 39_916_800.0);
+    let q6 = 1.0 / 479_001_600.0 + r * (1.0 / 6_227_020_800.0);
+    let t0 = (q0 + q1 * r2) + (q2 + q3 * r2) * r4;
+    let t1 = (q4 + q5 * r2) + q6 * r4;
+    let p = t0 + t1 * r8;
+    // 2^k: the low 12 bits of `bits` are k (two's complement), −58 ≤ k ≤ 0.
+    let scale = f64::from_bits(bits.wrapping_add(1023) << 52);
+    let e = p * scale;
+    ((1.0 - e) / (1.0 + e)).copysign(x)
+}
+
+/// One normalised data set (samples are columns) with every work buffer of the passes.
+struct Batch {
+    hidden: usize,
+    /// (9 + 1) × N normalised inputs, last row ones.
+    x: DMatrix<f64>,
+    /// N × (9 + 1), the transpose of `x` (for the first-layer gradient).
+    xt: DMatrix<f64>,
+    /// N × 3 normalised targets.
+    t: DMatrix<f64>,
+    /// (H + 1) × N hidden activations, last row ones.
+    a: DMatrix<f64>,
+    /// N × 3 residuals (prediction − target); scaled to ∂loss/∂y by `backward`.
+    r: DMatrix<f64>,
+    /// H × N back-propagated pre-activation gradient.
+    dz: DMatrix<f64>,
+}
+
+impl Batch {
+    fn new(set: &[&Sample], norm: &Normalisation, h: usize) -> Self {
+        let n = set.len();
+        let mut x = DMatrix::from_element(INPUTS + 1, n, 1.0);
+        let mut t = DMatrix::zeros(n, OUTPUTS);
+        for (j, s) in set.iter().enumerate() {
+            for i in 0..INPUTS {
+                x[(i, j)] = (s.input[i] - norm.in_mean[i]) / norm.in_scale[i];
+            }
+            for k in 0..OUTPUTS {
+                t[(j, k)] = (s.output[k] - norm.out_mean[k]) / norm.out_scale[k];
+            }
+        }
+        Self {
+            hidden: h,
+            xt: x.transpose(),
+            x,
+            t,
+            a: DMatrix::from_element(h + 1, n, 1.0),
+            r: DMatrix::zeros(n, OUTPUTS),
+            dz: DMatrix::zeros(h, n),
+        }
+    }
+
+    /// Forward pass over the whole batch; leaves activations and residuals, returns the MSE.
+    fn forward(&mut self, theta: &[f64]) -> f64 {
+        let h = self.hidden;
+        let (w1a, w2at) = layers(theta, h);
+        // Z = W1a · Xa into the first H rows of A (the ones row stays untouched).
+        self.a.rows_mut(0, h).gemm(1.0, &w1a, &self.x, 0.0);
+        for col in self.a.as_mut_slice().chunks_exact_mut(h + 1) {
+            for v in &mut col[..h] {
+                *v = tanh(*v);
+            }
+        }
+        // Yᵀ = Aaᵀ · W2aᵀ, then the residual.
+        self.r.gemm_tr(1.0, &self.a, &w2at, 0.0);
+        self.r -= &self.t;
+        self.r.norm_squared() / self.r.len() as f64
+    }
+
+    /// Gradient of the MSE of the last [`Batch::forward`] at the same `theta`, into `grad`.
+    fn backward(&mut self, theta: &[f64], grad: &mut [f64]) {
+        let h = self.hidden;
+        let n = self.r.nrows();
+        self.r *= 2.0 / self.r.len() as f64;
+        let (g1, g2) = grad.split_at_mut(layer1_len(h));
+        // ∂/∂W2aᵀ = Aa · G.
+        DMatrixViewMut::from_slice(g2, h + 1, OUTPUTS).gemm(1.0, &self.a, &self.r, 0.0);
+        // dZ = (W2ᵀ · Gᵀ) ⊙ (1 − A²), fused per sample.
+        let w2 = &theta[layer1_len(h)..];
+        let (w2x, rest) = w2.split_at(h + 1);
+        let (w2y, w2z) = rest.split_at(h + 1);
+        let (w2x, w2y, w2z) = (&w2x[..h], &w2y[..h], &w2z[..h]);
+        let r = self.r.as_slice();
+        let (rx, rest) = r.split_at(n);
+        let (ry, rz) = rest.split_at(n);
+        let cols = self
+            .dz
+            .as_mut_slice()
+            .chunks_exact_mut(h)
+            .zip(self.a.as_slice().chunks_exact(h + 1));
+        for (j, (dz, a)) in cols.enumerate() {
+            let (gx, gy, gz) = (rx[j], ry[j], rz[j]);
+            let terms = dz.iter_mut().zip(&a[..h]).zip(w2x).zip(w2y).zip(w2z);
+            for ((((d, &a), &wx), &wy), &wz) in terms {
+                *d = (wx * gx + wy * gy + wz * gz) * (1.0 - a * a);
+            }
+        }
+        // ∂/∂W1a = dZ · Xaᵀ.
+        DMatrixViewMut::from_slice(g1, h, INPUTS + 1).gemm(1.0, &self.dz, &self.xt, 0.0);
+    }
+
+    /// Loss and gradient at `theta`.
+    fn value_grad(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
+        let f = self.forward(theta);
+        if f.is_finite() {
+            self.backward(theta, grad);
+        }
+        f
+    }
+
+    /// Per-output RMS of the residuals of the last [`Batch::forward`], normalised units.
+    fn residual_rms(&self) -> [f64; OUTPUTS] {
+        let n = self.r.nrows() as f64;
+        let mut out = [0.0; OUTPUTS];
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = (self.r.column(k).norm_squared() / n).sqrt();
+        }
+        out
+    }
+}
+
+/// L-BFGS curvature history: a ring of (s, y, ρ) pairs.
+struct Lbfgs {
+    s: Vec<DVector<f64>>,
+    y: Vec<DVector<f64>>,
+    rho: Vec<f64>,
+    alpha: Vec<f64>,
+    /// Slot of the next pair.
+    head: usize,
+    len: usize,
+}
+
+impl Lbfgs {
+    fn new(p: usize, m: usize) -> Self {
+        Self {
+            s: vec![DVector::zeros(p); m],
+            y: vec![DVector::zeros(p); m],
+            rho: vec![0.0; m],
+            alpha: vec![0.0; m],
+            head: 0,
+            len: 0,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.len = 0;
+        self.head = 0;
+    }
+
+    fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Slot `k` steps back from the newest pair (k = 0 is the newest).
+    fn slot(&self, k: usize) -> usize {
+        let m = self.s.len();
+        (self.head + m - 1 - k) % m
+    }
+
+    /// d = −H·g by the two-loop recursion (d = −g with an empty history).
+    fn direction(&mut self, g: &DVector<f64>, d: &mut DVector<f64>) {
+        d.copy_from(g);
+        for k in 0..self.len {
+            let i = self.slot(k);
+            let a = self.rho[i] * self.s[i].dot(d);
+            self.alpha[i] = a;
+            d.axpy(-a, &self.y[i], 1.0);
+        }
+        if self.len > 0 {
+            let i = self.slot(0);
+            let gamma = 1.0 / (self.rho[i] * self.y[i].norm_squared());
+            *d *= gamma;
+        }
+        for k in (0..self.len).rev() {
+            let i = self.slot(k);
+            let b = self.rho[i] * self.y[i].dot(d);
+            d.axpy(self.alpha[i] - b, &self.s[i], 1.0);
+        }
+        d.neg_mut();
+    }
+
+    /// Records s = x₁ − x₀, y = g₁ − g₀ if the curvature sᵀy is safely positive.
+    fn push(&mut self, x1: &DVector<f64>, x0: &DVector<f64>, g1: &DVector<f64>, g0: &DVector<f64>) {
+        let i = self.head;
+        self.s[i].copy_from(x1);
+        self.s[i].axpy(-1.0, x0, 1.0);
+        self.y[i].copy_from(g1);
+        self.y[i].axpy(-1.0, g0, 1.0);
+        let sy = self.s[i].dot(&self.y[i]);
+        let scale = (self.s[i].norm_squared() * self.y[i].norm_squared()).sqrt();
+        if sy > f64::EPSILON * scale && sy.is_finite() {
+            self.rho[i] = 1.0 / sy;
+            self.head = (self.head + 1) % self.s.len();
+            self.len = (self.len + 1).min(self.s.len());
+        }
+    }
+}
+
+/// A point of the line function φ(α) = loss(θ + α·d).
+#[derive(Debug, Clone, Copy)]
+struct Point {
+    alpha: f64,
+    f: f64,
+    /// φ'(α) = ∇loss(θ + α·d) · d.
+    dphi: f64,
+}
+
+/// One strong-Wolfe line search along `d` from `theta`. Every evaluation writes its point and
+/// gradient into `trial`/`grad`; on success they hold the accepted point.
+struct LineSearch<'a> {
+    batch: &'a mut Batch,
+    theta: &'a DVector<f64>,
+    d: &'a DVector<f64>,
+    trial: &'a mut DVector<f64>,
+    grad: &'a mut DVector<f64>,
+    f0: f64,
+    dphi0: f64,
+    evals: usize,
+    /// α of the point currently in `trial`.
+    last: f64,
+}
+
+impl LineSearch<'_> {
+    fn eval(&mut self, alpha: f64) -> Point {
+        self.trial.copy_from(self.theta);
+        self.trial.axpy(alpha, self.d, 1.0);
+        let f = self
+            .batch
+            .value_grad(self.trial.as_slice(), self.grad.as_mut_slice());
+        self.evals += 1;
+        self.last = alpha;
+        let dphi = if f.is_finite() {
+            self.grad.dot(self.d)
+        } else {
+            f64::NAN
+        };
+        Point { alpha, f, dphi }
+    }
+
+    fn armijo(&self, p: &Point) -> bool {
+        p.f.is_finite() && p.f <= self.f0 + WOLFE_C1 * p.alpha * self.dphi0
+    }
+
+    fn curvature(&self, p: &Point) -> bool {
+        p.dphi.abs() <= -WOLFE_C2 * self.dphi0
+    }
+
+    /// Makes `trial`/`grad` hold point `p` (re-evaluating if needed) and returns it.
+    fn settle(&mut self, p: Point) -> Option<Point> {
+        if self.last == p.alpha {
+            Some(p)
+        } else {
+            let q = self.eval(p.alpha);
+            q.f.is_finite().then_some(q)
+        }
+    }
+
+    /// Nocedal & Wright algorithm 3.5. Returns the accepted point, or `None` if no step with
+    /// sufficient decrease was found.
+    fn run(&mut self, alpha0: f64) -> Option<Point> {
+        let mut prev = Point {
+            alpha: 0.0,
+            f: self.f0,
+            dphi: self.dphi0,
+        };
+        let mut alpha = alpha0;
+        while self.evals < MAX_LINE_EVALS {
+            let cur = self.eval(alpha);
+            if !self.armijo(&cur) || (prev.alpha > 0.0 && cur.f >= prev.f) {
+                return self.zoom(prev, cur);
+            }
+            if self.curvature(&cur) {
+                return Some(cur);
+            }
+            if cur.dphi >= 0.0 {
+                return self.zoom(cur, prev);
+            }
+            prev = cur;
+            alpha = (alpha * EXPAND).min(MAX_STEP);
+            if prev.alpha >= MAX_STEP {
+                break;
+            }
+        }
+        // Out of evaluations while still descending: take the last sufficient-decrease point.
+        if prev.alpha > 0.0 {
+            self.settle(prev)
+        } else {
+            None
+        }
+    }
+
+    /// Nocedal & Wright algorithm 3.6: `lo` satisfies sufficient decrease and has the lowest
+    /// loss seen; the bracket [lo, hi] contains a strong-Wolfe point.
+    fn zoom(&mut self, mut lo: Point, mut hi: Point) -> Option<Point> {
+        while self.evals < MAX_LINE_EVALS {
+            let width = hi.alpha - lo.alpha;
+            if width.abs() <= f64::EPSILON * lo.alpha.abs().max(hi.alpha.abs()) {
+                break;
+            }
+            let alpha = lo.alpha + width * interpolate(&lo, &hi);
+            let cur = self.eval(alpha);
+            if !self.armijo(&cur) || cur.f >= lo.f {
+                hi = cur;
+            } else {
+                if self.curvature(&cur) {
+                    return Some(cur);
+                }
+                if cur.dphi * (hi.alpha - lo.alpha) >= 0.0 {
+                    hi = lo;
+                }
+                lo = cur;
+            }
+        }
+        if lo.alpha > 0.0 {
+            self.settle(lo)
+        } else {
+            None
+        }
+    }
+}
+
+/// Position in [0.1, 0.9] (as a fraction of hi − lo, from lo) of the minimiser of the cubic
+/// Hermite interpolant of φ on the bracket; bisection-like fallbacks when it is undefined.
+fn interpolate(lo: &Point, hi: &Point) -> f64 {
+    if !(hi.f.is_finite() && hi.dphi.is_finite()) {
+        // The far end overflowed: shrink hard towards lo.
+        return 0.1;
+    }
+    let (a0, a1) = (lo.alpha, hi.alpha);
+    let d1 = lo.dphi + hi.dphi - 3.0 * (lo.f - hi.f) / (a0 - a1);
+    let disc = d1 * d1 - lo.dphi * hi.dphi;
+    let t = if disc >= 0.0 {
+        let d2 = (a1 - a0).signum() * disc.sqrt();
+        let a = a1 - (a1 - a0) * (hi.dphi + d2 - d1) / (hi.dphi - lo.dphi + 2.0 * d2);
+        (a - a0) / (a1 - a0)
+    } else {
+        0.5
+    };
+    if t.is_finite() {
+        t.clamp(0.1, 0.9)
+    } else {
+        0.5
+    }
+}
+
+/// Runs L-BFGS on `train` from `theta` (updated in place). Returns the iterations run and the
+/// final training MSE.
+fn minimise(
+    train: &mut Batch,
+    validation: &mut Batch,
+    theta: &mut DVector<f64>,
+    opts: &TrainOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(usize, f64), TrainError> {
+    let p = theta.len();
+    let total = opts.iterations;
+    let every = (total / 100).max(1);
+    let mut g = DVector::zeros(p);
+    let mut d = DVector::zeros(p);
+    let mut trial = DVector::zeros(p);
+    let mut trial_g = DVector::zeros(p);
+    let mut history = Lbfgs::new(p, LBFGS_HISTORY);
+
+    let mut f = train.value_grad(theta.as_slice(), g.as_mut_slice());
+    if !f.is_finite() {
+        return Err(TrainError::NonFiniteLoss { iteration: 0 });
+    }
+    let mut report = |it: usize, f: f64, theta: &DVector<f64>, validation: &mut Batch| {
+        progress(Progress {
+            iteration: it,
+            total,
+            train_mse: f,
+            validation_mse: validation.forward(theta.as_slice()),
+        });
+    };
+
+    let mut run = 0;
+    let mut last_report = None;
+    let (mut stall_f, mut stall_it) = (f, 0);
+    for it in 1..=total {
+        if g.norm() < GRADIENT_TOLERANCE {
+            break;
+        }
+        let mut accepted = None;
+        // First with the L-BFGS direction, then (if that fails) plain steepest descent.
+        for _attempt in 0..2 {
+            history.direction(&g, &mut d);
+            let mut dphi0 = g.dot(&d);
+            if !(dphi0 < 0.0 && dphi0.is_finite()) {
+                history.reset();
+                history.direction(&g, &mut d);
+                dphi0 = g.dot(&d);
+            }
+            let alpha0 = if history.is_empty() {
+                (1.0 / d.norm()).min(1.0)
+            } else {
+                1.0
+            };
+            let mut search = LineSearch {
+                batch: train,
+                theta,
+                d: &d,
+                trial: &mut trial,
+                grad: &mut trial_g,
+                f0: f,
+                dphi0,
+                evals: 0,
+                last: f64::NAN,
+            };
+            accepted = search.run(alpha0);
+            if accepted.is_some() || history.is_empty() {
+                break;
+            }
+            history.reset();
+        }
+        let Some(point) = accepted else {
+            // Not even steepest descent decreases the loss: converged to rounding level.
+            break;
+        };
+        if !point.f.is_finite() {
+            return Err(TrainError::NonFiniteLoss { iteration: it });
+        }
+        std::mem::swap(theta, &mut trial);
+        std::mem::swap(&mut g, &mut trial_g);
+        history.push(theta, &trial, &g, &trial_g);
+        f = point.f;
+        run = it;
+
+        if it % every == 0 || it == total {
+            report(it, f, theta, validation);
+            last_report = Some(it);
+        }
+        if stall_f - f > STALL_RELATIVE * stall_f {
+            (stall_f, stall_it) = (f, it);
+        } else if it - stall_it >= STALL_WINDOW {
+            break;
+        }
+    }
+    if last_report != Some(run) {
+        report(run, f, theta, validation);
+    }
+    Ok((run, f))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_samples(n: usize, seed: u64, f: impl Fn(&[f64; 9]) -> [f64; 3]) -> Vec<Sample> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                let mut input = [0.0; 9];
+                for v in &mut input {
+                    *v = uniform_pm1(&mut rng);
+                }
+                Sample {
+                    input,
+                    output: f(&input),
+                }
+            })
+            .collect()
+    }
+
+    /// y = A·x + 0.3·tanh(x0)·[1, 1, 1] with a fixed A.
+    fn smooth(x: &[f64; 9]) -> [f64; 3] {
+        let mut y = [0.3 * x[0].tanh(); 3];
+        for (k, yk) in y.iter_mut().enumerate() {
+            for (i, xi) in x.iter().enumerate() {
+                *yk += ((k * 9 + i) as f64 * 0.7).sin() * xi;
+            }
+        }
+        y
+    }
+
+    /// A nonlinear target that an H=40 net cannot fit exactly (for the timing test).
+    fn wiggly(x: &[f64; 9]) -> [f64; 3] {
+        let a = (3.0 * x[0] + x[3] * x[6]).sin() + 0.5 * x[1] * x[2];
+        let b = (2.0 * x[4]).cos() * x[7] + x[8].powi(3);
+        let c = (x[5] + x[0] * x[1]).tanh() + 0.2 * (5.0 * x[2]).sin();
+        [a, b, c]
+    }
+
+    #[test]
+    fn fast_tanh_matches_libm() {
+        let mut worst_abs: f64 = 0.0;
+        let mut worst_rel: f64 = 0.0;
+        let mut x = -25.0;
+        while x < 25.0 {
+            for v in [x, x * 1e-6, x * 1e-12] {
+                let (a, b) = (tanh(v), v.tanh());
+                worst_abs = worst_abs.max((a - b).abs());
+                if v.abs() > 0.5 {
+                    worst_rel = worst_rel.max(((a - b) / b).abs());
+                }
+            }
+            x += 0.000_731;
+        }
+        assert!(worst_abs <= 4e-16, "worst absolute error {worst_abs:e}");
+        assert!(
+            worst_rel <= 4.0 * f64::EPSILON,
+            "worst relative error {worst_rel:e}"
+        );
+        assert_eq!(tanh(0.0).to_bits(), 0.0f64.to_bits());
+        assert_eq!(tanh(-0.0).to_bits(), (-0.0f64).to_bits());
+        assert_eq!(tanh(f64::INFINITY), 1.0);
+        assert_eq!(tanh(f64::NEG_INFINITY), -1.0);
+        assert_eq!(tanh(30.0), 1.0);
+        assert!(tanh(f64::NAN).is_nan());
+    }
+
+    fn no_progress() -> impl FnMut(Progress) {
+        |_| {}
+    }
+
+    fn check_gradient(h: usize, n: usize) {
+        let samples = random_samples(n, 3, wiggly);
+        let refs: Vec<&Sample> = samples.iter().collect();
+        let norm = Normalisation::of(&refs);
+        let mut batch = Batch::new(&refs, &norm, h);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let theta: Vec<f64> = (0..parameter_count(h))
+            .map(|_| uniform_pm1(&mut rng))
+            .collect();
+        let mut grad = vec![0.0; theta.len()];
+        batch.value_grad(&theta, &mut grad);
+        let mut scratch = vec![0.0; theta.len()];
+        let eps = 1e-6;
+        for i in 0..theta.len() {
+            let mut tp = theta.clone();
+            tp[i] += eps;
+            let fp = batch.value_grad(&tp, &mut scratch);
+            let mut tm = theta.clone();
+            tm[i] -= eps;
+            let fm = batch.value_grad(&tm, &mut scratch);
+            let fd = (fp - fm) / (2.0 * eps);
+            let err = (fd - grad[i]).abs();
+            assert!(
+                err <= 1e-7 * grad[i].abs().max(1e-2),
+                "H={h} param {i}: analytic {} vs finite difference {fd}",
+                grad[i]
+            );
+        }
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        // H = 3 exercises nalgebra's small-matrix path, H = 7 the matrixmultiply path.
+        check_gradient(3, 12);
+        check_gradient(7, 20);
+    }
+
+    #[test]
+    fn fits_a_smooth_function() {
+        let samples = random_samples(500, 5, smooth);
+        let opts = TrainOptions {
+            hidden: 8,
+            iterations: 400,
+            seed: 2,
+            validation_fraction: 0.2,
+        };
+        let mut reports = Vec::new();
+        let (mut mlp, rep) = train(&samples, &opts, &mut |p| reports.push(p)).unwrap();
+        assert_eq!(rep.train_samples + rep.validation_samples, 500);
+        assert_eq!(rep.validation_samples, 100);
+        // Reached: train ≈ 1.1e-4, validation ≈ 1.4e-4 (normalised units); bound 1e-3.
+        assert!(
+            rep.validation_mse < 1e-3,
+            "validation MSE {}",
+            rep.validation_mse
+        );
+        assert!(rep.train_mse < 1e-3, "train MSE {}", rep.train_mse);
+        // Progress: ~every 1 %, increasing, ending at the last iteration run.
+        assert_eq!(reports.len(), 100);
+        assert!(reports.windows(2).all(|w| w[0].iteration < w[1].iteration));
+        let last = reports[reports.len() - 1];
+        assert_eq!(last.iteration, rep.iterations_run);
+        assert_eq!(last.train_mse, rep.train_mse);
+        assert_eq!(last.validation_mse, rep.validation_mse);
+        // Provenance.
+        assert_eq!(mlp.training.samples, 500);
+        assert_eq!(mlp.training.iterations, rep.iterations_run);
+        assert_eq!(mlp.training.optimizer, "lbfgs");
+        assert_eq!(mlp.training.validation_rms, rep.validation_rms);
+        assert!(mlp.training.source.is_empty());
+        // The inference network reproduces the trainer's error (physical units over all
+        // samples = weighted mix of the train and validation errors).
+        let mut sq = 0.0;
+        for s in &samples {
+            let x = &s.input;
+            let y = mlp.forward([x[0], x[1], x[2]], [x[3], x[4], x[5]], [x[6], x[7], x[8]]);
+            for (k, yk) in y.iter().enumerate() {
+                sq += ((yk - s.output[k]) / mlp.out_scale[k]).powi(2);
+            }
+        }
+        let mse_all = sq / (3.0 * 500.0);
+        let expect = (rep.train_mse * 400.0 + rep.validation_mse * 100.0) / 500.0;
+        assert!(
+            (mse_all - expect).abs() <= 1e-9 * expect.max(1e-12),
+            "{mse_all} vs {expect}"
+        );
+    }
+
+    #[test]
+    fn seeded_and_reproducible() {
+        let samples = random_samples(200, 9, wiggly);
+        let opts = TrainOptions {
+            hidden: 6,
+            iterations: 60,
+            seed: 7,
+            validation_fraction: 0.15,
+        };
+        let (a, ra) = train(&samples, &opts, &mut no_progress()).unwrap();
+        let (b, rb) = train(&samples, &opts, &mut no_progress()).unwrap();
+        assert_eq!(a.to_document(), b.to_document());
+        assert_eq!(ra, rb);
+        let other = TrainOptions { seed: 8, ..opts };
+        let (c, _) = train(&samples, &other, &mut no_progress()).unwrap();
+        assert_ne!(a.w1, c.w1);
+        assert_ne!(a.in_mean, c.in_mean, "different seed, different split");
+    }
+
+    #[test]
+    fn constant_column_gets_unit_scale() {
+        let mut samples = random_samples(60, 4, smooth);
+        for s in &mut samples {
+            s.input[4] = 2.5;
+        }
+        let opts = TrainOptions {
+            hidden: 4,
+            iterations: 20,
+            ..TrainOptions::default()
+        };
+        let (mlp, rep) = train(&samples, &opts, &mut no_progress()).unwrap();
+        assert_eq!(mlp.in_scale[4], 1.0);
+        assert_eq!(mlp.in_mean[4], 2.5);
+        assert!(rep.train_mse.is_finite());
+    }
+
+    #[test]
+    fn rejects_bad_options_and_samples() {
+        let samples = random_samples(50, 1, smooth);
+        let ok = TrainOptions::default();
+        let mut p = no_progress();
+        let err = |s: &[Sample], o: TrainOptions, p: &mut dyn FnMut(Progress)| {
+            train(s, &o, p).err().map(|e| (e.clone(), e.to_string()))
+        };
+
+        let (e, msg) = err(
+            &samples,
+            TrainOptions {
+                hidden: 0,
+                ..ok.clone()
+            },
+            &mut p,
+        )
+        .unwrap();
+        assert_eq!(
+            e,
+            TrainError::HiddenOutOfRange {
+                found: 0,
+                max: 1024
+            }
+        );
+        assert!(msg.contains("1..=1024"), "{msg}");
+        let (e, _) = err(
+            &samples,
+            TrainOptions {
+                hidden: 1025,
+                ..ok.clone()
+            },
+            &mut p,
+        )
+        .unwrap();
+        assert!(matches!(
+            e,
+            TrainError::HiddenOutOfRange { found: 1025, .. }
+        ));
+        let (e, _) = err(
+            &samples,
+            TrainOptions {
+                iterations: 0,
+                ..ok.clone()
+            },
+            &mut p,
+        )
+        .unwrap();
+        assert_eq!(e, TrainError::ZeroIterations);
+        for f in [0.0, -0.1, 0.9, 1.5, f64::NAN] {
+            let o = TrainOptions {
+                validation_fraction: f,
+                ..ok.clone()
+            };
+            let (e, msg) = err(&samples, o, &mut p).unwrap();
+            assert!(matches!(e, TrainError::BadValidationFraction { .. }), "{f}");
+            assert!(msg.contains("(0, 0.9)"), "{msg}");
+        }
+        let (e, msg) = err(&samples[..9], ok.clone(), &mut p).unwrap();
+        assert_eq!(
+            e,
+            TrainError::TooFewSamples {
+                found: 9,
+                needed: 10
+            }
+        );
+        assert!(msg.contains("at least 10"), "{msg}");
+        let o = TrainOptions {
+            validation_fraction: 0.01,
+            ..ok.clone()
+        };
+        let (e, _) = err(&samples[..10], o, &mut p).unwrap();
+        assert!(matches!(
+            e,
+            TrainError::NoValidationSamples { samples: 10, .. }
+        ));
+        let mut bad = samples.clone();
+        bad[17].output[2] = f64::INFINITY;
+        let (e, msg) = err(&bad, ok.clone(), &mut p).unwrap();
+        assert_eq!(
+            e,
+            TrainError::NonFiniteSample {
+                index: 17,
+                part: "output"
+            }
+        );
+        assert!(msg.contains("sample 17"), "{msg}");
+        // Values so large that the loss overflows.
+        let mut huge = samples.clone();
+        huge[3].output[0] = 1e300;
+        huge[4].output[0] = -1e300;
+        let (e, msg) = err(&huge, ok, &mut p).unwrap();
+        assert_eq!(e, TrainError::NonFiniteStatistics { column: "ax" });
+        assert!(msg.contains("column ax"), "{msg}");
+    }
+
+    /// The paper's scale: 3061 samples, H = 40, 20000 iterations. Run with
+    /// `cargo test --release -p handeye-core train::tests::paper_scale_timing -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "timing, ~tens of seconds"]
+    fn paper_scale_timing() {
+        let samples = random_samples(3061, 21, wiggly);
+        let opts = TrainOptions::default();
+        let start = std::time::Instant::now();
+        let (_, rep) = train(&samples, &opts, &mut no_progress()).unwrap();
+        let secs = start.elapsed().as_secs_f64();
+        println!(
+            "3061 samples, H=40: {} iterations in {secs:.1} s ({:.2} ms/iteration); \
+             train MSE {:.3e}, validation MSE {:.3e}",
+            rep.iterations_run,
+            1e3 * secs / rep.iterations_run as f64,
+            rep.train_mse,
+            rep.validation_mse
+        );
+    }
+}

@@ -1,0 +1,17 @@
+//! The simulated eye-in-hand plant behind the `sim-plant` binary, as a library so that its
+//! pieces can be unit-tested and driven in-process.
+//!
+//! Modules, from the physics up:
+//! - [`arm`]: the translating arm with its acceleration, speed and workspace limits;
+//! - [`object`]: the stick's trajectory over simulation time;
+//! - [`geometry`]: the mounted camera's projection of the stick into image features;
+//! - [`camera`]: frame timing, sequence numbers, latency and noise;
+//! - [`sim`]: one physics step of the whole plant, with the command watchdog;
+//! - [`run`]: the real-time loop and its iceoryx2 ports.
+
+pub mod arm;
+pub mod camera;
+pub mod geometry;
+pub mod object;
+pub mod run;
+pub mod sim;

@@ -1,0 +1,122 @@
+//! `sim-plant`: a simulated eye-in-hand plant for the handeye visual servo.
+//!
+//! It stands in for the paper's robot and camera (§2, §5): a translating arm with a camera
+//! mounted at an attitude the controller does not know, watching a stick that moves in pure
+//! translation. It publishes camera features and ground truth over iceoryx2 and obeys the
+//! daemon's acceleration commands. This file only parses arguments, installs signal handlers
+//! and maps errors to exit codes; the work is in the `sim_plant` library.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use handeye_core::config::plant::PlantConfig;
+use handeye_core::config::{ConfigError, IpcOverrides};
+use sim_plant::run;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Simulated eye-in-hand plant: a translating arm, a mounted camera and a moving stick.
+#[derive(Debug, Parser)]
+#[command(name = "sim-plant", version, about, allow_negative_numbers = true)]
+struct Args {
+    /// Configuration file (TOML); omitted = embedded defaults.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override `ipc.service_prefix`.
+    #[arg(long, value_name = "PREFIX")]
+    prefix: Option<String>,
+    /// Override `ipc.iceoryx2_root`.
+    #[arg(long = "iox-root", value_name = "DIR")]
+    iox_root: Option<String>,
+    /// Stop after this many seconds of wall-clock time (default: run until SIGTERM/SIGINT).
+    #[arg(long, value_name = "SECONDS", value_parser = parse_duration)]
+    duration: Option<f64>,
+    /// Print the validated configuration (the defaults unless --config is given) as TOML and
+    /// exit.
+    #[arg(long)]
+    print_config: bool,
+}
+
+fn parse_duration(s: &str) -> Result<f64, String> {
+    let d: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if d.is_finite() && d > 0.0 && d <= 1e9 {
+        Ok(d)
+    } else {
+        Err(format!("{s} must be a positive number of seconds"))
+    }
+}
+
+/// Set by SIGTERM / SIGINT.
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_signal: libc::c_int) {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+fn install_signal_handlers() -> Result<()> {
+    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    for sig in [libc::SIGTERM, libc::SIGINT] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        let prev = unsafe { libc::signal(sig, handler) };
+        if prev == libc::SIG_ERR {
+            return Err(std::io::Error::last_os_error())
+                .with_context(|| format!("cannot install the handler for signal {sig}"));
+        }
+    }
+    Ok(())
+}
+
+fn real_main(args: Args) -> Result<()> {
+    let overrides = IpcOverrides {
+        service_prefix: args.prefix,
+        iceoryx2_root: args.iox_root,
+    };
+    let cfg = PlantConfig::from_file(args.config.as_deref(), &overrides)?;
+    if args.print_config {
+        print!("{}", cfg.to_toml());
+        return Ok(());
+    }
+    install_signal_handlers()?;
+    let stats = run::run(&cfg, &STOP, args.duration.map(|d| (d * 1e9) as u64))?;
+    eprintln!(
+        "sim-plant: stopped after {} steps ({:.3} s simulated), {} frames, {} late steps caught up, \
+         {} deadline misses, {} malformed commands, {} frames dropped",
+        stats.steps,
+        stats.steps as f64 * cfg.physics.dt(),
+        stats.frames,
+        stats.late_steps,
+        stats.deadline_misses,
+        stats.rejected_commands,
+        stats.dropped_frames
+    );
+    Ok(())
+}
+
+/// The error and its causes joined with ": ", skipping a cause whose text the message already
+/// contains (some errors repeat their source in their own message).
+fn chain_message(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match real_main(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("sim-plant: error: {}", chain_message(&e));
+            if e.chain().any(|c| c.is::<ConfigError>()) {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}

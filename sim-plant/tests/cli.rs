@@ -1,0 +1,24 @@
+//! `sim-plant` command line: the printed default config is itself a valid config.
+
+#[test]
+fn printed_config_round_trips() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sim-plant"))
+        .arg("--print-config")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let dir = std::env::temp_dir().join(format!("sim-plant-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("printed.toml");
+    std::fs::write(&p, &out.stdout).unwrap();
+    let back = handeye_core::config::plant::PlantConfig::from_file(
+        Some(&p),
+        &handeye_core::config::IpcOverrides::default(),
+    );
+    assert!(back.is_ok(), "{back:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

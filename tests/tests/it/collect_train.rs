@@ -1,0 +1,124 @@
+//! The learning pipeline through the real processes: collect random-motion samples from the
+//! plant, train a network on them, and load it in the daemon.
+
+use handeye_tests::{bin_dir, Instance};
+use std::process::Command;
+use std::time::Duration;
+
+#[test]
+fn collect_then_train_then_load() {
+    let mut inst = Instance::new("collect");
+    inst.start_daemon(
+        "[collect]\nsample_interval_ms = 10.0\n",
+        &["--weights", "none"],
+    );
+    inst.start_plant("");
+    inst.wait_status("plant connected", Duration::from_secs(30), |s| {
+        s["plant_connected"] == true
+    });
+    let csv = inst.dir.join("samples.csv");
+    let out = inst.ctl(&[
+        "collect",
+        "--samples",
+        "150",
+        "--out",
+        csv.to_str().unwrap(),
+        "--seed",
+        "3",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some(handeye_core::samples::HEADER));
+    assert_eq!(lines.count(), 150);
+    let rows = handeye_core::samples::load(&csv).expect("parses");
+    // The arm really moved: commanded accelerations and feature velocities vary.
+    let spread = |f: &dyn Fn(&handeye_core::samples::Sample) -> f64| {
+        let v: Vec<f64> = rows.iter().map(f).collect();
+        v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    assert!(spread(&|r| r.output[0]) > 0.1, "ax spread");
+    assert!(spread(&|r| r.input[3]) > 1e-3, "u spread");
+    let s = inst.wait_status("rest after collect", Duration::from_secs(10), |s| {
+        s["mode"] == "rest"
+    });
+    assert_eq!(s["rest_reason"], "collect-done");
+
+    let weights = inst.dir.join("w.json");
+    let out = inst.ctl(&[
+        "train",
+        "--samples",
+        csv.to_str().unwrap(),
+        "--out",
+        weights.to_str().unwrap(),
+        "--hidden",
+        "8",
+        "--iterations",
+        "200",
+        "--seed",
+        "2",
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = Command::new(bin_dir().join("handeyed"))
+        .args(["--weights", weights.to_str().unwrap(), "--check"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("9-8-3"));
+}
+
+#[test]
+fn collect_interrupted_keeps_whole_rows() {
+    let mut inst = Instance::new("collectint");
+    inst.start_daemon(
+        "[collect]\nsample_interval_ms = 10.0\n",
+        &["--weights", "none"],
+    );
+    inst.start_plant("");
+    inst.wait_status("plant connected", Duration::from_secs(30), |s| {
+        s["plant_connected"] == true
+    });
+    let csv = inst.dir.join("samples.csv");
+    let mut all = vec![
+        "--prefix".to_string(),
+        inst.prefix.clone(),
+        "--iox-root".into(),
+        inst.iox_root.display().to_string(),
+    ];
+    all.extend(
+        [
+            "collect",
+            "--samples",
+            "100000",
+            "--out",
+            csv.to_str().unwrap(),
+        ]
+        .map(String::from),
+    );
+    let mut child = Command::new(bin_dir().join("handeyectl"))
+        .args(&all)
+        .spawn()
+        .unwrap();
+    inst.wait_status("collecting", Duration::from_secs(30), |s| {
+        s["collected"].as_u64().unwrap_or(0) > 20
+    });
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+    child.wait().unwrap();
+    let rows = handeye_core::samples::load(&csv).expect("whole rows only");
+    assert!(!rows.is_empty());
+    let _ = inst.ctl(&["stop"]);
+}
