@@ -110,12 +110,13 @@ pub fn result_message(code: u32) -> &'static str {
     use handeye_core::ipc::result::*;
     match code {
         OK => "ok",
-        UNKNOWN_REQUEST => "the daemon does not accept this request (unknown kind, or no network loaded)",
+        UNKNOWN_REQUEST => "the daemon does not know this request kind",
         TARGET_NOT_FINITE => "target rejected: a component is not finite",
         TARGET_OUT_OF_RANGE => "target rejected: outside the daemon's configured feature range (features.target_min / target_max)",
         BAD_COUNT => "collect rejected: sample count is 0 or above collect.max_samples",
         BUSY => "the daemon is busy; try again",
         COLLECTING => "a collect run is already in progress; run `handeyectl stop` first",
+        NO_NETWORK => "the daemon runs without a network (mapping.weights = \"none\"); it can collect but not track",
         _ => "unknown result code",
     }
 }

@@ -205,6 +205,9 @@ impl<M: InverseMapping> Controller<M> {
 
     /// Starts collecting `count` samples with exploration seeded by `seed`. Clears the target.
     pub fn start_collect(&mut self, count: u64, seed: u64) {
+        if self.collect.is_some() {
+            return; // one run at a time; a second request is ignored
+        }
         self.target = None;
         self.stopped = false;
         self.collect_done = false;
@@ -298,7 +301,7 @@ impl<M: InverseMapping> Controller<M> {
             })
         } else {
             let est = if new_frame {
-                let f = newest.map(|f| *f).unwrap_or_default();
+                let f = newest.copied().unwrap_or_default();
                 let e = self.est.accept(&f);
                 self.feature = e.s;
                 self.feature_ok = true;
@@ -307,12 +310,11 @@ impl<M: InverseMapping> Controller<M> {
                 None
             };
             if self.collect.is_some() {
-                let a = self.collect_step(now_ns, est.map(|e| (e.s, e.dt)), &mut sample);
-                a
+                self.collect_step(now_ns, est.map(|e| (e.s, e.dt)), &mut sample)
             } else if let (Some(target), true) = (self.target, self.mapping.is_some()) {
                 match est {
                     Some(e) if e.frames >= 2 => self.track(target, e.s, e.v, e.dt),
-                    Some(_) => self.rest(rest_reason::NONE),
+                    Some(_) => self.rest(rest_reason::WARMING_UP),
                     None if self.mode == Mode::Track => self.held_accel,
                     None => [0.0; 3],
                 }

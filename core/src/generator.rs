@@ -139,8 +139,12 @@ impl VelocityGenerator {
                     }
                 }
             }
+            // Never below the closing speed of the regime-3 boundary (so regimes 1-2 keep
+            // closing the loop whatever the hand speed or the mapping's error), never above the
+            // proportional approach profile.
             let cap = (p.approach_gain * d).min(p.max_feature_speed);
-            speed = speed.clamp(0.0, cap);
+            let floor = (p.approach_gain * p.d2).min(cap);
+            speed = speed.clamp(floor, cap);
             self.planned_speed = speed;
             // Pointed at the target: direction −e/d.
             (regime, scale(error, -speed / d))
@@ -212,6 +216,19 @@ mod tests {
     }
 
     #[test]
+    fn regime_2_never_parks_even_from_rest_or_behind_a_fast_hand() {
+        // After a reset (planned speed 0), and with the hand faster than the low speed (a moving
+        // object), the planned speed stays at the closing floor approach_gain * d2.
+        let mut g = gen();
+        let e = [0.0, 0.002, 0.0];
+        for _ in 0..10_000 {
+            let p = g.plan(e, [0.0; 3], 0.05, 0.01);
+            assert!(norm(p.velocity) >= 2.0 * 0.001 - 1e-15);
+            assert!(p.velocity[1] < 0.0, "points at the target");
+        }
+    }
+
+    #[test]
     fn pi_law_matches_eq6_with_projected_previous_error() {
         let mut g = gen();
         let e = [5e-4, -2e-4, 1e-4];
@@ -227,6 +244,25 @@ mod tests {
             let pd = -100.0 * e[i] - 20.0 * v[i];
             assert!((p.accel[i] - pd).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn literal_per_cycle_reading_is_barely_damped() {
+        // Eq. (6) with k = one 1 ms servo cycle: z^2 - (2 - a) z + (1 - a c2), a = T c1.
+        let (t, c1, c2) = (1e-3, 40.0, 0.5);
+        let a = t * c1;
+        let (b, c) = (-(2.0 - a), 1.0 - a * c2);
+        let disc: f64 = b * b - 4.0 * c;
+        assert!(disc < 0.0, "complex poles");
+        let r = c.sqrt();
+        let theta = (-b / (2.0 * r)).acos();
+        let zeta = -r.ln() / (r.ln().powi(2) + theta * theta).sqrt();
+        assert!((r - 0.990).abs() < 1e-3, "|z| = {r}");
+        assert!(zeta < 0.08, "damping {zeta}");
+        // The chosen form, A' = -(c1 (1-c2)/T_pi) e - c1 c2 V with T_pi = 0.2 s, is critically
+        // damped: s^2 + 20 s + 100 has the double root -10.
+        let (kp, kd) = (c1 * (1.0 - c2) / 0.2, c1 * c2);
+        assert!((kd * kd - 4.0 * kp).abs() < 1e-9);
     }
 
     #[test]

@@ -204,6 +204,8 @@ pub mod result {
     pub const BUSY: u32 = 5;
     /// A collect run is in progress; stop it first.
     pub const COLLECTING: u32 = 6;
+    /// Tracking requested but the daemon runs without a network (`mapping.weights = "none"`).
+    pub const NO_NETWORK: u32 = 7;
 }
 
 /// Operating mode reported in [`Status::mode`].
@@ -248,6 +250,8 @@ pub mod rest_reason {
     pub const COLLECT_DONE: u32 = 6;
     /// The daemon is shutting down.
     pub const SHUTDOWN: u32 = 7;
+    /// Tracking, but waiting for a second valid frame to estimate the feature velocity.
+    pub const WARMING_UP: u32 = 8;
 
     /// Name used by the CLI and JSON.
     pub fn name(v: u32) -> &'static str {
@@ -260,6 +264,7 @@ pub mod rest_reason {
             FAULT => "fault",
             COLLECT_DONE => "collect-done",
             SHUTDOWN => "shutdown",
+            WARMING_UP => "warming-up",
             _ => "unknown",
         }
     }
@@ -320,7 +325,8 @@ pub struct Response {
     pub result: u32,
     /// Zero; reserved.
     pub reserved: u32,
-    /// Status after the request was accepted.
+    /// The newest status snapshot, taken before the request is applied (poll `Status` to see
+    /// its effect).
     pub status: Status,
 }
 

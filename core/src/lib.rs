@@ -8,6 +8,9 @@
 //! collect training samples ([`exploration`]), the sample files ([`samples`]) and the offline
 //! trainer ([`train`]). Nothing in here does I/O on the real-time path.
 
+// Component-wise 3-vector arithmetic reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 pub mod clock;
 pub mod config;
 pub mod controller;

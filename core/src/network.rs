@@ -24,12 +24,12 @@ pub const MAX_HIDDEN: usize = 1024;
 #[derive(Debug, thiserror::Error)]
 pub enum WeightsError {
     /// The file could not be read.
-    #[error("{file}: cannot read weights: {source}")]
+    #[error("{file}: cannot read weights: {cause}")]
     Io {
         /// File path.
         file: String,
         /// OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file is not valid JSON of the expected shape.
     #[error("{file}: malformed weights file: {reason}")]
@@ -304,7 +304,7 @@ impl Mlp {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| WeightsError::Io {
             file: file.clone(),
-            source,
+            cause: source,
         })?;
         Self::from_json(&text, &file)
     }

@@ -24,12 +24,12 @@ pub struct Sample {
 #[derive(Debug, thiserror::Error)]
 pub enum SampleError {
     /// The file could not be read.
-    #[error("{file}: cannot read samples: {source}")]
+    #[error("{file}: cannot read samples: {cause}")]
     Io {
         /// File path.
         file: String,
         /// OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A line could not be accepted.
     #[error("{file}:{line}: {reason}")]
@@ -163,7 +163,7 @@ pub fn load(path: &Path) -> Result<Vec<Sample>, SampleError> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| SampleError::Io {
         file: file.clone(),
-        source,
+        cause: source,
     })?;
     parse(&text, &file)
 }

@@ -106,7 +106,7 @@ fn validate(
                 return Err(result::TARGET_OUT_OF_RANGE);
             }
             if !has_net {
-                return Err(result::UNKNOWN_REQUEST);
+                return Err(result::NO_NETWORK);
             }
             Ok(ServoRequest::SetTarget(req.target))
         }

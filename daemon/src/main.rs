@@ -66,6 +66,10 @@ fn main() -> ExitCode {
         cfg.weights = match w.as_str() {
             "builtin" => WeightsSource::Builtin,
             "none" => WeightsSource::None,
+            "" => {
+                eprintln!("handeyed: error: --weights: empty; use \"builtin\", \"none\" or a path");
+                return ExitCode::from(2);
+            }
             p => WeightsSource::File(p.into()),
         };
     }

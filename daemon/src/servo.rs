@@ -55,7 +55,8 @@ pub fn run(cfg: DaemonConfig, net: Option<Mlp>, side: ServoSide) -> anyhow::Resu
         .map_err(|e| anyhow::anyhow!("command publisher: {e:?}"))?;
     let mut ctl = Controller::new(ControllerParams::from(&cfg), net);
     let period = cfg.period_ns;
-    let status_every = (cfg.status_period_ns / period).max(1);
+    // Snapshots to the control thread every ~5 ms (it publishes the status topic at its own rate).
+    let status_every = (5_000_000 / period).max(1);
     let mut cycles: u64 = 0;
     let mut misses: u64 = 0;
     let mut seq: u64 = 0;
@@ -110,7 +111,7 @@ pub fn run(cfg: DaemonConfig, net: Option<Mlp>, side: ServoSide) -> anyhow::Resu
                 dropped += 1;
             }
         }
-        if cycles % status_every == 0 || shutting_down {
+        if cycles.is_multiple_of(status_every) || shutting_down {
             let mut st = ctl.status();
             st.cycles = cycles;
             st.deadline_misses = misses;

@@ -23,10 +23,10 @@ struct Args {
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Override `ipc.service_prefix`.
-    #[arg(long, value_name = "PREFIX")]
+    #[arg(long, value_name = "PREFIX", env = "HANDEYE_PREFIX")]
     prefix: Option<String>,
     /// Override `ipc.iceoryx2_root`.
-    #[arg(long = "iox-root", value_name = "DIR")]
+    #[arg(long = "iox-root", value_name = "DIR", env = "HANDEYE_IOX_ROOT")]
     iox_root: Option<String>,
     /// Stop after this many seconds of wall-clock time (default: run until SIGTERM/SIGINT).
     #[arg(long, value_name = "SECONDS", value_parser = parse_duration)]

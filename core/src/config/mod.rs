@@ -14,12 +14,12 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("{file}: cannot read config: {source}")]
+    #[error("{file}: cannot read config: {cause}")]
     Io {
         /// File path.
         file: String,
         /// OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// TOML syntax error, unknown key or wrong type (the message names line, column and key).
     #[error("{file}: {reason}")]
@@ -54,7 +54,7 @@ pub fn read_toml<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ConfigE
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
         file: file.clone(),
-        source,
+        cause: source,
     })?;
     parse_toml(&text, &file)
 }

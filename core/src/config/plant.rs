@@ -305,7 +305,7 @@ pub struct RawObject {
     /// point: changing the mount in a file does not move it.
     pub home: [f64; 3],
     /// Direction from the feature point to the stick's other end, base frame; non-zero, normalised
-    /// on load. Default R_default·[0, 1, 0] ≈ [0.1710, 0.8660, -0.4698] (the default mount's image
+    /// on load. Default R_default·[0, 1, 0] ≈ [0.1710, 0.8660, 0.4698] (the default mount's image
     /// y axis).
     pub stick_direction: [f64; 3],
     /// Offset added to `home` from t = 0, m; each component -1000 ..= 1000. Default [0, 0, 0].

@@ -122,3 +122,50 @@ fn collect_interrupted_keeps_whole_rows() {
     assert!(!rows.is_empty());
     let _ = inst.ctl(&["stop"]);
 }
+
+#[test]
+fn retraining_on_the_committed_samples_reaches_the_committed_validation_error() {
+    let inst = Instance::new("retrain");
+    let root = handeye_tests::repo_root();
+    let committed = handeye_core::network::Mlp::load(&root.join("config/weights/default.json"))
+        .expect("committed weights");
+    let info = committed.training.clone();
+    assert_eq!(
+        (info.samples, info.iterations, committed.hidden()),
+        (3061, 20000, 40)
+    );
+    let out_path = inst.dir.join("retrained.json");
+    let out = inst.ctl(&[
+        "train",
+        "--samples",
+        root.join("config/weights/default-samples.csv")
+            .to_str()
+            .unwrap(),
+        "--out",
+        out_path.to_str().unwrap(),
+        "--hidden",
+        "40",
+        "--iterations",
+        "20000",
+        "--seed",
+        &info.seed.to_string(),
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let again = handeye_core::network::Mlp::load(&out_path)
+        .unwrap()
+        .training;
+    // Same data, sizes and seed: the validation error is the committed one (to 25 %; it is
+    // bit-identical on the machine that produced the file).
+    assert!(
+        again.validation_mse <= info.validation_mse * 1.25,
+        "retrained validation MSE {} vs committed {}",
+        again.validation_mse,
+        info.validation_mse
+    );
+    assert!(again.validation_mse >= info.validation_mse * 0.75);
+}
