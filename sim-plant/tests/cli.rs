@@ -22,3 +22,12 @@ fn printed_config_round_trips() {
     assert!(back.is_ok(), "{back:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn shipped_config_file_is_the_defaults() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/sim-plant.toml");
+    let ov = handeye_core::config::IpcOverrides::default();
+    let from_file = handeye_core::config::plant::PlantConfig::from_file(Some(&path), &ov).unwrap();
+    let defaults = handeye_core::config::plant::PlantConfig::from_file(None, &ov).unwrap();
+    assert_eq!(from_file.to_toml(), defaults.to_toml());
+}

@@ -489,3 +489,25 @@ mod tests {
         assert_eq!(c.ipc.iceoryx2_root, "/tmp/x");
     }
 }
+
+#[cfg(test)]
+mod shipped_file_tests {
+    use super::*;
+
+    #[test]
+    fn shipped_config_file_is_the_defaults() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/handeyed.toml");
+        let from_file = DaemonConfig::load(Some(&path), &IpcOverrides::default()).unwrap();
+        let defaults = DaemonConfig::load(None, &IpcOverrides::default()).unwrap();
+        assert_eq!(
+            DaemonConfig {
+                source: String::new(),
+                ..from_file
+            },
+            DaemonConfig {
+                source: String::new(),
+                ..defaults
+            }
+        );
+    }
+}
