@@ -5,6 +5,9 @@
 mod collect_cmd;
 mod conn;
 mod demo;
+mod plot;
+mod report_cmd;
+mod scenario;
 mod status_cmd;
 mod train_cmd;
 
@@ -55,6 +58,11 @@ enum Cmd {
     Train(train_cmd::TrainArgs),
     /// Run the Fig. 5(a) demo: start sim-plant and handeyed, track, summarise.
     Demo(demo::DemoArgs),
+    /// Run scenario files (docs/scenarios.md) and compare controllers.
+    #[command(subcommand)]
+    Scenario(scenario::ScenarioCmd),
+    /// Latency report: percentiles of every histogram, an HdrHistogram log, a plot, or a reset.
+    Report(report_cmd::ReportArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -98,6 +106,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Collect(a) => collect_cmd::run(&cli.conn, a)?,
         Cmd::Train(a) => train_cmd::run(a)?,
         Cmd::Demo(a) => return demo::run(&cli.conn, a),
+        Cmd::Scenario(c) => scenario::run(&cli.conn, c)?,
+        Cmd::Report(a) => report_cmd::run(&cli.conn, a)?,
     }
     Ok(())
 }

@@ -1,6 +1,6 @@
 //! `handeyectl status`: one status snapshot, as text or JSON.
 
-use handeye_core::ipc::{rest_reason, Mode, Status};
+use handeye_core::ipc::{rest_reason, rt_flags, trigger, Mode, Status};
 use serde_json::json;
 
 /// The JSON object for a status snapshot.
@@ -28,7 +28,53 @@ pub fn to_json(s: &Status) -> serde_json::Value {
         "collected": s.collected,
         "collect_target": s.collect_target,
         "contract_version": s.contract_version,
+        "trigger": trigger::name(s.trigger),
+        "rt": rt_json(s),
     })
+}
+
+/// What real-time measures are in force on the servo thread.
+pub fn rt_json(s: &Status) -> serde_json::Value {
+    let on = |bit| s.rt_flags & bit != 0;
+    json!({
+        "fifo": on(rt_flags::FIFO),
+        "priority": s.rt_priority,
+        "pinned": on(rt_flags::PINNED),
+        "cpu": if on(rt_flags::PINNED) { json!(s.rt_cpu) } else { serde_json::Value::Null },
+        "memory_locked": on(rt_flags::MEMORY_LOCKED),
+        "dma_latency": on(rt_flags::DMA_LATENCY),
+    })
+}
+
+fn rt_text(s: &Status) -> String {
+    let on = |bit| s.rt_flags & bit != 0;
+    let mut parts = vec![if on(rt_flags::FIFO) {
+        format!("SCHED_FIFO {}", s.rt_priority)
+    } else {
+        "SCHED_OTHER".to_string()
+    }];
+    parts.push(if on(rt_flags::PINNED) {
+        format!("CPU {}", s.rt_cpu)
+    } else {
+        "not pinned".into()
+    });
+    parts.push(
+        if on(rt_flags::MEMORY_LOCKED) {
+            "memory locked"
+        } else {
+            "memory not locked"
+        }
+        .into(),
+    );
+    parts.push(
+        if on(rt_flags::DMA_LATENCY) {
+            "dma latency held"
+        } else {
+            "dma latency not held"
+        }
+        .into(),
+    );
+    parts.join(", ")
 }
 
 /// Human-readable lines.
@@ -63,6 +109,8 @@ pub fn to_text(s: &Status) -> String {
     out += &format!("cycles           {}\n", s.cycles);
     out += &format!("deadline misses  {}\n", s.deadline_misses);
     out += &format!("rejected feats   {}\n", s.rejected_features);
+    out += &format!("trigger          {}\n", trigger::name(s.trigger));
+    out += &format!("real-time        {}\n", rt_text(s));
     if s.collect_target > 0 {
         out += &format!("collected        {}/{}\n", s.collected, s.collect_target);
     }

@@ -8,7 +8,9 @@ fn help_lists_the_subcommands() {
         .unwrap();
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for cmd in ["target", "status", "stop", "collect", "train", "demo"] {
+    for cmd in [
+        "target", "status", "stop", "collect", "train", "demo", "report",
+    ] {
         assert!(text.contains(cmd), "missing {cmd}: {text}");
     }
 }

@@ -20,6 +20,38 @@ use crate::vec3::{clamp_norm, is_finite, norm, sub, V3};
 pub trait InverseMapping {
     /// ΔT_h' = f(s, V, ΔV'). Must not allocate.
     fn map(&mut self, s: V3, v: V3, dv: V3) -> V3;
+
+    /// Sees every new tracked frame before the generator plans (online estimators update
+    /// here). `Some(a)` commands `a` for this frame instead of generator + [`Self::map`]
+    /// (an exploratory motion, or a law that bypasses the generator). Must not allocate.
+    fn observe(&mut self, _o: &Observation) -> Option<V3> {
+        None
+    }
+
+    /// True when the mapping can have a learned output bias that `mapping.cancel_bias`
+    /// should remove (the network); a Jacobian law maps a zero plan at rest to zero anyway.
+    fn has_bias(&self) -> bool {
+        true
+    }
+}
+
+/// What the controller knows at a new tracked frame, for [`InverseMapping::observe`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Observation {
+    /// Capture time of the frame, ns.
+    pub time_ns: u64,
+    /// s(k).
+    pub s: V3,
+    /// V(k).
+    pub v: V3,
+    /// True when the previous frame is not usable (first frame with a velocity after a reset).
+    pub first: bool,
+    /// Dead-reckoned hand position at the capture time, m (relative to the daemon's start).
+    pub hand_pos: V3,
+    /// Dead-reckoned hand velocity now, m/s.
+    pub hand_vel: V3,
+    /// e = s(k) − s*.
+    pub error: V3,
 }
 
 impl InverseMapping for Mlp {
@@ -126,6 +158,7 @@ pub struct Controller<M: InverseMapping> {
     feature_capture_ns: u64,
     held_accel: V3,
     hand_vel: V3,
+    history: crate::mapping::history::HandHistory,
     last_accel: V3,
     last_mode: CommandMode,
     last_now: u64,
@@ -164,6 +197,7 @@ impl<M: InverseMapping> Controller<M> {
             feature_capture_ns: 0,
             held_accel: [0.0; 3],
             hand_vel: [0.0; 3],
+            history: Default::default(),
             last_accel: [0.0; 3],
             last_mode: CommandMode::Rest,
             last_now: 0,
@@ -225,9 +259,8 @@ impl<M: InverseMapping> Controller<M> {
     }
 
     fn ingest(&mut self, f: &FeatureSample, now_ns: u64) -> (bool, Option<Rejection>) {
-        if f.seq == self.est.last_seq() && self.last_frame_ns.is_some() {
-            return (false, None); // already seen (latest-value re-read)
-        }
+        // A repeated `seq` is rejected and counted like a reordered one: the daemon's subscriber
+        // only hands over newly received samples, so a repeat means the plant sent it twice.
         let mut check = self.est.check(f, now_ns);
         if check == Err(Rejection::Reordered) && self.is_stale(now_ns) {
             // A restarted plant counts from 1 again: accept once the old stream is stale.
@@ -282,12 +315,33 @@ impl<M: InverseMapping> Controller<M> {
         };
         let (prev_a, prev_m) = (self.last_accel, self.last_mode);
         self.dead_reckon(prev_a, prev_m);
-        if let (Some(c), CommandMode::Collect) = (self.collect.as_mut(), prev_m) {
-            c.explore.advance(prev_a, self.cycle_dt);
+        self.history.advance(now_ns, self.hand_vel, self.cycle_dt);
+        if let Some(c) = self.collect.as_mut() {
+            let dt = self.cycle_dt;
+            let a = if prev_m == CommandMode::Collect {
+                prev_a
+            } else {
+                // Rest during a collect run (a feature gap): the plant brakes, at least at our
+                // own limit; model that, or the dead-reckoned box drifts across the gap.
+                let v = c.explore.velocity();
+                let n = norm(v);
+                if n > 0.0 {
+                    let k = -(self.p.max_accel * dt).min(n) / (dt * n);
+                    [v[0] * k, v[1] * k, v[2] * k]
+                } else {
+                    [0.0; 3]
+                }
+            };
+            c.explore.advance(a, dt);
         }
         let stale = self.is_stale(now_ns);
         let mut sample = None;
         let accel = if stale || !self.last_valid {
+            if let (true, Some(f)) = (new_frame, newest) {
+                // Passed the gate but already too old to use: it still advances the sequence
+                // and capture-time guard, so that no frame captured before it is taken next.
+                self.est.skip_invalid(f);
+            }
             self.est.reset();
             self.gen.reset();
             self.feature_ok = false;
@@ -313,7 +367,7 @@ impl<M: InverseMapping> Controller<M> {
                 self.collect_step(now_ns, est.map(|e| (e.s, e.dt)), &mut sample)
             } else if let (Some(target), true) = (self.target, self.mapping.is_some()) {
                 match est {
-                    Some(e) if e.frames >= 2 => self.track(target, e.s, e.v, e.dt),
+                    Some(e) if e.frames >= 2 => self.track(target, e.s, e.v, e.dt, e.frames),
                     Some(_) => self.rest(rest_reason::WARMING_UP),
                     None if self.mode == Mode::Track => self.held_accel,
                     None => [0.0; 3],
@@ -346,26 +400,42 @@ impl<M: InverseMapping> Controller<M> {
         }
     }
 
-    fn track(&mut self, target: V3, s: V3, v: V3, dt: f64) -> V3 {
+    fn track(&mut self, target: V3, s: V3, v: V3, dt: f64, frames: u32) -> V3 {
         let e = sub(s, target);
         let hand_speed = norm(self.hand_vel);
-        let plan = self.gen.plan(e, v, hand_speed, dt);
         let cancel = self.p.cancel_bias;
+        let obs = Observation {
+            time_ns: self.feature_capture_ns,
+            s,
+            v,
+            first: frames <= 2,
+            hand_pos: self.history.at(self.feature_capture_ns),
+            hand_vel: self.hand_vel,
+            error: e,
+        };
         let Some(m) = self.mapping.as_mut() else {
             return self.rest(rest_reason::FAULT);
         };
-        let mut a = m.map(s, v, plan.accel);
-        if cancel {
-            let b = m.map(s, [0.0; 3], [0.0; 3]);
-            a = sub(a, b);
-        }
+        // A mapping may command this frame itself (exploration, p-ibvs): regime 0.
+        let (a, regime) = match m.observe(&obs) {
+            Some(a) => (a, 0),
+            None => {
+                let plan = self.gen.plan(e, v, hand_speed, dt);
+                let mut a = m.map(s, v, plan.accel);
+                if cancel && m.has_bias() {
+                    let b = m.map(s, [0.0; 3], [0.0; 3]);
+                    a = sub(a, b);
+                }
+                (a, plan.regime as u32)
+            }
+        };
         if !is_finite(a) {
             self.faults += 1;
             return self.rest(rest_reason::FAULT);
         }
         self.mode = Mode::Track;
         self.reason = rest_reason::NONE;
-        self.regime = plan.regime as u32;
+        self.regime = regime;
         self.held_accel = a;
         a
     }
@@ -429,7 +499,8 @@ impl<M: InverseMapping> Controller<M> {
     }
 
     fn limit(&self, a: V3) -> V3 {
-        if !is_finite(a) {
+        if !is_finite(a) || self.mode == Mode::Rest {
+            // Rest means zero on the wire; the plant brakes by itself (docs/ipc.md §4.2).
             return [0.0; 3];
         }
         let (max_a, max_v) = if self.mode == Mode::Collect {
@@ -517,6 +588,11 @@ impl<M: InverseMapping> Controller<M> {
             collected: self.collect_produced,
             collect_target: self.collect_target,
             time_ns: self.last_now,
+            // Filled by the servo loop (real-time measures and trigger are not the controller's).
+            rt_flags: 0,
+            rt_priority: 0,
+            rt_cpu: -1,
+            trigger: 0,
         }
     }
 

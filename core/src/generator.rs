@@ -86,6 +86,7 @@ pub struct Plan {
 pub struct VelocityGenerator {
     p: GeneratorParams,
     planned_speed: f64,
+    in_pi: bool,
 }
 
 impl VelocityGenerator {
@@ -94,6 +95,7 @@ impl VelocityGenerator {
         Self {
             p,
             planned_speed: 0.0,
+            in_pi: false,
         }
     }
 
@@ -105,6 +107,7 @@ impl VelocityGenerator {
     /// Forgets the planned speed (after a loss of features or a new target).
     pub fn reset(&mut self) {
         self.planned_speed = 0.0;
+        self.in_pi = false;
     }
 
     /// Plans one step. `error` = s(k) − s*, `velocity` = V(k) (measured), `hand_speed` = the
@@ -112,7 +115,10 @@ impl VelocityGenerator {
     pub fn plan(&mut self, error: V3, velocity: V3, hand_speed: f64, dt: f64) -> Plan {
         let p = &self.p;
         let d = norm(error);
-        let (regime, planned) = if d < p.d2 {
+        // Hysteresis: the PI regime is entered below d2 and left only at d1, so that a small
+        // disturbance near d2 does not toggle between two laws of different gain.
+        self.in_pi = d < p.d2 || (self.in_pi && d < p.d1);
+        let (regime, planned) = if self.in_pi {
             // Eq. (6): V'(k+1) = V(k) − c1 (e(k) − c2 e(k−1)), e(k−1) = e(k) − T_pi V(k).
             let e_prev = sub(error, scale(velocity, p.pi_step_s));
             let inner = sub(error, scale(e_prev, p.c2));
@@ -263,6 +269,29 @@ mod tests {
         // damped: s^2 + 20 s + 100 has the double root -10.
         let (kp, kd) = (c1 * (1.0 - c2) / 0.2, c1 * c2);
         assert!((kd * kd - 4.0 * kp).abs() < 1e-9);
+    }
+
+    #[test]
+    fn pi_regime_is_left_only_at_d1() {
+        let mut g = gen();
+        assert_eq!(
+            g.plan([5e-4, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
+            Regime::Pi
+        );
+        // A disturbance between d2 and d1 keeps the PI law...
+        assert_eq!(
+            g.plan([2e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
+            Regime::Pi
+        );
+        // ...one beyond d1 hands back to the approach regime.
+        assert_eq!(
+            g.plan([4e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
+            Regime::Approach
+        );
+        assert_eq!(
+            g.plan([2e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
+            Regime::SlowDown
+        );
     }
 
     #[test]

@@ -12,7 +12,7 @@ use iceoryx2::prelude::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 1;
+pub const CONTRACT_VERSION: u32 = 2;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -28,6 +28,15 @@ pub mod service {
     pub const SAMPLES: &str = "samples";
     /// client ⇄ daemon: [`super::Request`] / [`super::Response`], request-response.
     pub const CONTROL: &str = "control";
+    /// plant → daemon: event (no payload), notified after every [`super::FeatureSample`]; wakes
+    /// the servo loop in `servo.trigger = "frame"`, `frame_wait = "event"`.
+    pub const FRAME_EVENT: &str = "frame_event";
+    /// plant → daemon: [`super::PlantLatency`], publish-subscribe: end-to-end latency
+    /// histograms (capture → command received), one per reporting interval.
+    pub const PLANT_LATENCY: &str = "plant_latency";
+    /// client ⇄ daemon: [`super::ReportRequest`] / [`super::ReportResponse`], request-response:
+    /// latency reports.
+    pub const REPORT: &str = "report";
 }
 
 /// Feature validity flag values ([`FeatureSample::valid`]).
@@ -314,6 +323,47 @@ pub struct Status {
     pub collect_target: u64,
     /// Time of this snapshot (CLOCK_MONOTONIC ns).
     pub time_ns: u64,
+    /// Real-time measures in force on the servo thread: a bit set of [`rt_flags`].
+    pub rt_flags: u32,
+    /// SCHED_FIFO priority of the servo thread (0: SCHED_OTHER).
+    pub rt_priority: u32,
+    /// CPU the servo thread is pinned to (-1: not pinned).
+    pub rt_cpu: i32,
+    /// How a servo cycle is started: a [`trigger`] value.
+    pub trigger: u32,
+}
+
+/// Bits of [`Status::rt_flags`]: which real-time measures are in force.
+pub mod rt_flags {
+    /// The servo thread runs under SCHED_FIFO ([`super::Status::rt_priority`]).
+    pub const FIFO: u32 = 1;
+    /// The servo thread is pinned to [`super::Status::rt_cpu`].
+    pub const PINNED: u32 = 2;
+    /// The daemon's memory is locked (`mlockall(MCL_CURRENT | MCL_FUTURE)`).
+    pub const MEMORY_LOCKED: u32 = 4;
+    /// `/dev/cpu_dma_latency` is held open at 0.
+    pub const DMA_LATENCY: u32 = 8;
+}
+
+/// Values of [`Status::trigger`]: what starts a servo cycle.
+pub mod trigger {
+    /// A fixed-rate clock (absolute deadlines every period).
+    pub const FIXED_RATE: u32 = 0;
+    /// A new feature sample, woken by the plant's `frame_event` notification; the period is a
+    /// watchdog.
+    pub const FRAME_EVENT: u32 = 1;
+    /// A new feature sample, found by busy-polling the subscriber; the period is a watchdog.
+    pub const FRAME_POLL: u32 = 2;
+
+    /// Name used by the CLI and JSON.
+    pub fn name(v: u32) -> &'static str {
+        match v {
+            FIXED_RATE => "fixed-rate",
+            FRAME_EVENT => "frame-event",
+            FRAME_POLL => "frame-poll",
+            _ => "unknown",
+        }
+    }
 }
 
 /// The daemon's answer to a [`Request`].
@@ -328,6 +378,197 @@ pub struct Response {
     /// The newest status snapshot, taken before the request is applied (poll `Status` to see
     /// its effect).
     pub status: Status,
+}
+
+/// Capacity of the byte payloads of [`PlantLatency`] and [`ReportResponse`].
+pub const BLOB_CAPACITY: usize = 16 * 1024;
+
+/// Number of latency histograms in a report (indices: [`histogram`]).
+pub const HISTOGRAMS: usize = 5;
+
+/// Indices and names of the latency histograms in [`ReportScope::histograms`]. Every value is in
+/// nanoseconds.
+pub mod histogram {
+    /// Wake-up latency: actual minus scheduled start of a timer-started servo cycle.
+    pub const WAKEUP: usize = 0;
+    /// Cycle compute time: newest feature read → command sent.
+    pub const COMPUTE: usize = 1;
+    /// Age of a feature (since its capture) in the cycle that first uses it.
+    pub const FEATURE_AGE: usize = 2;
+    /// Interval between the starts of two successive servo cycles.
+    pub const PERIOD: usize = 3;
+    /// End to end, recorded by the plant: feature capture → first command computed from that
+    /// feature received at the plant.
+    pub const END_TO_END: usize = 4;
+    /// Names used by the CLI, JSON and the tags of the HdrHistogram interval log.
+    pub const NAMES: [&str; super::HISTOGRAMS] =
+        ["wakeup", "compute", "feature_age", "period", "e2e"];
+}
+
+/// End-to-end latency measured by the plant over one interval: a serialized HdrHistogram.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::PlantLatency")]
+pub struct PlantLatency {
+    /// Report counter of this plant run, from 1.
+    pub seq: u64,
+    /// Start of the interval (CLOCK_MONOTONIC ns).
+    pub start_time_ns: u64,
+    /// End of the interval (CLOCK_MONOTONIC ns).
+    pub end_time_ns: u64,
+    /// Values recorded in the interval.
+    pub count: u64,
+    /// Bytes used in `data`.
+    pub len: u32,
+    /// Zero; reserved.
+    pub reserved: u32,
+    /// The interval's histogram of feature capture → command receipt, ns, in the HdrHistogram
+    /// "V2 compressed" (deflate) encoding; only what was recorded in this interval.
+    pub data: [u8; BLOB_CAPACITY],
+}
+
+impl Default for PlantLatency {
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            start_time_ns: 0,
+            end_time_ns: 0,
+            count: 0,
+            len: 0,
+            reserved: 0,
+            data: [0; BLOB_CAPACITY],
+        }
+    }
+}
+
+/// Kinds of [`ReportRequest`].
+pub mod report_kind {
+    /// Answer with the summaries only.
+    pub const SUMMARY: u32 = 0;
+    /// Clear the since-start and interval histograms, then answer with the (empty) summaries.
+    pub const RESET: u32 = 1;
+    /// Answer with the summaries and a chunk of an HdrHistogram interval log
+    /// ([`super::ReportRequest::which`]).
+    pub const HDR_LOG: u32 = 2;
+}
+
+/// Which log a [`report_kind::HDR_LOG`] request pages through.
+pub mod report_log {
+    /// Every retained interval, each histogram tagged with its name.
+    pub const INTERVALS: u32 = 0;
+    /// One interval per histogram covering the time since start (or reset).
+    pub const TOTALS: u32 = 1;
+}
+
+/// Result codes of a [`ReportResponse`].
+pub mod report_result {
+    /// Done.
+    pub const OK: u32 = 0;
+    /// Unknown kind or log.
+    pub const UNKNOWN_REQUEST: u32 = 1;
+    /// The snapshot being paged through was replaced; start again at offset 0.
+    pub const STALE_SNAPSHOT: u32 = 2;
+    /// The offset lies beyond the snapshot's length.
+    pub const BAD_OFFSET: u32 = 3;
+}
+
+/// A request for latency reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::ReportRequest")]
+pub struct ReportRequest {
+    /// A [`report_kind`] value.
+    pub kind: u32,
+    /// A [`report_log`] value (HDR_LOG only).
+    pub which: u32,
+    /// Snapshot id from the answer to offset 0; ignored at offset 0 (HDR_LOG only).
+    pub snapshot: u64,
+    /// Byte offset into the log (HDR_LOG only); 0 takes a new snapshot.
+    pub offset: u64,
+}
+
+/// Percentiles of one latency histogram, ns.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct LatencySummary {
+    /// Values recorded.
+    pub count: u64,
+    /// Smallest value (0 when empty).
+    pub min_ns: u64,
+    /// Largest value (0 when empty).
+    pub max_ns: u64,
+    /// Mean.
+    pub mean_ns: f64,
+    /// 50th percentile.
+    pub p50_ns: u64,
+    /// 90th percentile.
+    pub p90_ns: u64,
+    /// 99th percentile.
+    pub p99_ns: u64,
+    /// 99.9th percentile.
+    pub p99_9_ns: u64,
+    /// 99.99th percentile.
+    pub p99_99_ns: u64,
+}
+
+/// The latency histograms over one span of time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ReportScope {
+    /// Start of the span (CLOCK_MONOTONIC ns; 0: nothing recorded yet).
+    pub start_time_ns: u64,
+    /// End of the span (CLOCK_MONOTONIC ns).
+    pub end_time_ns: u64,
+    /// Servo cycles run in the span.
+    pub cycles: u64,
+    /// Of those, cycles started by a new frame (frame trigger).
+    pub frame_cycles: u64,
+    /// Deadlines missed in the span (skip policy).
+    pub deadline_misses: u64,
+    /// One summary per histogram, indexed by [`histogram`].
+    pub histograms: [LatencySummary; HISTOGRAMS],
+}
+
+/// The daemon's answer to a [`ReportRequest`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::ReportResponse")]
+pub struct ReportResponse {
+    /// A [`report_result`] code.
+    pub result: u32,
+    /// [`CONTRACT_VERSION`].
+    pub contract_version: u32,
+    /// Since the daemon started, or since the last reset (complete intervals, plus the plant's
+    /// end-to-end reports received so far).
+    pub since_start: ReportScope,
+    /// The last complete reporting interval.
+    pub last_interval: ReportScope,
+    /// Id of the log snapshot this chunk belongs to (HDR_LOG).
+    pub snapshot: u64,
+    /// Length of the whole log snapshot, bytes (HDR_LOG).
+    pub total_len: u64,
+    /// Offset of this chunk in the log (HDR_LOG).
+    pub offset: u64,
+    /// Bytes used in `chunk`.
+    pub chunk_len: u64,
+    /// Bytes `offset .. offset + chunk_len` of the log (text, ASCII).
+    pub chunk: [u8; BLOB_CAPACITY],
+}
+
+impl Default for ReportResponse {
+    fn default() -> Self {
+        Self {
+            result: report_result::OK,
+            contract_version: CONTRACT_VERSION,
+            since_start: ReportScope::default(),
+            last_interval: ReportScope::default(),
+            snapshot: 0,
+            total_len: 0,
+            offset: 0,
+            chunk_len: 0,
+            chunk: [0; BLOB_CAPACITY],
+        }
+    }
 }
 
 /// Where the processes meet: the service-name prefix and the iceoryx2 instance.
@@ -456,6 +697,16 @@ pub mod qos {
     pub const MAX_NODES: usize = 32;
     /// Maximum concurrent clients on the control service.
     pub const MAX_CLIENTS: usize = 16;
+    /// Maximum concurrent clients on the report service (its responses are large).
+    pub const MAX_REPORT_CLIENTS: usize = 4;
+    /// Subscriber buffer for the plant-latency stream (one sample per plant interval).
+    pub const LATENCY_BUFFER: usize = 2;
+    /// Maximum subscribers on the plant-latency stream (its samples are large).
+    pub const MAX_LATENCY_SUBSCRIBERS: usize = 4;
+    /// Maximum notifiers on the frame event (one plant plus a restarted one).
+    pub const MAX_NOTIFIERS: usize = 4;
+    /// Maximum listeners on the frame event.
+    pub const MAX_LISTENERS: usize = 16;
 }
 
 /// Opens (or creates) a latest-value publish-subscribe service with the contract's QoS.
@@ -510,6 +761,85 @@ pub fn open_control(
         })
 }
 
+/// Opens (or creates) the plant-latency stream ([`service::PLANT_LATENCY`]): the QoS of
+/// [`open_stream`] but fewer subscribers and a buffer of [`qos::LATENCY_BUFFER`], since each
+/// sample is 16 KiB.
+pub fn open_latency_stream(
+    node: &Node<ipc::Service>,
+    settings: &IpcSettings,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, PlantLatency, ()>,
+    IpcError,
+> {
+    let name = settings.iox_service_name(service::PLANT_LATENCY)?;
+    node.service_builder(&name)
+        .publish_subscribe::<PlantLatency>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(qos::LATENCY_BUFFER)
+        .history_size(0)
+        .max_subscribers(qos::MAX_LATENCY_SUBSCRIBERS)
+        .max_publishers(qos::MAX_PUBLISHERS)
+        .max_nodes(qos::MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: settings.service_name(service::PLANT_LATENCY),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// Opens (or creates) the frame event service ([`service::FRAME_EVENT`]).
+pub fn open_frame_event(
+    node: &Node<ipc::Service>,
+    settings: &IpcSettings,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    let name = settings.iox_service_name(service::FRAME_EVENT)?;
+    node.service_builder(&name)
+        .event()
+        .max_notifiers(qos::MAX_NOTIFIERS)
+        .max_listeners(qos::MAX_LISTENERS)
+        .max_nodes(qos::MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: settings.service_name(service::FRAME_EVENT),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// The report request-response service's port factory.
+pub type ReportService = iceoryx2::service::port_factory::request_response::PortFactory<
+    ipc::Service,
+    ReportRequest,
+    (),
+    ReportResponse,
+    (),
+>;
+
+/// Opens the report service ([`service::REPORT`]); `create` = the daemon (open or create), else
+/// a client (open only, so a missing daemon is an error, not a wait).
+pub fn open_report(
+    node: &Node<ipc::Service>,
+    settings: &IpcSettings,
+    create: bool,
+) -> Result<ReportService, IpcError> {
+    let name = settings.iox_service_name(service::REPORT)?;
+    let b = node
+        .service_builder(&name)
+        .request_response::<ReportRequest, ReportResponse>()
+        .max_clients(qos::MAX_REPORT_CLIENTS)
+        .max_active_requests_per_client(1)
+        .max_response_buffer_size(1)
+        .max_nodes(qos::MAX_NODES);
+    let r = if create {
+        b.open_or_create().map_err(|e| format!("{e:?}"))
+    } else {
+        b.open().map_err(|e| format!("{e:?}"))
+    };
+    r.map_err(|reason| IpcError::Service {
+        service: settings.service_name(service::REPORT),
+        reason,
+    })
+}
+
 /// Receives every queued sample and returns the newest (latest-value semantics).
 pub fn take_newest<T: core::fmt::Debug + ZeroCopySend + Copy>(
     sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
@@ -519,4 +849,45 @@ pub fn take_newest<T: core::fmt::Debug + ZeroCopySend + Copy>(
         newest = Some(*sample);
     }
     newest
+}
+
+#[cfg(test)]
+mod layout_tests {
+    use super::*;
+    use core::mem::{align_of, offset_of, size_of};
+
+    #[test]
+    fn sizes_and_offsets_match_docs_ipc_md() {
+        assert_eq!(size_of::<FeatureSample>(), 48);
+        assert_eq!(size_of::<Command>(), 64);
+        assert_eq!(size_of::<GroundTruth>(), 104);
+        assert_eq!(size_of::<TrainingSample>(), 112);
+        assert_eq!(size_of::<Request>(), 48);
+        assert_eq!(size_of::<Status>(), 208);
+        assert_eq!(offset_of!(Status, time_ns), 184);
+        assert_eq!(offset_of!(Status, rt_flags), 192);
+        assert_eq!(offset_of!(Status, rt_priority), 196);
+        assert_eq!(offset_of!(Status, rt_cpu), 200);
+        assert_eq!(offset_of!(Status, trigger), 204);
+        assert_eq!(size_of::<Response>(), 216);
+        assert_eq!(size_of::<PlantLatency>(), 40 + BLOB_CAPACITY);
+        assert_eq!(offset_of!(PlantLatency, data), 40);
+        assert_eq!(size_of::<ReportRequest>(), 24);
+        assert_eq!(size_of::<LatencySummary>(), 72);
+        assert_eq!(size_of::<ReportScope>(), 400);
+        assert_eq!(offset_of!(ReportScope, histograms), 40);
+        assert_eq!(offset_of!(ReportResponse, since_start), 8);
+        assert_eq!(offset_of!(ReportResponse, last_interval), 408);
+        assert_eq!(offset_of!(ReportResponse, snapshot), 808);
+        assert_eq!(offset_of!(ReportResponse, chunk), 840);
+        assert_eq!(size_of::<ReportResponse>(), 840 + BLOB_CAPACITY);
+        for a in [
+            align_of::<Status>(),
+            align_of::<PlantLatency>(),
+            align_of::<ReportRequest>(),
+            align_of::<ReportResponse>(),
+        ] {
+            assert_eq!(a, 8);
+        }
+    }
 }

@@ -110,6 +110,49 @@ pub struct WeightsFile {
     pub training: TrainingInfo,
 }
 
+/// tanh(x) to within a few 1e-16 (absolute) of `f64::tanh`, written so that the compiler
+/// vectorises it: with libm's scalar tanh the activation loop is ~80 % of the training time and
+/// most of an inference. Shared by training and inference so that both compute the same function.
+///
+/// tanh|x| = (1 − e) / (1 + e) with e = exp(−2|x|); exp by Cody–Waite reduction
+/// (−2|x| = k·ln 2 + r, |r| ≤ ln 2 / 2), a degree-13 Taylor polynomial for exp(r) and 2^k built
+/// from the exponent bits. For |x| ≥ 20, tanh rounds to ±1 in f64, so the argument is clamped
+/// there. NaN propagates; the sign (including −0) is restored with `copysign`.
+#[inline(always)]
+pub fn fast_tanh(x: f64) -> f64 {
+    /// 1.5 · 2⁵²: adding it rounds to an integer held in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    const LOG2_E: f64 = std::f64::consts::LOG2_E;
+    /// ln 2 split so that k · LN2_HI is exact for |k| < 2¹¹ (fdlibm's constants).
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000); // 6.931471803691238e-1
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76); // 1.9082149292705877e-10
+    let y = -2.0 * x.abs();
+    let y = if y < -40.0 { -40.0 } else { y };
+    let kd = y * LOG2_E + SHIFT;
+    let bits = kd.to_bits();
+    let k = kd - SHIFT;
+    let r = y - k * LN2_HI - k * LN2_LO;
+    // exp(r) = Σ cₙ rⁿ with cₙ = 1/n!, n ≤ 13 (truncation error < 5e-18 for |r| ≤ 0.35),
+    // evaluated by Estrin's scheme: a short dependency chain keeps the vector units busy.
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let q0 = 1.0 + r;
+    let q1 = 1.0 / 2.0 + r * (1.0 / 6.0);
+    let q2 = 1.0 / 24.0 + r * (1.0 / 120.0);
+    let q3 = 1.0 / 720.0 + r * (1.0 / 5_040.0);
+    let q4 = 1.0 / 40_320.0 + r * (1.0 / 362_880.0);
+    let q5 = 1.0 / 3_628_800.0 + r * (1.0 / 39_916_800.0);
+    let q6 = 1.0 / 479_001_600.0 + r * (1.0 / 6_227_020_800.0);
+    let t0 = (q0 + q1 * r2) + (q2 + q3 * r2) * r4;
+    let t1 = (q4 + q5 * r2) + q6 * r4;
+    let p = t0 + t1 * r8;
+    // 2^k: the low 12 bits of `bits` are k (two's complement), −58 ≤ k ≤ 0.
+    let scale = f64::from_bits(bits.wrapping_add(1023) << 52);
+    let e = p * scale;
+    ((1.0 - e) / (1.0 + e)).copysign(x)
+}
+
 /// An MLP ready for allocation-free inference.
 #[derive(Debug, Clone)]
 pub struct Mlp {
@@ -355,9 +398,22 @@ impl Mlp {
         for i in 0..INPUTS {
             self.x[i] = (self.x[i] - self.in_mean[i]) / self.in_scale[i];
         }
-        self.h.copy_from(&self.b1);
-        self.h.gemv(1.0, &self.w1, &self.x, 1.0);
-        self.h.apply(|a| *a = a.tanh());
+        // Column-major storage: column i of w1 (length H) is contiguous, so the pre-activations
+        // accumulate as 9 vectorisable axpy passes; then one vectorisable tanh pass.
+        let hidden = self.h.len();
+        let h = self.h.as_mut_slice();
+        h.copy_from_slice(self.b1.as_slice());
+        let w1 = self.w1.as_slice();
+        for i in 0..INPUTS {
+            let xi = self.x[i];
+            let col = &w1[i * hidden..(i + 1) * hidden];
+            for (hj, wj) in h.iter_mut().zip(col) {
+                *hj += wj * xi;
+            }
+        }
+        for hj in h.iter_mut() {
+            *hj = fast_tanh(*hj);
+        }
         self.y.copy_from(&self.b2);
         self.y.gemv(1.0, &self.w2, &self.h, 1.0);
         [

@@ -33,12 +33,25 @@ pub fn is_finite(a: V3) -> bool {
     a[0].is_finite() && a[1].is_finite() && a[2].is_finite()
 }
 
-/// Scales `a` down so that its norm is at most `limit` (`limit` >= 0).
+/// Scales `a` down so that its norm is at most `limit` (`limit` >= 0); the result's computed
+/// norm never exceeds `limit`, not even by rounding.
 #[inline]
 pub fn clamp_norm(a: V3, limit: f64) -> V3 {
     let n = norm(a);
     if n > limit && n > 0.0 {
-        scale(a, limit / n)
+        let mut r = scale(a, limit / n);
+        // Rounding can leave the norm an ulp or two above the limit: shrink until it is not.
+        for _ in 0..8 {
+            if norm(r) <= limit {
+                return r;
+            }
+            r = scale(r, 1.0 - 4.0 * f64::EPSILON);
+        }
+        if norm(r) <= limit {
+            r
+        } else {
+            [0.0; 3]
+        }
     } else {
         a
     }

@@ -12,9 +12,9 @@ use handeye_core::ipc::{
     self, qos, result, service, Request, RequestKind, Response, Status, TrainingSample,
     CONTRACT_VERSION,
 };
+use handeye_core::request;
 use handeye_core::shutdown as signals;
-use handeye_core::vec3::is_finite;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -42,6 +42,8 @@ pub struct ServoSide {
     pub status: Sender<Status>,
     /// Training samples out.
     pub samples: Sender<TrainingSample>,
+    /// Cycles run, stored every cycle (the supervisor's watchdog heartbeat).
+    pub heartbeat: Arc<AtomicU64>,
     ready: Arc<AtomicBool>,
 }
 
@@ -61,6 +63,8 @@ pub struct Links {
     sample_tx: Sender<TrainingSample>,
     sample_rx: Receiver<TrainingSample>,
     ready: Arc<AtomicBool>,
+    /// The servo loop's cycle counter.
+    pub heartbeat: Arc<AtomicU64>,
 }
 
 impl Links {
@@ -77,6 +81,7 @@ impl Links {
             sample_tx,
             sample_rx,
             ready: Arc::new(AtomicBool::new(false)),
+            heartbeat: Arc::new(AtomicU64::new(0)),
         }
     }
 
@@ -86,6 +91,7 @@ impl Links {
             requests: self.req_rx.clone(),
             status: self.status_tx.clone(),
             samples: self.sample_tx.clone(),
+            heartbeat: self.heartbeat.clone(),
             ready: self.ready.clone(),
         }
     }
@@ -97,38 +103,47 @@ fn validate(
     has_net: bool,
     status: &Status,
 ) -> Result<ServoRequest, u32> {
-    match RequestKind::from_u32(req.kind) {
-        Some(RequestKind::SetTarget) => {
-            if !is_finite(req.target) {
-                return Err(result::TARGET_NOT_FINITE);
-            }
-            if !cfg.target_in_range(req.target) {
-                return Err(result::TARGET_OUT_OF_RANGE);
-            }
-            if !has_net {
-                return Err(result::NO_NETWORK);
-            }
-            Ok(ServoRequest::SetTarget(req.target))
-        }
-        Some(RequestKind::Stop) => Ok(ServoRequest::Stop),
-        Some(RequestKind::Collect) => {
-            if req.count == 0 || req.count > cfg.collect.max_samples {
-                return Err(result::BAD_COUNT);
-            }
-            if status.mode == ipc::Mode::Collect as u32 {
-                return Err(result::COLLECTING);
-            }
-            Ok(ServoRequest::Collect {
-                count: req.count,
-                seed: req.seed,
-            })
-        }
-        Some(RequestKind::Status) | None => Err(result::UNKNOWN_REQUEST),
+    // Field-by-field checks live in core (pure, unit-tested and fuzzed); Status never gets here.
+    match request::validate(req, &request::Policy::new(cfg, has_net), status)? {
+        request::Valid::SetTarget(t) => Ok(ServoRequest::SetTarget(t)),
+        request::Valid::Stop => Ok(ServoRequest::Stop),
+        request::Valid::Collect { count, seed } => Ok(ServoRequest::Collect { count, seed }),
+        request::Valid::Status => Err(result::UNKNOWN_REQUEST),
     }
 }
 
+/// What the control thread tells systemd (`docs/operations.md`).
+pub struct Systemd {
+    /// The notification socket, when `$NOTIFY_SOCKET` is set.
+    pub notifier: Option<Arc<crate::notify::Notifier>>,
+    /// Set by the reporting thread once its service is up.
+    pub report_ready: Arc<AtomicBool>,
+}
+
+/// The `STATUS=` line for a snapshot.
+fn status_line(s: &Status, cfg: &DaemonConfig) -> String {
+    let mode = ipc::Mode::name(s.mode);
+    let what = if s.mode == ipc::Mode::Rest as u32 {
+        format!("{mode} ({})", ipc::rest_reason::name(s.rest_reason))
+    } else {
+        format!("{mode}, error {:.2e}", s.error)
+    };
+    format!(
+        "STATUS={what}; {} Hz {}; {} cycles, {} deadline misses; plant {}",
+        1e9 / cfg.period_ns as f64,
+        ipc::trigger::name(s.trigger),
+        s.cycles,
+        s.deadline_misses,
+        if s.plant_connected == 1 {
+            "connected"
+        } else {
+            "not connected"
+        }
+    )
+}
+
 /// Runs until shutdown and the servo thread has finished.
-pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool) -> anyhow::Result<()> {
+pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> anyhow::Result<()> {
     let Links {
         req_tx,
         req_rx,
@@ -137,6 +152,7 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool) -> anyhow::Result<()
         sample_tx,
         sample_rx,
         ready,
+        heartbeat,
     } = links;
     // Only the servo thread holds these ends from now on, so disconnection means it finished.
     drop((req_rx, status_tx, sample_tx));
@@ -166,6 +182,12 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool) -> anyhow::Result<()
     let mut last_pub = std::time::Instant::now();
     let status_period = Duration::from_nanos(cfg.status_period_ns);
     let mut announced = false;
+    // Dead peers' iceoryx2 resources (a SIGKILLed plant or client) are removed about once a
+    // second, not only when some process next creates a node (docs/operations.md).
+    let mut last_cleanup = std::time::Instant::now();
+    let mut notified_ready = false;
+    let mut last_state = (u32::MAX, u32::MAX);
+    let mut last_status_line = std::time::Instant::now();
     loop {
         let mut servo_done = false;
         loop {
@@ -189,6 +211,25 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool) -> anyhow::Result<()
             );
             announced = true;
         }
+        if let Some(n) = &sd.notifier {
+            let serving = announced
+                && heartbeat.load(Ordering::Relaxed) > 0
+                && sd.report_ready.load(Ordering::SeqCst);
+            if serving && !notified_ready {
+                let _ = n.send(&format!("READY=1\n{}", status_line(&newest, cfg)));
+                notified_ready = true;
+                last_status_line = std::time::Instant::now();
+                last_state = (newest.mode, newest.rest_reason);
+            } else if notified_ready
+                && !signals::requested()
+                && ((newest.mode, newest.rest_reason) != last_state
+                    || last_status_line.elapsed() >= Duration::from_secs(10))
+            {
+                let _ = n.send(&status_line(&newest, cfg));
+                last_status_line = std::time::Instant::now();
+                last_state = (newest.mode, newest.rest_reason);
+            }
+        }
         while let Ok(Some(active)) = server.receive() {
             let req = *active.payload();
             let code = if RequestKind::from_u32(req.kind) == Some(RequestKind::Status) {
@@ -207,6 +248,10 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool) -> anyhow::Result<()
                 reserved: 0,
                 status: newest,
             });
+        }
+        if last_cleanup.elapsed() >= Duration::from_secs(1) {
+            let _ = node.try_cleanup_dead_nodes();
+            last_cleanup = std::time::Instant::now();
         }
         if last_pub.elapsed() >= status_period {
             let _ = status_pub.send_copy(newest);

@@ -1,16 +1,20 @@
-//! `handeyed`: the fixed-rate servo daemon. Glue only: parse arguments, load and validate the
-//! config and the network, start the control thread and the servo thread, wait for SIGTERM.
+//! `handeyed`: the servo daemon. Glue only: parse arguments, load and validate the config and the
+//! network, apply the process-wide real-time measures, start the servo, reporting and
+//! supervisor threads, run the control thread, wait for SIGTERM.
 //!
 //! Exit codes: 0 clean shutdown, 1 runtime failure, 2 bad configuration or weights.
 
 mod control;
+mod notify;
+mod report;
+mod rt;
 mod servo;
 
 use anyhow::Context;
 use clap::Parser;
 use handeye_core::config::daemon::{DaemonConfig, WeightsSource};
 use handeye_core::config::IpcOverrides;
-use handeye_core::network::Mlp;
+use handeye_core::mapping::Mapping;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -41,12 +45,9 @@ struct Args {
     check: bool,
 }
 
-fn load_network(cfg: &DaemonConfig) -> anyhow::Result<Option<Mlp>> {
-    Ok(match &cfg.weights {
-        WeightsSource::None => None,
-        WeightsSource::Builtin => Some(Mlp::from_json(BUILTIN_WEIGHTS, "<builtin weights>")?),
-        WeightsSource::File(p) => Some(Mlp::load(p)?),
-    })
+/// The configured controller (`mapping.controller`): the network, or a baseline (issue 3).
+fn load_network(cfg: &DaemonConfig) -> anyhow::Result<Option<Mapping>> {
+    Ok(handeye_core::mapping::load(cfg, BUILTIN_WEIGHTS)?)
 }
 
 fn main() -> ExitCode {
@@ -82,12 +83,12 @@ fn main() -> ExitCode {
     };
     if args.check {
         println!(
-            "config {} ok: {} Hz, prefix {:?}, network {}",
+            "config {} ok: {} Hz, prefix {:?}, controller {}",
             cfg.source,
             1e9 / cfg.period_ns as f64,
             cfg.ipc.service_prefix,
             net.as_ref()
-                .map(|n| format!("9-{}-3", n.hidden()))
+                .map(|n| n.describe())
                 .unwrap_or_else(|| "none".into())
         );
         return ExitCode::SUCCESS;
@@ -101,22 +102,88 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cfg: DaemonConfig, net: Option<Mlp>) -> anyhow::Result<()> {
+fn run(cfg: DaemonConfig, net: Option<Mapping>) -> anyhow::Result<()> {
+    if let Some(m) = &net {
+        eprintln!("handeyed: controller {}", m.describe());
+    }
     handeye_core::shutdown::install().context("installing signal handlers")?;
+    let notifier = match notify::Notifier::from_env() {
+        None => None,
+        Some(Ok(n)) => Some(std::sync::Arc::new(n)),
+        Some(Err(e)) => {
+            rt::warn(&format!("NOTIFY_SOCKET: {e}; not notifying systemd"));
+            None
+        }
+    };
+    // Process-wide measures first, so that every thread's memory is locked; then keep this
+    // thread (and the threads it spawns, which inherit its mask) off the servo CPU.
+    let process_rt = rt::setup_process(&cfg.rt);
+    rt::keep_off_servo_cpu(&cfg.rt);
     let has_net = net.is_some();
     let links = control::Links::new();
     let servo_side = links.servo_side();
+    let heartbeat = links.heartbeat.clone();
+    // The histograms are allocated here, before the loop.
+    let (recorder, report_peer) = handeye_core::latency::LoopRecorder::new(
+        cfg.report.interval_ns,
+        handeye_core::clock::monotonic_ns(),
+    );
+    let report_ready = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let cfg_report = cfg.clone();
+    let ready_flag = report_ready.clone();
+    let reporter = std::thread::Builder::new()
+        .name("report".into())
+        .stack_size(rt::REPORT_STACK)
+        .spawn(move || report::run(&cfg_report, report_peer, ready_flag))
+        .context("spawning the reporting thread")?;
     let cfg_servo = cfg.clone();
+    let flags = process_rt.flags;
     let servo = std::thread::Builder::new()
         .name("servo".into())
-        .spawn(move || servo::run(cfg_servo, net, servo_side))
+        .stack_size(rt::servo_stack_size(&cfg.rt))
+        .spawn(move || servo::run(cfg_servo, net, servo_side, recorder, flags))
         .context("spawning the servo thread")?;
-    let control_result = control::run(&cfg, links, has_net);
+    let servo_finished = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let supervisor = match &notifier {
+        Some(n) => {
+            let n = n.clone();
+            let wd = notify::watchdog_interval();
+            let finished = servo_finished.clone();
+            Some(
+                std::thread::Builder::new()
+                    .name("supervisor".into())
+                    .stack_size(rt::SUPERVISOR_STACK)
+                    .spawn(move || {
+                        notify::supervise(&n, wd, &heartbeat, || {
+                            handeye_core::shutdown::requested()
+                                || finished.load(std::sync::atomic::Ordering::SeqCst)
+                        })
+                    })
+                    .context("spawning the supervisor thread")?,
+            )
+        }
+        None => None,
+    };
+    let sd = control::Systemd {
+        notifier,
+        report_ready,
+    };
+    let control_result = control::run(&cfg, links, has_net, &sd);
     let servo_result = servo
         .join()
-        .map_err(|_| anyhow::anyhow!("servo thread panicked"))?;
+        .map_err(|_| anyhow::anyhow!("servo thread panicked"));
+    servo_finished.store(true, std::sync::atomic::Ordering::SeqCst);
+    let servo_result = servo_result?;
+    let report_result = reporter
+        .join()
+        .map_err(|_| anyhow::anyhow!("reporting thread panicked"))?;
+    if let Some(s) = supervisor {
+        let _ = s.join();
+    }
     servo_result.context("servo loop")?;
     control_result.context("control thread")?;
+    report_result.context("reporting thread")?;
+    drop(process_rt);
     eprintln!("handeyed: stopped");
     Ok(())
 }

@@ -1,26 +1,50 @@
-//! The servo thread: the fixed-rate loop on absolute CLOCK_MONOTONIC deadlines.
+//! The servo thread: the real-time loop.
 //!
-//! Setup (node, ports, controller) happens before the loop. Each cycle then only: sleeps until
-//! the next absolute deadline (`clock_nanosleep` TIMER_ABSTIME), drains client requests from a
-//! bounded channel, takes the newest feature, ticks the controller, sends the command, and
-//! hands status and samples to the control thread through bounded channels (`try_send`, drops
-//! counted). Overruns use the skip policy: jump to the next future slot, count the misses.
+//! Setup (real-time measures, node, ports, controller, histograms) happens before the loop. Each
+//! cycle then only: waits for its start (see below), drains client requests from a bounded
+//! channel, takes the newest feature, ticks the controller, sends the command, records its
+//! latencies into preallocated histograms, and hands status, samples and full histogram sets
+//! to the other threads through bounded channels (`try_send`, never waiting).
+//!
+//! What starts a cycle (`servo.trigger`):
+//! - **fixed-rate**: the absolute CLOCK_MONOTONIC deadline (`clock_nanosleep` TIMER_ABSTIME,
+//!   `next += period`). Overruns use the skip policy: jump to the next future slot, count the
+//!   missed slots as deadline misses.
+//! - **frame**: a new feature sample, noticed by sleeping on the plant's `frame_event`
+//!   notification (`frame_wait = "event"`, `ppoll` on the listener's file descriptor with a
+//!   timeout) or by busy-polling the subscriber (`"poll"`). The period stays as a watchdog: when
+//!   no frame arrives within one period of the previous cycle's start, a cycle runs anyway, so
+//!   staleness is detected and rest is commanded.
 
 use crate::control::{ServoRequest, ServoSide};
+use crate::rt;
 use anyhow::Context;
 use handeye_core::clock::monotonic_ns;
-use handeye_core::config::daemon::DaemonConfig;
+use handeye_core::config::daemon::{DaemonConfig, FrameWait, Trigger};
 use handeye_core::controller::{Controller, ControllerParams};
-use handeye_core::ipc::{self, qos, rest_reason, service, Command, CommandMode, FeatureSample};
-use handeye_core::network::Mlp;
+use handeye_core::ipc::{
+    self, histogram, qos, rest_reason, service, Command, CommandMode, FeatureSample,
+};
+use handeye_core::latency::LoopRecorder;
+use handeye_core::mapping::Mapping;
 use handeye_core::shutdown as signals;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::sync::atomic::Ordering;
+
+type FeatureSub = Subscriber<ipc::IoxService, FeatureSample, ()>;
+
+fn timespec(ns: u64) -> libc::timespec {
+    libc::timespec {
+        tv_sec: (ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (ns % 1_000_000_000) as libc::c_long,
+    }
+}
 
 /// Sleeps until the absolute CLOCK_MONOTONIC time `t_ns`.
 fn sleep_until(t_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
-    };
+    let ts = timespec(t_ns);
     loop {
         // SAFETY: valid timespec; null remainder is allowed with TIMER_ABSTIME.
         let r = unsafe {
@@ -37,8 +61,92 @@ fn sleep_until(t_ns: u64) {
     }
 }
 
-/// Runs the loop until shutdown is requested.
-pub fn run(cfg: DaemonConfig, net: Option<Mlp>, side: ServoSide) -> anyhow::Result<()> {
+/// How a cycle was started.
+struct Wake {
+    /// Start time of the cycle.
+    at: u64,
+    /// A new sample found while waiting (frame mode).
+    sample: Option<FeatureSample>,
+    /// Started by a frame (not by the deadline).
+    by_frame: bool,
+}
+
+/// Frame mode, event: sleeps on the listener until a new sample is there or `deadline`.
+fn wait_event(
+    listener: &Listener<ipc::IoxService>,
+    fd: i32,
+    sub: &FeatureSub,
+    deadline: u64,
+) -> Wake {
+    loop {
+        if let Some(f) = ipc::take_newest(sub) {
+            return Wake {
+                at: monotonic_ns(),
+                sample: Some(f),
+                by_frame: true,
+            };
+        }
+        let now = monotonic_ns();
+        if now >= deadline {
+            return Wake {
+                at: now,
+                sample: None,
+                by_frame: false,
+            };
+        }
+        let ts = timespec(deadline - now);
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        if r > 0 {
+            // Drain the notifications; the sample itself is taken at the top of the loop.
+            let _ = listener.try_wait(|_| {});
+        }
+    }
+}
+
+/// Frame mode, poll: spins on the subscriber until a new sample is there or `deadline`.
+fn wait_poll(sub: &FeatureSub, deadline: u64) -> Wake {
+    loop {
+        if let Some(f) = ipc::take_newest(sub) {
+            return Wake {
+                at: monotonic_ns(),
+                sample: Some(f),
+                by_frame: true,
+            };
+        }
+        let now = monotonic_ns();
+        if now >= deadline {
+            return Wake {
+                at: now,
+                sample: None,
+                by_frame: false,
+            };
+        }
+        std::hint::spin_loop();
+    }
+}
+
+/// Runs the loop until shutdown is requested. `process_rt_flags` are the process-wide
+/// real-time measures in force (memory lock, DMA latency).
+pub fn run(
+    cfg: DaemonConfig,
+    net: Option<Mapping>,
+    side: ServoSide,
+    mut rec: LoopRecorder,
+    process_rt_flags: u32,
+) -> anyhow::Result<()> {
+    let thread_rt = rt::setup_servo_thread(&cfg.rt);
+    let rt_flags = process_rt_flags | thread_rt.flags;
+    eprintln!(
+        "handeyed: servo thread: {}; trigger {}",
+        rt::describe(rt_flags, thread_rt.priority, thread_rt.cpu),
+        ipc::trigger::name(cfg.trigger.code())
+    );
     let node = cfg.ipc.node("handeyed_servo").context("servo node")?;
     let features =
         ipc::open_stream::<FeatureSample>(&node, &cfg.ipc, service::FEATURES, qos::LATEST_BUFFER)?;
@@ -53,8 +161,22 @@ pub fn run(cfg: DaemonConfig, net: Option<Mlp>, side: ServoSide) -> anyhow::Resu
         .publisher_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("command publisher: {e:?}"))?;
+    let listener = match cfg.trigger {
+        Trigger::Frame(FrameWait::Event) => Some(
+            ipc::open_frame_event(&node, &cfg.ipc)?
+                .listener_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("frame event listener: {e:?}"))?,
+        ),
+        _ => None,
+    };
+    // SAFETY: the descriptor stays valid while the listener lives (to the end of this function).
+    let listener_fd = listener
+        .as_ref()
+        .map(|l| unsafe { l.file_descriptor().native_handle() });
     let mut ctl = Controller::new(ControllerParams::from(&cfg), net);
     let period = cfg.period_ns;
+    let trigger = cfg.trigger;
     // Snapshots to the control thread every ~5 ms (it publishes the status topic at its own rate).
     let status_every = (5_000_000 / period).max(1);
     let mut cycles: u64 = 0;
@@ -62,17 +184,45 @@ pub fn run(cfg: DaemonConfig, net: Option<Mlp>, side: ServoSide) -> anyhow::Resu
     let mut seq: u64 = 0;
     let mut dropped: u64 = 0;
     let mut shutdown_cycles: u32 = 0;
+    let mut prev_start: u64 = 0;
+    let mut prev_feature_seq: u64 = 0;
     side.ready();
     let mut next = monotonic_ns() + period;
+    rec.set().start_ns = next - period;
     loop {
-        sleep_until(next);
-        let woke = monotonic_ns();
-        if woke > next + period {
-            let late = (woke - next) / period;
-            misses += late;
-            next += late * period;
+        let wake = match (trigger, listener.as_ref(), listener_fd) {
+            (Trigger::Frame(FrameWait::Event), Some(l), Some(fd)) => wait_event(l, fd, &sub, next),
+            (Trigger::Frame(_), _, _) => wait_poll(&sub, next),
+            _ => {
+                sleep_until(next);
+                Wake {
+                    at: monotonic_ns(),
+                    sample: None,
+                    by_frame: false,
+                }
+            }
+        };
+        let woke = wake.at;
+        let set = rec.set();
+        if wake.by_frame {
+            set.frame_cycles += 1;
+        } else {
+            set.record(histogram::WAKEUP, woke.saturating_sub(next));
+            if woke > next + period {
+                let late = (woke - next) / period;
+                misses += late;
+                set.deadline_misses += late;
+                next += late * period;
+            }
         }
-        next += period;
+        if prev_start != 0 {
+            set.record(histogram::PERIOD, woke.saturating_sub(prev_start));
+        }
+        prev_start = woke;
+        next = match trigger {
+            Trigger::FixedRate => next + period,
+            Trigger::Frame(_) => woke + period,
+        };
 
         while let Ok(req) = side.requests.try_recv() {
             match req {
@@ -85,7 +235,8 @@ pub fn run(cfg: DaemonConfig, net: Option<Mlp>, side: ServoSide) -> anyhow::Resu
         if shutting_down {
             ctl.stop();
         }
-        let newest = ipc::take_newest(&sub);
+        let read_at = monotonic_ns();
+        let newest = ipc::take_newest(&sub).or(wake.sample);
         let now = monotonic_ns();
         let out = ctl.tick(now, newest.as_ref());
         seq += 1;
@@ -105,7 +256,19 @@ pub fn run(cfg: DaemonConfig, net: Option<Mlp>, side: ServoSide) -> anyhow::Resu
         };
         // A failed send (no room) is not retried: the next cycle sends a newer command.
         let _ = publisher.send_copy(cmd);
+        let sent = monotonic_ns();
+        let set = rec.set();
+        set.record(histogram::COMPUTE, sent.saturating_sub(read_at));
+        if out.feature_seq != prev_feature_seq && out.feature_seq != 0 {
+            set.record(
+                histogram::FEATURE_AGE,
+                now.saturating_sub(out.feature_capture_time_ns),
+            );
+            prev_feature_seq = out.feature_seq;
+        }
         cycles += 1;
+        set.cycles += 1;
+        side.heartbeat.store(cycles, Ordering::Relaxed);
         if let Some(s) = out.sample {
             if side.samples.try_send(s).is_err() {
                 dropped += 1;
@@ -115,11 +278,16 @@ pub fn run(cfg: DaemonConfig, net: Option<Mlp>, side: ServoSide) -> anyhow::Resu
             let mut st = ctl.status();
             st.cycles = cycles;
             st.deadline_misses = misses;
+            st.rt_flags = rt_flags;
+            st.rt_priority = thread_rt.priority;
+            st.rt_cpu = thread_rt.cpu;
+            st.trigger = trigger.code();
             if shutting_down {
                 st.rest_reason = rest_reason::SHUTDOWN;
             }
             let _ = side.status.try_send(st);
         }
+        rec.end_cycle(sent);
         if shutting_down {
             shutdown_cycles += 1;
             if shutdown_cycles >= 20 {
@@ -127,6 +295,7 @@ pub fn run(cfg: DaemonConfig, net: Option<Mlp>, side: ServoSide) -> anyhow::Resu
             }
         }
     }
+    rec.finish(monotonic_ns());
     let _ = dropped;
     Ok(())
 }

@@ -7,11 +7,13 @@
 //! - [`geometry`]: the mounted camera's projection of the stick into image features;
 //! - [`camera`]: frame timing, sequence numbers, latency and noise;
 //! - [`sim`]: one physics step of the whole plant, with the command watchdog;
+//! - [`latency`]: end-to-end latency histograms, recorded in the loop and published;
 //! - [`run`]: the real-time loop and its iceoryx2 ports.
 
 pub mod arm;
 pub mod camera;
 pub mod geometry;
+pub mod latency;
 pub mod object;
 pub mod run;
 pub mod sim;

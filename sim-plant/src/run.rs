@@ -8,9 +8,13 @@
 //! steps are run back to back to catch up (up to [`MAX_CATCH_UP`] at once); only beyond that are
 //! slots skipped and counted as deadline misses.
 //!
-//! The plant reads nothing from the daemon but [`Command`]s. Nothing in the loop allocates or
-//! prints.
+//! The plant reads nothing from the daemon but [`Command`]s. After publishing each feature sample
+//! it notifies the `frame_event` service (which wakes a daemon in frame-triggered mode). It
+//! measures the end-to-end latency of each answered frame (capture → command received, see
+//! [`crate::latency`]) and publishes it once a second on `plant_latency` from a reporting
+//! thread. Nothing in the loop allocates or prints.
 
+use crate::latency::E2e;
 use crate::sim::Plant;
 use anyhow::{anyhow, Context, Result};
 use handeye_core::clock::{monotonic_ns, Clock};
@@ -104,6 +108,12 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, duration_ns: Option<u64>) -> Re
         .buffer_size(qos::LATEST_BUFFER)
         .create()
         .map_err(|e| anyhow!("cannot create the commands subscriber: {e:?}"))?;
+    let frame_notifier = ipc::open_frame_event(&node, settings)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow!("cannot create the frame-event notifier: {e:?}"))?;
+    let (mut e2e, e2e_peer) = E2e::new(monotonic_ns());
+    let reporter = crate::latency::spawn_reporter(settings.clone(), e2e_peer)?;
 
     let mut plant = Plant::new(cfg);
     eprintln!(
@@ -132,7 +142,13 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, duration_ns: Option<u64>) -> Re
         // Run every step whose deadline has passed, each stamped with its own deadline.
         let mut ran = 0u64;
         while next <= now {
-            let command = ipc::take_newest(&command_sub);
+            // Newest command wins; each one received is checked for end-to-end latency.
+            let mut command = None;
+            let receipt = monotonic_ns();
+            while let Ok(Some(c)) = command_sub.receive() {
+                e2e.on_command(&c, receipt);
+                command = Some(*c);
+            }
             if let Some(gt) = plant.step(&StepClock(next), command.as_ref()) {
                 truth_pub
                     .send_copy(gt)
@@ -142,6 +158,8 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, duration_ns: Option<u64>) -> Re
                 feature_pub
                     .send_copy(f)
                     .map_err(|e| anyhow!("cannot publish a feature sample: {e:?}"))?;
+                // A daemon that waits for frames wakes now; without listeners this is a no-op.
+                let _ = frame_notifier.notify();
             }
             next += period;
             ran += 1;
@@ -150,6 +168,12 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, duration_ns: Option<u64>) -> Re
             }
         }
         late_steps += ran.saturating_sub(1);
+        e2e.end_step(monotonic_ns());
+    }
+    e2e.finish(monotonic_ns());
+    match reporter.join() {
+        Ok(r) => r?,
+        Err(_) => return Err(anyhow!("the latency reporting thread panicked")),
     }
 
     Ok(RunStats {

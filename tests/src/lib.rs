@@ -90,6 +90,10 @@ impl Instance {
     }
 
     fn spawn(&mut self, bin: &str, extra: &[String]) -> Pid {
+        self.spawn_env(bin, extra, &[])
+    }
+
+    fn spawn_env(&mut self, bin: &str, extra: &[String], env: &[(&str, &str)]) -> Pid {
         let mut args = self.common_args();
         args.extend_from_slice(extra);
         let log =
@@ -97,6 +101,7 @@ impl Instance {
                 .expect("log file");
         let child = Command::new(self.bins.join(bin))
             .args(&args)
+            .envs(env.iter().copied())
             .current_dir(&self.dir)
             .stdout(Stdio::null())
             .stderr(log)
@@ -125,6 +130,86 @@ impl Instance {
         }
         extra.extend(more.iter().map(|s| s.to_string()));
         self.spawn("handeyed", &extra)
+    }
+
+    /// Starts any program (a plant in another language, say) as `program args… --prefix P
+    /// --iox-root R` with this instance's prefix and root, in the scratch directory. Its stderr
+    /// goes to `<dir>/<name>-<pid>.log` (read it with [`Instance::log`]); like every started
+    /// process it is stopped and reaped when the instance drops.
+    pub fn start_program(
+        &mut self,
+        name: &str,
+        program: impl AsRef<std::ffi::OsStr>,
+        args: &[String],
+    ) -> Pid {
+        let log =
+            std::fs::File::create(self.dir.join(format!("{name}-{}.log", self.children.len())))
+                .expect("log file");
+        let child = Command::new(program.as_ref())
+            .args(args)
+            .args(self.common_args())
+            .current_dir(&self.dir)
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {name} ({:?}): {e}", program.as_ref()));
+        self.children.push((name.into(), child));
+        self.children.len() - 1
+    }
+
+    /// Starts `handeyed` like [`Instance::start_daemon`], with extra environment variables.
+    pub fn start_daemon_env(&mut self, config: &str, more: &[&str], env: &[(&str, &str)]) -> Pid {
+        let mut extra: Vec<String> = Vec::new();
+        if !config.is_empty() {
+            let p = self.write("daemon.toml", config);
+            extra = vec!["--config".into(), p.display().to_string()];
+        }
+        extra.extend(more.iter().map(|s| s.to_string()));
+        self.spawn_env("handeyed", &extra, env)
+    }
+
+    /// `handeyectl report --json` plus `more` arguments, or None when the daemon does not
+    /// answer.
+    pub fn report(&self, more: &[&str]) -> Option<serde_json::Value> {
+        let mut args = vec!["report", "--json"];
+        args.extend_from_slice(more);
+        let out = self.ctl(&args);
+        if !out.status.success() {
+            return None;
+        }
+        serde_json::from_slice(&out.stdout).ok()
+    }
+
+    /// Polls `handeyectl report --json` until `pred` holds; returns that report. Panics after
+    /// `guard`.
+    pub fn wait_report(
+        &self,
+        what: &str,
+        guard: Duration,
+        pred: impl Fn(&serde_json::Value) -> bool,
+    ) -> serde_json::Value {
+        let start = Instant::now();
+        let mut last = None;
+        loop {
+            if let Some(r) = self.report(&[]) {
+                if pred(&r) {
+                    return r;
+                }
+                last = Some(r);
+            }
+            if start.elapsed() > guard {
+                panic!(
+                    "hang guard: {what} not reached within {guard:?}; last report: {last:?}\nlogs in {}",
+                    self.dir.display()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    /// Process id of a started process.
+    pub fn os_pid(&self, pid: Pid) -> u32 {
+        self.children[pid].1.id()
     }
 
     /// Sends `sig` to a started process.

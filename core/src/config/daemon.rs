@@ -28,6 +28,10 @@ pub struct RawDaemonConfig {
     pub features: RawFeatures,
     /// `[collect]`.
     pub collect: RawCollect,
+    /// `[rt]`.
+    pub rt: RawRt,
+    /// `[report]`.
+    pub report: RawReport,
 }
 
 /// `[servo]`: the fixed-rate loop.
@@ -40,6 +44,10 @@ pub struct RawServo {
     pub max_feature_age_ms: f64,
     /// Rate of the status topic, Hz.
     pub status_rate_hz: f64,
+    /// What starts a cycle: "fixed-rate" or "frame".
+    pub trigger: String,
+    /// In frame mode, how a new frame is noticed: "event" or "poll".
+    pub frame_wait: String,
 }
 
 impl Default for RawServo {
@@ -48,7 +56,125 @@ impl Default for RawServo {
             rate_hz: 1000.0,
             max_feature_age_ms: 50.0,
             status_rate_hz: 20.0,
+            trigger: "fixed-rate".into(),
+            frame_wait: "event".into(),
         }
+    }
+}
+
+/// `[rt]`: real-time measures for the servo thread.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawRt {
+    /// SCHED_FIFO priority 1..=99; 0 = SCHED_OTHER.
+    pub priority: u32,
+    /// CPU to pin the servo thread to; -1 = no pinning.
+    pub cpu: i64,
+    /// mlockall(MCL_CURRENT | MCL_FUTURE).
+    pub lock_memory: bool,
+    /// Stack touched before the loop, KiB.
+    pub prefault_stack_kib: u64,
+    /// Hold /dev/cpu_dma_latency at 0.
+    pub cpu_dma_latency: bool,
+}
+
+impl Default for RawRt {
+    fn default() -> Self {
+        Self {
+            priority: 80,
+            cpu: 1,
+            lock_memory: true,
+            prefault_stack_kib: 256,
+            cpu_dma_latency: true,
+        }
+    }
+}
+
+/// `[report]`: latency histograms and reports.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawReport {
+    /// Length of one reporting interval, ms.
+    pub interval_ms: f64,
+    /// Intervals kept for the interval log.
+    pub log_intervals: u64,
+    /// Where SIGTERM writes the final JSON report (and the interval log beside it); empty = none.
+    pub final_path: String,
+}
+
+impl Default for RawReport {
+    fn default() -> Self {
+        Self {
+            interval_ms: 1000.0,
+            log_intervals: 600,
+            final_path: String::new(),
+        }
+    }
+}
+
+/// How a new frame is noticed in [`Trigger::Frame`] mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameWait {
+    /// Sleep on the plant's `frame_event` notification (iceoryx2 event).
+    Event,
+    /// Busy-poll the feature subscriber.
+    Poll,
+}
+
+/// What starts a servo cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Trigger {
+    /// Absolute deadlines every period.
+    FixedRate,
+    /// A new feature sample; the period is a watchdog.
+    Frame(FrameWait),
+}
+
+impl Trigger {
+    /// The wire value ([`crate::ipc::trigger`]).
+    pub fn code(self) -> u32 {
+        match self {
+            Self::FixedRate => crate::ipc::trigger::FIXED_RATE,
+            Self::Frame(FrameWait::Event) => crate::ipc::trigger::FRAME_EVENT,
+            Self::Frame(FrameWait::Poll) => crate::ipc::trigger::FRAME_POLL,
+        }
+    }
+}
+
+/// Validated `[rt]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RtParams {
+    /// SCHED_FIFO priority; 0 = SCHED_OTHER.
+    pub priority: u32,
+    /// CPU index, or None = no pinning.
+    pub cpu: Option<usize>,
+    /// Lock memory.
+    pub lock_memory: bool,
+    /// Stack prefault, bytes.
+    pub prefault_stack_bytes: usize,
+    /// Hold /dev/cpu_dma_latency at 0.
+    pub cpu_dma_latency: bool,
+}
+
+/// Validated `[report]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportParams {
+    /// Interval, ns.
+    pub interval_ns: u64,
+    /// Intervals kept for the log.
+    pub log_intervals: usize,
+    /// Final report path (None: none written).
+    pub final_path: Option<PathBuf>,
+}
+
+/// Number of CPUs configured on this machine (the valid `rt.cpu` indices are below it).
+pub fn cpu_count() -> usize {
+    // SAFETY: sysconf has no memory-safety preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) };
+    if n < 1 {
+        1
+    } else {
+        n as usize
     }
 }
 
@@ -121,13 +247,52 @@ pub struct RawMapping {
     pub weights: String,
     /// Subtract f(s, 0, 0) so that a network bias cannot hold the error off zero.
     pub cancel_bias: bool,
+    /// "network" | "jacobian-oracle" | "broyden" | "dynamic-broyden" | "p-ibvs".
+    pub controller: String,
+    /// Plant config the calibrated controllers (jacobian-oracle, p-ibvs) read; "" = none.
+    pub oracle_plant: String,
+    /// Broyden step α ∈ (0, 1].
+    pub broyden_step: f64,
+    /// Smallest hand displacement between frames that updates a Broyden estimate, m.
+    pub broyden_min_motion_m: f64,
+    /// Smallest conditioning of an estimated Jacobian accepted after an update, (0, 1].
+    pub broyden_min_conditioning: f64,
+    /// Acceleration of the initial exploratory motion of the Broyden estimators, m/s².
+    pub explore_accel: f64,
+    /// Phase length of the exploratory motion, s.
+    pub explore_step_s: f64,
+    /// Forgetting factor of dynamic Broyden's RLS, per frame, (0, 1].
+    pub rls_forgetting: f64,
+    /// Initial RLS covariance P = p0·I.
+    pub rls_initial_covariance: f64,
+    /// trace(P) above which the RLS covariance is no longer inflated (anti-wind-up).
+    pub rls_max_covariance: f64,
+    /// P-IBVS gain λ, 1/s.
+    pub p_ibvs_gain: f64,
+    /// P-IBVS hand-velocity loop time constant τ, s.
+    pub p_ibvs_velocity_time_s: f64,
 }
 
 impl Default for RawMapping {
     fn default() -> Self {
+        let b = crate::mapping::broyden::BroydenParams::default();
+        let r = crate::mapping::dynamic_broyden::RlsParams::default();
+        let p = crate::mapping::p_ibvs::PIbvsParams::default();
         Self {
             weights: "builtin".into(),
             cancel_bias: true,
+            controller: crate::mapping::ControllerKind::Network.name().into(),
+            oracle_plant: String::new(),
+            broyden_step: b.step,
+            broyden_min_motion_m: b.min_motion_m,
+            broyden_min_conditioning: b.min_conditioning,
+            explore_accel: b.explore.accel,
+            explore_step_s: b.explore.step_s,
+            rls_forgetting: r.forgetting,
+            rls_initial_covariance: r.initial_covariance,
+            rls_max_covariance: r.max_covariance,
+            p_ibvs_gain: p.gain,
+            p_ibvs_velocity_time_s: p.velocity_time_s,
         }
     }
 }
@@ -244,6 +409,8 @@ pub struct DaemonConfig {
     pub weights: WeightsSource,
     /// Bias cancellation on.
     pub cancel_bias: bool,
+    /// The controller and its parameters (`[mapping]` controller keys).
+    pub mapping: crate::mapping::MappingSettings,
     /// Target range, lower corner.
     pub target_min: [f64; 3],
     /// Target range, upper corner.
@@ -254,6 +421,12 @@ pub struct DaemonConfig {
     pub max_z: f64,
     /// Exploration.
     pub collect: CollectParams,
+    /// What starts a servo cycle.
+    pub trigger: Trigger,
+    /// Real-time measures.
+    pub rt: RtParams,
+    /// Latency reports.
+    pub report: ReportParams,
 }
 
 /// Highest loop rate accepted (the loop cannot reliably do more on a general-purpose kernel).
@@ -335,6 +508,7 @@ impl RawDaemonConfig {
             }
             p => WeightsSource::File(PathBuf::from(p)),
         };
+        let mapping = crate::mapping::validate(&self.mapping, &c, max_accel)?;
         let f = &self.features;
         let target_min = c.vec3("features.target_min", f.target_min, -100.0, 100.0)?;
         let target_max = c.vec3("features.target_max", f.target_max, -100.0, 100.0)?;
@@ -375,6 +549,85 @@ impl RawDaemonConfig {
                 k.max_samples
             },
         };
+        let trigger = match self.servo.trigger.as_str() {
+            "fixed-rate" => Trigger::FixedRate,
+            "frame" => Trigger::Frame(match self.servo.frame_wait.as_str() {
+                "event" => FrameWait::Event,
+                "poll" => FrameWait::Poll,
+                other => {
+                    return Err(c.err(
+                        "servo.frame_wait",
+                        format!("{other:?}: use \"event\" or \"poll\""),
+                    ))
+                }
+            }),
+            other => {
+                return Err(c.err(
+                    "servo.trigger",
+                    format!("{other:?}: use \"fixed-rate\" or \"frame\""),
+                ))
+            }
+        };
+        if !matches!(self.servo.frame_wait.as_str(), "event" | "poll") {
+            return Err(c.err(
+                "servo.frame_wait",
+                format!("{:?}: use \"event\" or \"poll\"", self.servo.frame_wait),
+            ));
+        }
+        let r = &self.rt;
+        if r.priority > 99 {
+            return Err(c.err(
+                "rt.priority",
+                format!(
+                    "{} is outside [0, 99] (1..=99: SCHED_FIFO, 0: SCHED_OTHER)",
+                    r.priority
+                ),
+            ));
+        }
+        let ncpu = cpu_count();
+        let cpu = match r.cpu {
+            -1 => None,
+            n if n >= 0 && (n as usize) < ncpu => Some(n as usize),
+            n => {
+                return Err(c.err(
+                    "rt.cpu",
+                    format!(
+                        "{n}: this machine has {ncpu} CPUs (0..={}); -1 = no pinning",
+                        ncpu - 1
+                    ),
+                ))
+            }
+        };
+        if r.prefault_stack_kib > 65_536 {
+            return Err(c.err(
+                "rt.prefault_stack_kib",
+                format!("{} is outside [0, 65536]", r.prefault_stack_kib),
+            ));
+        }
+        let rt = RtParams {
+            priority: r.priority,
+            cpu,
+            lock_memory: r.lock_memory,
+            prefault_stack_bytes: r.prefault_stack_kib as usize * 1024,
+            cpu_dma_latency: r.cpu_dma_latency,
+        };
+        let p = &self.report;
+        let interval_ms = c.range("report.interval_ms", p.interval_ms, 10.0, 3_600_000.0)?;
+        if !(1..=100_000).contains(&p.log_intervals) {
+            return Err(c.err(
+                "report.log_intervals",
+                format!("{} is outside [1, 100000]", p.log_intervals),
+            ));
+        }
+        let report = ReportParams {
+            interval_ns: (interval_ms * 1e6) as u64,
+            log_intervals: p.log_intervals as usize,
+            final_path: if p.final_path.is_empty() {
+                None
+            } else {
+                Some(PathBuf::from(&p.final_path))
+            },
+        };
         Ok(DaemonConfig {
             source: file.into(),
             ipc,
@@ -386,11 +639,15 @@ impl RawDaemonConfig {
             max_speed,
             weights,
             cancel_bias: self.mapping.cancel_bias,
+            mapping,
             target_min,
             target_max,
             max_abs_xy,
             max_z,
             collect,
+            trigger,
+            rt,
+            report,
         })
     }
 }
@@ -472,10 +729,49 @@ mod tests {
                 "features.target_min[2]",
             ),
             ("[mapping]\nweights = \"\"\n", "mapping.weights"),
+            ("[servo]\ntrigger = \"sometimes\"\n", "servo.trigger"),
+            (
+                "[servo]\ntrigger = \"frame\"\nframe_wait = \"spin\"\n",
+                "servo.frame_wait",
+            ),
+            ("[servo]\nframe_wait = \"spin\"\n", "servo.frame_wait"),
+            ("[rt]\npriority = 100\n", "rt.priority"),
+            ("[rt]\ncpu = -2\n", "rt.cpu"),
+            ("[rt]\ncpu = 100000\n", "rt.cpu"),
+            (
+                "[rt]\nprefault_stack_kib = 100000\n",
+                "rt.prefault_stack_kib",
+            ),
+            ("[report]\ninterval_ms = 1.0\n", "report.interval_ms"),
+            ("[report]\nlog_intervals = 0\n", "report.log_intervals"),
         ] {
             let e = load(text).unwrap_err().to_string();
             assert!(e.contains("d.toml") && e.contains(key), "{text}: {e}");
         }
+    }
+
+    #[test]
+    fn rt_trigger_and_report_keys_parse() {
+        let c = load(
+            "[servo]\ntrigger = \"frame\"\nframe_wait = \"poll\"\n[rt]\npriority = 0\ncpu = -1\n\
+             lock_memory = false\nprefault_stack_kib = 0\ncpu_dma_latency = false\n\
+             [report]\ninterval_ms = 250.0\nlog_intervals = 4\nfinal_path = \"/tmp/r.json\"\n",
+        )
+        .unwrap();
+        assert_eq!(c.trigger, Trigger::Frame(FrameWait::Poll));
+        assert_eq!(c.rt.priority, 0);
+        assert_eq!(c.rt.cpu, None);
+        assert!(!c.rt.lock_memory && !c.rt.cpu_dma_latency);
+        assert_eq!(c.report.interval_ns, 250_000_000);
+        assert_eq!(c.report.log_intervals, 4);
+        assert_eq!(c.report.final_path, Some(PathBuf::from("/tmp/r.json")));
+        let d = DaemonConfig::load(None, &IpcOverrides::default()).unwrap();
+        assert_eq!(d.trigger, Trigger::FixedRate);
+        assert_eq!(d.rt.priority, 80);
+        assert_eq!(d.rt.prefault_stack_bytes, 256 * 1024);
+        assert_eq!(d.report.final_path, None);
+        let e = load("[rt]\ncpu = 100000\n").unwrap_err().to_string();
+        assert!(e.contains("CPUs"), "{e}");
     }
 
     #[test]

@@ -4,4 +4,10 @@
 mod cli;
 mod collect_train;
 mod faults;
+mod faults_loop;
+mod python_plant;
+mod realtime;
+mod scenarios;
+mod security;
+mod systemd;
 mod tracking;

@@ -1,0 +1,106 @@
+#!/usr/bin/env bash
+# Soak (issue 5): handeyed and sim-plant tracking a moving object for a bounded time, sampled
+# every --every seconds. Reports resident memory of both processes, cycles and deadline misses,
+# and the number of iceoryx2 files of the instance, and checks at the end that
+#   - resident memory is flat (growth after the first sample <= --rss-slack-kb),
+#   - every period of the daemon's run is accounted for (cycles + misses ~ elapsed x rate),
+#   - the iceoryx2 files do not grow.
+#
+#   bench/soak.sh [--duration S] [--every S] [--rss-slack-kb K]     (default 3600 s, 10 s, 1024)
+#
+# Runs on a private service prefix and iceoryx2 root; stops both processes on exit.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+duration=3600
+every=10
+slack_kb=1024
+while [ $# -gt 0 ]; do
+    case "$1" in
+    --duration) duration="$2"; shift 2 ;;
+    --every) every="$2"; shift 2 ;;
+    --rss-slack-kb) slack_kb="$2"; shift 2 ;;
+    *) echo "usage: $0 [--duration S] [--every S] [--rss-slack-kb K]" >&2; exit 2 ;;
+    esac
+done
+cargo build --release --workspace --quiet
+bin=target/release
+work="$(mktemp -d /tmp/handeye-soak.XXXXXX)"
+prefix="soak-$$/"
+root="$work/iox"
+mkdir -p "$root"
+cat >"$work/plant.toml" <<'TOML'
+[object]
+motion = "sinusoidal"
+amplitude = [0.03, 0.02, 0.01]
+frequency_hz = 0.1
+TOML
+pids=()
+cleanup() {
+    for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+    for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
+    rm -rf "$work"
+}
+trap cleanup EXIT
+"$bin/handeyed" --prefix "$prefix" --iox-root "$root" 2>"$work/handeyed.log" &
+pids+=($!)
+daemon=$!
+"$bin/sim-plant" --config "$work/plant.toml" --prefix "$prefix" --iox-root "$root" 2>"$work/sim-plant.log" &
+pids+=($!)
+plant=$!
+ctl() { "$bin/handeyectl" --prefix "$prefix" --iox-root "$root" "$@"; }
+for _ in $(seq 1 100); do ctl status >/dev/null 2>&1 && break; sleep 0.2; done
+ctl target 0 0 0.1
+rss() { awk '/^VmRSS:/ { print $2 }' "/proc/$1/status"; }
+field() { python3 -c "import json,sys; print(json.load(sys.stdin)['$1'])"; }
+# iceoryx2 files of this instance: everything under its root, and the /dev/shm entries whose
+# names carry an id (service hash, node or port id) named by a file or directory under its root.
+iox_files() {
+    local n ids
+    n=$(find "$root" -type f | wc -l)
+    ids="$work/ids"
+    { find "$root" -type f -printf '%f\n' | sed -E 's/^iox2_//; s/\.[a-z_]+$//'
+      find "$root/nodes" -mindepth 1 -maxdepth 1 -type d -printf '%f\n' 2>/dev/null; } |
+        grep -E '^[0-9a-f]{16,}$' | sort -u >"$ids"
+    local shm=0
+    if [ -s "$ids" ]; then
+        shm=$(ls /dev/shm | grep -c -F -f "$ids" || true)
+    fi
+    echo $((n + shm))
+}
+printf '%8s %10s %10s %12s %10s %8s\n' "t [s]" "daemon KB" "plant KB" "cycles" "misses" "iox"
+start=$(date +%s)
+first_d="" first_p="" first_f="" first_c="" first_m="" first_t=""
+max_d=0 max_p=0 max_f=0
+while :; do
+    now=$(( $(date +%s) - start ))
+    kill -0 "$daemon" && kill -0 "$plant" || { echo "soak: a process died" >&2; exit 1; }
+    st=$(ctl status --json)
+    c=$(echo "$st" | field cycles)
+    m=$(echo "$st" | field deadline_misses)
+    d=$(rss "$daemon") p=$(rss "$plant") f=$(iox_files)
+    printf '%8d %10d %10d %12d %10d %8d\n' "$now" "$d" "$p" "$c" "$m" "$f"
+    if [ -z "$first_d" ]; then
+        first_d=$d first_p=$p first_f=$f first_c=$c first_m=$m first_t=$now
+    fi
+    [ "$d" -gt "$max_d" ] && max_d=$d
+    [ "$p" -gt "$max_p" ] && max_p=$p
+    [ "$f" -gt "$max_f" ] && max_f=$f
+    [ "$now" -ge "$duration" ] && break
+    sleep "$every"
+done
+elapsed=$((now - first_t))
+periods=$(( (c - first_c) + (m - first_m) ))
+echo "--- soak summary over ${elapsed} s ---"
+echo "daemon RSS ${first_d} -> ${d} KB (max ${max_d}); plant RSS ${first_p} -> ${p} KB (max ${max_p})"
+echo "cycles $((c - first_c)), deadline misses $((m - first_m)), periods accounted ${periods} of ~$((elapsed * 1000))"
+echo "iceoryx2 files ${first_f} -> ${f} (max ${max_f})"
+ok=1
+[ $((max_d - first_d)) -le "$slack_kb" ] || { echo "FAIL: daemon RSS grew by $((max_d - first_d)) KB"; ok=0; }
+[ $((max_p - first_p)) -le "$slack_kb" ] || { echo "FAIL: plant RSS grew by $((max_p - first_p)) KB"; ok=0; }
+[ "$max_f" -le "$first_f" ] || { echo "FAIL: iceoryx2 files grew from ${first_f} to ${max_f}"; ok=0; }
+if [ "$elapsed" -gt 0 ]; then
+    # Coarse: the wall clock here is sampled by this script, one status call apart.
+    lo=$(( elapsed * 1000 * 95 / 100 - 2000 ))
+    [ "$periods" -ge "$lo" ] || { echo "FAIL: only ${periods} periods accounted for"; ok=0; }
+fi
+[ "$ok" = 1 ] && echo "result: PASS" || { echo "result: FAIL"; exit 1; }

@@ -1,0 +1,378 @@
+//! Scenario files: one TOML document describing one run (schema in `docs/scenarios.md`).
+//! Parsed in two stages like every config here: a raw serde document that refuses unknown keys,
+//! then validation that refuses impossible values, naming the file, the dotted key and the
+//! reason. The `[plant]` and `[daemon]` sections are complete `sim-plant` and `handeyed`
+//! configurations, validated by their own validators.
+
+use handeye_core::config::daemon::{DaemonConfig, RawDaemonConfig, WeightsSource};
+use handeye_core::config::plant::{PlantConfig, RawPlantConfig};
+use handeye_core::config::{parse_toml, Check, ConfigError};
+use handeye_core::mapping::ControllerKind;
+use handeye_core::metrics::MetricParams;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// `[scenario]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawHeader {
+    /// Short name (used in tables and directory names).
+    pub name: String,
+    /// One line of what it shows.
+    #[serde(default)]
+    pub description: String,
+    /// Simulated time to run, s.
+    pub duration_s: f64,
+}
+
+/// One `[[targets]]` entry.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawTarget {
+    /// Simulation time at which the target is set, s.
+    pub time_s: f64,
+    /// The desired feature s* = [x, y, z].
+    pub feature: [f64; 3],
+}
+
+/// `[metrics]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawMetrics {
+    /// Settling band as a fraction of the initial error.
+    pub band: f64,
+    /// Final window of the steady-state figures, s.
+    pub final_window_s: f64,
+    /// Start of the RMS and drift window, s.
+    pub from_s: f64,
+    /// Threshold of the "below threshold" times.
+    pub threshold: f64,
+}
+
+impl Default for RawMetrics {
+    fn default() -> Self {
+        let m = MetricParams::default();
+        Self {
+            band: m.band,
+            final_window_s: m.final_window_s,
+            from_s: m.from_s,
+            threshold: m.threshold,
+        }
+    }
+}
+
+/// The whole raw document.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawScenario {
+    /// `[scenario]`.
+    pub scenario: RawHeader,
+    /// `[[targets]]`: the target schedule.
+    #[serde(default)]
+    pub targets: Vec<RawTarget>,
+    /// `[metrics]`.
+    #[serde(default)]
+    pub metrics: RawMetrics,
+    /// `[plant]`: a `sim-plant` config.
+    #[serde(default)]
+    pub plant: RawPlantConfig,
+    /// `[daemon]`: a `handeyed` config.
+    #[serde(default)]
+    pub daemon: RawDaemonConfig,
+}
+
+/// A validated scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// `[scenario]`.
+    pub header: RawHeader,
+    /// (time, target), increasing times.
+    pub targets: Vec<(f64, [f64; 3])>,
+    /// Metric parameters.
+    pub metrics: MetricParams,
+    /// The validated plant config (the runner projects ground truth with it).
+    pub plant: PlantConfig,
+    /// The daemon config as written to the run directory.
+    pub raw_daemon: RawDaemonConfig,
+    /// Its validated form.
+    pub daemon: DaemonConfig,
+}
+
+/// Prefixes the key of a nested validator's error with its section.
+fn nested(e: ConfigError, file: &str, section: &str) -> ConfigError {
+    match e {
+        ConfigError::Invalid { key, reason, .. } => ConfigError::Invalid {
+            file: file.into(),
+            key: format!("{section}.{key}"),
+            reason,
+        },
+        ConfigError::Parse { reason, .. } => ConfigError::Parse {
+            file: file.into(),
+            reason: format!("[{section}]: {reason}"),
+        },
+        other => other,
+    }
+}
+
+fn absolute(p: &str) -> String {
+    let path = Path::new(p);
+    if path.is_absolute() {
+        p.to_string()
+    } else {
+        std::env::current_dir()
+            .map(|d| d.join(path).display().to_string())
+            .unwrap_or_else(|_| p.to_string())
+    }
+}
+
+impl Scenario {
+    /// Loads and validates a scenario file. `controller` replaces `daemon.mapping.controller`
+    /// (for `scenario compare`); `plant_file` is where the runner will write the plant config,
+    /// used as `mapping.oracle_plant` when a calibrated controller names none.
+    pub fn load(
+        path: &Path,
+        controller: Option<ControllerKind>,
+        plant_file: &Path,
+    ) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Io {
+            file: file.clone(),
+            cause,
+        })?;
+        Self::from_toml_str(&text, &file, controller, plant_file)
+    }
+
+    /// [`Scenario::load`] from text.
+    pub fn from_toml_str(
+        text: &str,
+        file: &str,
+        controller: Option<ControllerKind>,
+        plant_file: &Path,
+    ) -> Result<Self, ConfigError> {
+        let mut raw: RawScenario = parse_toml(text, file)?;
+        let c = Check::new(file);
+        let h = &raw.scenario;
+        if h.name.is_empty()
+            || !h
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || "_-.".contains(ch))
+        {
+            return Err(c.err(
+                "scenario.name",
+                "must be non-empty and use only letters, digits, '_', '-', '.'",
+            ));
+        }
+        let duration = c.positive("scenario.duration_s", h.duration_s, 3600.0)?;
+        let m = &raw.metrics;
+        let metrics = MetricParams {
+            band: c.positive("metrics.band", m.band, 1.0)?,
+            final_window_s: c.positive("metrics.final_window_s", m.final_window_s, duration)?,
+            from_s: c.range("metrics.from_s", m.from_s, 0.0, duration)?,
+            threshold: c.positive("metrics.threshold", m.threshold, 10.0)?,
+        };
+        if metrics.from_s >= duration {
+            return Err(c.err(
+                "metrics.from_s",
+                format!("{} s is not before the end of the run", metrics.from_s),
+            ));
+        }
+        // The plant.
+        let plant = raw
+            .plant
+            .validate(file)
+            .map_err(|e| nested(e, file, "plant"))?;
+        // The daemon: the controller override, the oracle's plant file, absolute paths.
+        if let Some(k) = controller {
+            raw.daemon.mapping.controller = k.name().into();
+        }
+        let kind = ControllerKind::parse(&raw.daemon.mapping.controller);
+        if kind.is_some_and(|k| k.calibrated()) && raw.daemon.mapping.oracle_plant.is_empty() {
+            raw.daemon.mapping.oracle_plant = plant_file.display().to_string();
+        } else if !raw.daemon.mapping.oracle_plant.is_empty() {
+            raw.daemon.mapping.oracle_plant = absolute(&raw.daemon.mapping.oracle_plant);
+        }
+        let w = raw.daemon.mapping.weights.clone();
+        if !matches!(w.as_str(), "builtin" | "none" | "") {
+            raw.daemon.mapping.weights = absolute(&w);
+        }
+        let daemon = raw
+            .daemon
+            .validate(file)
+            .map_err(|e| nested(e, file, "daemon"))?;
+        if let WeightsSource::File(p) = &daemon.weights {
+            if daemon.mapping.controller == ControllerKind::Network && !p.exists() {
+                return Err(c.err(
+                    "daemon.mapping.weights",
+                    format!("weights file {} does not exist", p.display()),
+                ));
+            }
+        }
+        if daemon.mapping.controller == ControllerKind::Network
+            && daemon.weights == WeightsSource::None
+        {
+            return Err(c.err(
+                "daemon.mapping.weights",
+                "\"none\": the network controller needs a network to track",
+            ));
+        }
+        // The target schedule.
+        if raw.targets.is_empty() {
+            return Err(c.err("targets", "at least one [[targets]] entry is required"));
+        }
+        let mut targets = Vec::new();
+        let mut last = -1.0;
+        for (i, t) in raw.targets.iter().enumerate() {
+            let key = format!("targets[{i}].time_s");
+            let time = c.range(&key, t.time_s, 0.0, duration)?;
+            if time >= duration {
+                return Err(c.err(&key, format!("{time} s is not before the end of the run")));
+            }
+            if time <= last {
+                return Err(c.err(&key, "times must increase strictly"));
+            }
+            last = time;
+            let fkey = format!("targets[{i}].feature");
+            let f = c.vec3(&fkey, t.feature, -100.0, 100.0)?;
+            if !daemon.target_in_range(f) {
+                return Err(c.err(
+                    &fkey,
+                    format!(
+                        "{f:?} is outside the daemon's accepted range {:?} .. {:?}",
+                        daemon.target_min, daemon.target_max
+                    ),
+                ));
+            }
+            targets.push((time, f));
+        }
+        Ok(Self {
+            file: PathBuf::from(file),
+            header: raw.scenario,
+            targets,
+            metrics,
+            plant,
+            raw_daemon: raw.daemon,
+            daemon,
+        })
+    }
+
+    /// The controller this run uses.
+    pub fn controller(&self) -> ControllerKind {
+        self.daemon.mapping.controller
+    }
+
+    /// The daemon config file text (every key).
+    pub fn daemon_toml(&self) -> String {
+        format!(
+            "# handeyed config generated by `handeyectl scenario run` from {}\n{}",
+            self.file.display(),
+            toml::to_string(&self.raw_daemon).unwrap_or_default()
+        )
+    }
+
+    /// The plant config file text (every key, commented).
+    pub fn plant_toml(&self) -> String {
+        self.plant.to_toml()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const OK: &str = "[scenario]\nname = \"t\"\nduration_s = 10.0\n\
+                      [[targets]]\ntime_s = 0.0\nfeature = [0.0, 0.0, 0.1]\n";
+
+    fn load(text: &str) -> Result<Scenario, ConfigError> {
+        Scenario::from_toml_str(text, "s.toml", None, Path::new("/tmp/p.toml"))
+    }
+
+    #[test]
+    fn minimal_file_loads_with_defaults() {
+        let s = load(OK).unwrap();
+        assert_eq!(s.targets, vec![(0.0, [0.0, 0.0, 0.1])]);
+        assert_eq!(s.controller(), ControllerKind::Network);
+        let d: RawDaemonConfig = parse_toml(&s.daemon_toml(), "d").unwrap();
+        assert_eq!(d, s.raw_daemon);
+        assert!(PlantConfig::from_toml_str(&s.plant_toml(), "p", &Default::default()).is_ok());
+    }
+
+    #[test]
+    fn calibrated_controllers_get_the_plant_file() {
+        let s = Scenario::from_toml_str(
+            OK,
+            "s.toml",
+            Some(ControllerKind::JacobianOracle),
+            Path::new("/run/x/sim-plant.toml"),
+        )
+        .unwrap();
+        assert_eq!(
+            s.daemon.mapping.oracle_plant.as_deref(),
+            Some(Path::new("/run/x/sim-plant.toml"))
+        );
+    }
+
+    #[test]
+    fn unknown_keys_name_file_and_key() {
+        for (extra, key) in [
+            ("[plant.camera]\nfocal = 2.0\n", "focal"),
+            ("[daemon.generator]\nc3 = 1.0\n", "c3"),
+            ("[metrics]\nwindow = 1.0\n", "window"),
+            ("[extras]\nx = 1\n", "extras"),
+        ] {
+            let e = load(&format!("{OK}{extra}")).unwrap_err().to_string();
+            assert!(
+                e.contains("s.toml") && e.contains(key) && e.contains("unknown field"),
+                "{extra}: {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn impossible_values_name_file_key_and_reason() {
+        for (text, key) in [
+            (
+                format!("{OK}[plant.camera]\nrate_hz = -1.0\n"),
+                "plant.camera.rate_hz",
+            ),
+            (
+                format!("{OK}[daemon.servo]\nrate_hz = -1.0\n"),
+                "daemon.servo.rate_hz",
+            ),
+            (
+                format!("{OK}[plant.camera]\npitch_deg = 200.0\n"),
+                "plant.object.home",
+            ),
+            (
+                OK.replace("duration_s = 10.0", "duration_s = -1.0"),
+                "scenario.duration_s",
+            ),
+            (
+                format!("{OK}[[targets]]\ntime_s = 20.0\nfeature = [0.0, 0.0, 0.1]\n"),
+                "targets[1].time_s",
+            ),
+            (
+                format!("{OK}[[targets]]\ntime_s = 0.0\nfeature = [0.0, 0.0, 0.1]\n"),
+                "targets[1].time_s",
+            ),
+            (
+                OK.replace("[0.0, 0.0, 0.1]", "[0.0, 0.0, 5.0]"),
+                "targets[0].feature",
+            ),
+            (format!("{OK}[metrics]\nfrom_s = 10.0\n"), "metrics.from_s"),
+            (
+                format!("{OK}[daemon.mapping]\ncontroller = \"magic\"\n"),
+                "daemon.mapping.controller",
+            ),
+        ] {
+            let e = load(&text).unwrap_err().to_string();
+            assert!(e.contains("s.toml") && e.contains(key), "{text}: {e}");
+        }
+        let e = load(&format!("{OK}[plant.camera]\npitch_deg = 200.0\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not in the camera's view"), "{e}");
+    }
+}

@@ -1,0 +1,135 @@
+//! `handeyectl scenario`: reproducible scenario runs (issue 3). `run FILE --out DIR` runs one
+//! scenario file (schema: `docs/scenarios.md`) with real `sim-plant` and `handeyed` processes;
+//! `compare DIR --out OUT` runs every scenario in a folder with every controller and writes the
+//! results table into `docs/results.md`.
+
+pub mod compare;
+pub mod file;
+pub mod run;
+pub mod svg;
+
+use crate::conn::ConnArgs;
+use handeye_core::mapping::ControllerKind;
+use std::path::{Path, PathBuf};
+
+/// `scenario` subcommands.
+#[derive(Debug, clap::Subcommand)]
+pub enum ScenarioCmd {
+    /// Run one scenario file; write trace.csv, metrics.json and SVG plots into --out.
+    Run {
+        /// The scenario file (TOML).
+        file: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace the file's `daemon.mapping.controller`.
+        #[arg(long)]
+        controller: Option<String>,
+    },
+    /// Validate a scenario file and print what it would run.
+    Check {
+        /// The scenario file (TOML).
+        file: PathBuf,
+    },
+    /// Run every scenario in a folder with every controller; write the results table.
+    Compare {
+        /// Folder of scenario files (*.toml, run in name order).
+        dir: PathBuf,
+        /// Output folder (one subfolder per scenario and controller).
+        #[arg(long)]
+        out: PathBuf,
+        /// Markdown file whose results section is (re)written.
+        #[arg(long, default_value = "docs/results.md")]
+        table: PathBuf,
+        /// Only these controllers (comma-separated names); default all.
+        #[arg(long, value_delimiter = ',')]
+        controllers: Vec<String>,
+    },
+}
+
+fn parse_kind(s: &str) -> anyhow::Result<ControllerKind> {
+    ControllerKind::parse(s).ok_or_else(|| {
+        anyhow::anyhow!(
+            "unknown controller {s:?}; use one of {}",
+            ControllerKind::ALL.map(|k| k.name()).join(", ")
+        )
+    })
+}
+
+/// Runs a `scenario` subcommand.
+pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
+    match cmd {
+        ScenarioCmd::Run {
+            file,
+            out,
+            controller,
+        } => {
+            let kind = controller.as_deref().map(parse_kind).transpose()?;
+            let s = file::Scenario::load(file, kind, &out.join("sim-plant.toml"))?;
+            println!(
+                "scenario {}: {} s with controller {}",
+                s.header.name,
+                s.header.duration_s,
+                s.controller().label()
+            );
+            let o = run::run(&s, conn, out)?;
+            print_summary(&o);
+            Ok(())
+        }
+        ScenarioCmd::Check { file } => {
+            let s = file::Scenario::load(file, None, Path::new("sim-plant.toml"))?;
+            println!(
+                "scenario {} ok: {} s, {} target(s), controller {}",
+                s.header.name,
+                s.header.duration_s,
+                s.targets.len(),
+                s.controller().label()
+            );
+            Ok(())
+        }
+        ScenarioCmd::Compare {
+            dir,
+            out,
+            table,
+            controllers,
+        } => {
+            let kinds = if controllers.is_empty() {
+                ControllerKind::ALL.to_vec()
+            } else {
+                controllers
+                    .iter()
+                    .map(|c| parse_kind(c))
+                    .collect::<anyhow::Result<_>>()?
+            };
+            compare::run(conn, dir, out, table, &kinds)
+        }
+    }
+}
+
+/// One summary block on stdout.
+pub fn print_summary(o: &run::Outcome) {
+    let m = &o.metrics;
+    let opt = |v: Option<f64>| {
+        v.map(|x| format!("{x:.2} s"))
+            .unwrap_or_else(|| "never".into())
+    };
+    println!(
+        "{} / {}: settling {} (2 % band), overshoot {:.1} %, steady state mean {:.3e} max {:.3e}, \
+         RMS {:.3e}, peak accel {:.3} m/s², drift {:.2} mm, in view {}, deadline misses {} of {} cycles, \
+         mapping faults {}",
+        o.name,
+        o.controller.label(),
+        opt(m.settling_time_s),
+        m.overshoot_pct,
+        m.steady_state_mean,
+        m.steady_state_max,
+        m.rms_error,
+        m.peak_accel,
+        m.offset_drift_max_m * 1e3,
+        m.stayed_in_view,
+        o.deadline_misses,
+        o.cycles,
+        o.faults
+    );
+    println!("outputs in {}", o.dir.display());
+}

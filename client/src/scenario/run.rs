@@ -1,0 +1,453 @@
+//! `handeyectl scenario run`: one scenario with real processes. Writes the two generated config
+//! files into the output directory, starts `handeyed` and `sim-plant` on a private service
+//! prefix, sets the targets on the plant's simulation clock, records every frame's ground truth
+//! with the features, commands and regime, and writes `trace.csv`, `metrics.json` and the plots.
+
+use super::file::Scenario;
+use super::svg::{Plot, Series, PALETTE};
+use crate::conn::{Conn, ConnArgs};
+use anyhow::{anyhow, bail, Context};
+use handeye_core::ipc::{
+    self, qos, result, service, validity, Command, CommandMode, FeatureSample, GroundTruth,
+    Request, RequestKind, Status,
+};
+use handeye_core::mapping::ControllerKind;
+use handeye_core::metrics::{self, Metrics, Row};
+use handeye_core::vec3::{norm, sub, V3};
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command as Proc, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+static RUNS: AtomicU32 = AtomicU32::new(0);
+
+/// Child processes, stopped with SIGTERM (then SIGKILL) and reaped on drop.
+struct Children(Vec<(String, Child)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c) in self.0.iter_mut() {
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        for (_, c) in self.0.iter_mut() {
+            loop {
+                match c.try_wait() {
+                    Ok(Some(_)) => break,
+                    Ok(None) if Instant::now() < deadline => {
+                        std::thread::sleep(Duration::from_millis(10))
+                    }
+                    _ => {
+                        let _ = c.kill();
+                        let _ = c.wait();
+                        break;
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl Children {
+    fn check(&mut self) -> anyhow::Result<()> {
+        for (name, c) in self.0.iter_mut() {
+            if let Ok(Some(st)) = c.try_wait() {
+                bail!("{name} exited early with {st} (see its log in the output directory)");
+            }
+        }
+        Ok(())
+    }
+}
+
+fn sibling(name: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating handeyectl")?;
+    let p = exe
+        .parent()
+        .map(|d| d.join(name))
+        .ok_or_else(|| anyhow!("no parent dir"))?;
+    if !p.exists() {
+        bail!(
+            "{} not found next to handeyectl; build the workspace first (cargo build --release)",
+            p.display()
+        );
+    }
+    Ok(p)
+}
+
+fn spawn(bin: &str, args: &[String], log: &Path) -> anyhow::Result<Child> {
+    let log = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+    Proc::new(sibling(bin)?)
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .with_context(|| format!("starting {bin}"))
+}
+
+/// Everything one run produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// Scenario name.
+    pub name: String,
+    /// Controller.
+    pub controller: ControllerKind,
+    /// Metrics.
+    pub metrics: Metrics,
+    /// Daemon deadline misses and cycles.
+    pub deadline_misses: u64,
+    /// Servo cycles.
+    pub cycles: u64,
+    /// Mapping faults (non-finite commands replaced by rest).
+    pub faults: u64,
+    /// (t, error) for overlays.
+    pub errors: Vec<(f64, f64)>,
+    /// Output directory.
+    pub dir: PathBuf,
+}
+
+/// A recorded frame before joining.
+struct Truth {
+    t: f64,
+    gt: GroundTruth,
+}
+
+/// Runs `scenario` and writes its outputs into `out`.
+pub fn run(scenario: &Scenario, conn_args: &ConnArgs, out: &Path) -> anyhow::Result<Outcome> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let plant_file = out.join("sim-plant.toml");
+    let daemon_file = out.join("handeyed.toml");
+    std::fs::write(&plant_file, scenario.plant_toml())?;
+    std::fs::write(&daemon_file, scenario.daemon_toml())?;
+    let n = RUNS.fetch_add(1, Ordering::SeqCst);
+    let mut conn_args = conn_args.clone();
+    if conn_args.prefix == "handeye/" {
+        conn_args.prefix = format!("handeye-scn-{}-{n}/", std::process::id());
+    }
+    let mut common = vec!["--prefix".to_string(), conn_args.prefix.clone()];
+    if !conn_args.iox_root.is_empty() {
+        common.extend(["--iox-root".to_string(), conn_args.iox_root.clone()]);
+    }
+    let mut children = Children(Vec::new());
+    let mut dargs = common.clone();
+    dargs.extend(["--config".into(), daemon_file.display().to_string()]);
+    children.0.push((
+        "handeyed".into(),
+        spawn("handeyed", &dargs, &out.join("handeyed.log"))?,
+    ));
+    let t0 = Instant::now();
+    let conn = loop {
+        children.check()?;
+        match Conn::open(&conn_args) {
+            Ok(c) => break c,
+            Err(e) if t0.elapsed() > Duration::from_secs(20) => {
+                return Err(e.context("handeyed did not come up within 20 s"))
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+        }
+    };
+    // Subscribe before the plant starts, so that the trace starts at step 0.
+    let gt_svc = ipc::open_stream::<GroundTruth>(
+        &conn.node,
+        &conn.settings,
+        service::GROUND_TRUTH,
+        qos::LATEST_BUFFER,
+    )?;
+    let gt_sub = gt_svc
+        .subscriber_builder()
+        .buffer_size(qos::LATEST_BUFFER)
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let f_svc = ipc::open_stream::<FeatureSample>(
+        &conn.node,
+        &conn.settings,
+        service::FEATURES,
+        qos::LATEST_BUFFER,
+    )?;
+    let f_sub = f_svc
+        .subscriber_builder()
+        .buffer_size(qos::LATEST_BUFFER)
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let c_svc = ipc::open_stream::<Command>(
+        &conn.node,
+        &conn.settings,
+        service::COMMANDS,
+        qos::LATEST_BUFFER,
+    )?;
+    let c_sub = c_svc
+        .subscriber_builder()
+        .buffer_size(qos::LATEST_BUFFER)
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let s_svc = ipc::open_stream::<Status>(
+        &conn.node,
+        &conn.settings,
+        service::STATUS,
+        qos::LATEST_BUFFER,
+    )?;
+    let s_sub = s_svc
+        .subscriber_builder()
+        .buffer_size(qos::LATEST_BUFFER)
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let mut pargs = common.clone();
+    pargs.extend(["--config".into(), plant_file.display().to_string()]);
+    children.0.push((
+        "sim-plant".into(),
+        spawn("sim-plant", &pargs, &out.join("sim-plant.log"))?,
+    ));
+
+    let dt = scenario.plant.physics.dt();
+    let duration = scenario.header.duration_s;
+    let mut truths: Vec<Truth> = Vec::new();
+    let mut features: HashMap<u64, FeatureSample> = HashMap::new();
+    let mut commands: Vec<(u64, V3, u32)> = Vec::new();
+    let mut statuses: Vec<(u64, u32)> = Vec::new();
+    let mut applied: Vec<(f64, V3)> = Vec::new();
+    let mut next_target = 0usize;
+    let mut sim_t = -1.0f64;
+    let mut last_gt = Instant::now();
+    let started = Instant::now();
+    while sim_t < duration {
+        children.check()?;
+        while let Ok(Some(g)) = gt_sub.receive() {
+            let g = *g;
+            sim_t = g.step as f64 * dt;
+            truths.push(Truth { t: sim_t, gt: g });
+            last_gt = Instant::now();
+        }
+        while let Ok(Some(f)) = f_sub.receive() {
+            features.insert(f.capture_time_ns, *f);
+        }
+        while let Ok(Some(c)) = c_sub.receive() {
+            commands.push((c.send_time_ns, c.accel, c.mode));
+        }
+        while let Ok(Some(s)) = s_sub.receive() {
+            statuses.push((s.time_ns, s.regime));
+        }
+        if let Some(&(time, target)) = scenario.targets.get(next_target) {
+            if sim_t >= time {
+                let r = conn.request(Request {
+                    kind: RequestKind::SetTarget as u32,
+                    target,
+                    ..Default::default()
+                })?;
+                match r.result {
+                    result::OK => {
+                        applied.push((sim_t.max(time), target));
+                        next_target += 1;
+                    }
+                    result::BUSY => {}
+                    code => bail!(
+                        "the daemon refused target {target:?}: {}",
+                        crate::conn::result_message(code)
+                    ),
+                }
+            }
+        }
+        if last_gt.elapsed() > Duration::from_secs(10) {
+            bail!("no ground truth from sim-plant for 10 s");
+        }
+        if started.elapsed().as_secs_f64() > 3.0 * duration + 60.0 {
+            bail!("hang guard: the run took more than 3 × its duration + 60 s of wall time");
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let status = conn.request(Request::default())?.status;
+    drop(children);
+
+    // Join: one row per frame.
+    let cam = &scenario.plant.camera;
+    let obj = &scenario.plant.object;
+    let mut rows = Vec::with_capacity(truths.len());
+    let mut csv = std::io::BufWriter::new(std::fs::File::create(out.join("trace.csv"))?);
+    writeln!(
+        csv,
+        "t,x,y,z,valid,x_true,y_true,z_true,tx,ty,tz,error,ax,ay,az,mode,regime,\
+         hand_x,hand_y,hand_z,hand_vx,hand_vy,hand_vz,obj_x,obj_y,obj_z"
+    )?;
+    let (mut ci, mut si, mut ti) = (0usize, 0usize, 0usize);
+    let (mut cmd, mut mode, mut regime) = ([0.0; 3], 0u32, 0u32);
+    let mut target: Option<V3> = None;
+    for tr in &truths {
+        let g = &tr.gt;
+        while ci < commands.len() && commands[ci].0 <= g.time_ns {
+            (cmd, mode) = (commands[ci].1, commands[ci].2);
+            ci += 1;
+        }
+        while si < statuses.len() && statuses[si].0 <= g.time_ns {
+            regime = statuses[si].1;
+            si += 1;
+        }
+        while ti < applied.len() && applied[ti].0 <= tr.t {
+            target = Some(applied[ti].1);
+            ti += 1;
+        }
+        let view = cam.view(g.hand_pos, g.object_pos, obj);
+        let truth = view.feature();
+        let f = features.get(&g.time_ns);
+        let valid = f.map(|f| f.valid == validity::VALID);
+        let meas = match f {
+            Some(f) if f.valid == validity::VALID => f.feature,
+            _ => [f64::NAN; 3],
+        };
+        let err = target.map(|t| norm(sub(truth, t))).unwrap_or(f64::NAN);
+        let tt = target.unwrap_or([f64::NAN; 3]);
+        writeln!(
+            csv,
+            "{:.4},{:e},{:e},{:e},{},{:e},{:e},{:e},{},{},{},{:e},{:e},{:e},{:e},{},{},{:.7},{:.7},{:.7},{:.7},{:.7},{:.7},{:.7},{:.7},{:.7}",
+            tr.t, meas[0], meas[1], meas[2],
+            match valid { Some(true) => 1, Some(false) => 0, None => -1 },
+            truth[0], truth[1], truth[2], tt[0], tt[1], tt[2], err,
+            cmd[0], cmd[1], cmd[2], CommandMode::from_u32(mode).map(|m| m as i32).unwrap_or(-1), regime,
+            g.hand_pos[0], g.hand_pos[1], g.hand_pos[2], g.hand_vel[0], g.hand_vel[1], g.hand_vel[2],
+            g.object_pos[0], g.object_pos[1], g.object_pos[2]
+        )?;
+        rows.push(Row {
+            t: tr.t,
+            feature: truth,
+            target,
+            // A frame not received (lost in a full buffer) is not counted as out of view.
+            in_view: valid.unwrap_or(true) && view.is_valid(cam.min_depth, cam.fov_half_width),
+            hand: g.hand_pos,
+            object: g.object_pos,
+            regime,
+        });
+    }
+    csv.flush()?;
+    let accels: Vec<V3> = commands
+        .iter()
+        .filter(|c| c.2 != CommandMode::Rest as u32)
+        .map(|c| c.1)
+        .collect();
+    let m = metrics::compute(&rows, &accels, &scenario.metrics);
+    let controller = scenario.controller();
+    let json = serde_json::json!({
+        "scenario": scenario.header.name,
+        "description": scenario.header.description,
+        "file": scenario.file.display().to_string(),
+        "controller": controller.name(),
+        "controller_label": controller.label(),
+        "calibrated": controller.calibrated(),
+        "duration_s": duration,
+        "targets": scenario.targets,
+        "metric_params": {
+            "band": scenario.metrics.band,
+            "final_window_s": scenario.metrics.final_window_s,
+            "from_s": scenario.metrics.from_s,
+            "threshold": scenario.metrics.threshold,
+        },
+        "metrics": m,
+        "daemon": {
+            "cycles": status.cycles,
+            "deadline_misses": status.deadline_misses,
+            "rejected_features": status.rejected_features,
+            "faults": status.faults,
+        },
+        "plant_log": std::fs::read_to_string(out.join("sim-plant.log"))
+            .ok()
+            .and_then(|l| l.lines().find(|x| x.contains("stopped after")).map(str::to_string)),
+        "frames_received": features.len(),
+        "commands_received": commands.len(),
+    });
+    std::fs::write(
+        out.join("metrics.json"),
+        serde_json::to_string_pretty(&json)? + "\n",
+    )?;
+    let errors: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r.t,
+                r.target
+                    .map(|t| norm(sub(r.feature, t)))
+                    .unwrap_or(f64::NAN),
+            )
+        })
+        .collect();
+    let label = format!("{} — {}", scenario.header.name, controller.label());
+    let markers: Vec<(f64, String)> = applied
+        .iter()
+        .map(|(t, _)| (*t, "target".to_string()))
+        .collect();
+    std::fs::write(
+        out.join("fig5.svg"),
+        fig5_plot(&label, &rows, &markers).render(),
+    )?;
+    std::fs::write(
+        out.join("error.svg"),
+        error_plot(
+            &format!("{label}: feature error"),
+            vec![(controller.label().to_string(), errors.clone())],
+            markers,
+        )
+        .render(),
+    )?;
+    Ok(Outcome {
+        name: scenario.header.name.clone(),
+        controller,
+        metrics: m,
+        deadline_misses: status.deadline_misses,
+        cycles: status.cycles,
+        faults: status.faults,
+        errors,
+        dir: out.to_path_buf(),
+    })
+}
+
+/// Hand X, Y, Z (solid) against object X, Y, Z (dashed) over time, as in the paper's Fig. 5.
+pub fn fig5_plot(title: &str, rows: &[Row], markers: &[(f64, String)]) -> Plot {
+    let mut series = Vec::new();
+    for (i, axis) in ["X", "Y", "Z"].iter().enumerate() {
+        series.push(Series {
+            label: format!("{axis}_h (hand)"),
+            color: PALETTE[i],
+            dashed: false,
+            points: rows.iter().map(|r| (r.t, r.hand[i])).collect(),
+        });
+        series.push(Series {
+            label: format!("{axis}_o (object)"),
+            color: PALETTE[i],
+            dashed: true,
+            points: rows.iter().map(|r| (r.t, r.object[i])).collect(),
+        });
+    }
+    Plot {
+        title: format!("{title}: hand and object, base frame"),
+        x_label: "t [s]".into(),
+        y_label: "position [m]".into(),
+        log_y: false,
+        log_floor: 0.0,
+        series,
+        markers: markers.to_vec(),
+    }
+}
+
+/// Feature error on a log scale, one line per run.
+pub fn error_plot(
+    title: &str,
+    runs: Vec<(String, Vec<(f64, f64)>)>,
+    markers: Vec<(f64, String)>,
+) -> Plot {
+    Plot {
+        title: title.into(),
+        x_label: "t [s]".into(),
+        y_label: "|s − s*| [normalised image units]".into(),
+        log_y: true,
+        log_floor: 1e-17,
+        series: runs
+            .into_iter()
+            .enumerate()
+            .map(|(i, (label, points))| Series {
+                label,
+                color: PALETTE[i % PALETTE.len()],
+                dashed: false,
+                points,
+            })
+            .collect(),
+        markers,
+    }
+}

@@ -1,0 +1,307 @@
+//! Real-time set-up of the daemon, done once before the servo loop starts: locked memory,
+//! `/dev/cpu_dma_latency` held at 0 (process-wide), the servo thread pinned to its CPU under
+//! SCHED_FIFO with a prefaulted stack, and the daemon's other threads kept off that CPU.
+//!
+//! Each measure is configured in `[rt]`. When the system does not permit one, the daemon says so
+//! with one warning on stderr and runs without it; what is in force is reported in
+//! `Status::rt_flags`, `rt_priority` and `rt_cpu`.
+
+use handeye_core::config::daemon::RtParams;
+use handeye_core::ipc::rt_flags;
+use std::fs::File;
+use std::io::Write;
+
+/// Linux capability numbers (linux/capability.h).
+const CAP_IPC_LOCK: u32 = 14;
+
+/// One warning line on stderr.
+pub fn warn(msg: &str) {
+    eprintln!("handeyed: warning: {msg}");
+}
+
+/// True when this process holds capability `cap` in its effective set (from /proc/self/status).
+fn has_capability(cap: u32) -> bool {
+    let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
+        return false;
+    };
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("CapEff:"))
+        .and_then(|hex| u64::from_str_radix(hex.trim(), 16).ok())
+        .is_some_and(|bits| bits & (1u64 << cap) != 0)
+}
+
+/// The process-wide measures in force; keep it alive for the daemon's life (it holds the
+/// `/dev/cpu_dma_latency` file open).
+pub struct ProcessRt {
+    /// [`rt_flags::MEMORY_LOCKED`] and [`rt_flags::DMA_LATENCY`] bits.
+    pub flags: u32,
+    _dma_latency: Option<File>,
+}
+
+fn lock_memory() -> Result<(), String> {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes into a valid rlimit.
+    let have_limit = unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut lim) } == 0;
+    if have_limit && lim.rlim_cur != libc::RLIM_INFINITY && !has_capability(CAP_IPC_LOCK) {
+        return Err(format!(
+            "rt.lock_memory: memory not locked: RLIMIT_MEMLOCK is {} KiB and CAP_IPC_LOCK is not \
+             held, and locking all future memory under a finite limit would make later \
+             allocations fail (set LimitMEMLOCK=infinity or grant CAP_IPC_LOCK)",
+            lim.rlim_cur / 1024
+        ));
+    }
+    // SAFETY: mlockall has no memory-safety preconditions.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        return Err(format!(
+            "rt.lock_memory: mlockall(MCL_CURRENT | MCL_FUTURE) failed: {}; memory not locked",
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(())
+}
+
+fn hold_dma_latency() -> Result<File, String> {
+    let path = "/dev/cpu_dma_latency";
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(path)
+        .map_err(|e| format!("rt.cpu_dma_latency: cannot open {path}: {e}; not held"))?;
+    f.write_all(&0i32.to_ne_bytes())
+        .map_err(|e| format!("rt.cpu_dma_latency: cannot write 0 to {path}: {e}; not held"))?;
+    Ok(f)
+}
+
+/// Locks memory and holds the DMA latency at 0, as configured; call before any thread starts.
+pub fn setup_process(p: &RtParams) -> ProcessRt {
+    let mut flags = 0;
+    if p.lock_memory {
+        match lock_memory() {
+            Ok(()) => flags |= rt_flags::MEMORY_LOCKED,
+            Err(why) => warn(&why),
+        }
+    }
+    let dma = if p.cpu_dma_latency {
+        match hold_dma_latency() {
+            Ok(f) => {
+                flags |= rt_flags::DMA_LATENCY;
+                Some(f)
+            }
+            Err(why) => {
+                warn(&why);
+                None
+            }
+        }
+    } else {
+        None
+    };
+    ProcessRt {
+        flags,
+        _dma_latency: dma,
+    }
+}
+
+/// Restricts the calling thread (and the threads it spawns later, which inherit its mask) to
+/// the allowed CPUs other than the servo CPU. Does nothing without pinning or without another
+/// CPU.
+pub fn keep_off_servo_cpu(p: &RtParams) {
+    let Some(servo) = p.cpu else {
+        return;
+    };
+    let allowed = core_affinity::get_core_ids().unwrap_or_default();
+    let others: Vec<usize> = allowed
+        .iter()
+        .map(|c| c.id)
+        .filter(|&id| id != servo)
+        .collect();
+    if others.is_empty() {
+        warn(&format!(
+            "rt.cpu {servo}: no other CPU is allowed to this process; the daemon's other threads \
+             share CPU {servo} with the servo thread"
+        ));
+        return;
+    }
+    // SAFETY: cpu_set_t is plain data; CPU_ZERO/CPU_SET only write into it; sched_setaffinity
+    // reads it.
+    let r = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_ZERO(&mut set);
+        for id in &others {
+            libc::CPU_SET(*id, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if r != 0 {
+        warn(&format!(
+            "rt.cpu {servo}: cannot move the other threads off CPU {servo}: {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+}
+
+/// The servo thread's measures in force.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ThreadRt {
+    /// [`rt_flags::FIFO`] and [`rt_flags::PINNED`] bits.
+    pub flags: u32,
+    /// SCHED_FIFO priority in force (0: SCHED_OTHER).
+    pub priority: u32,
+    /// CPU pinned to (-1: none).
+    pub cpu: i32,
+}
+
+/// Touches `bytes` of stack below the caller so that the loop never faults a stack page in.
+#[inline(never)]
+fn prefault_stack(bytes: usize) {
+    const CHUNK: usize = 16 * 1024;
+    #[inline(never)]
+    fn touch(n: usize) {
+        let mut buf = [0u8; CHUNK];
+        for i in (0..CHUNK).step_by(4096) {
+            // SAFETY: i < CHUNK, inside buf.
+            unsafe { std::ptr::write_volatile(buf.as_mut_ptr().add(i), 1) };
+        }
+        std::hint::black_box(&buf);
+        if n > 1 {
+            touch(n - 1);
+        }
+    }
+    if bytes > 0 {
+        touch(bytes.div_ceil(CHUNK));
+    }
+}
+
+/// Stack size for the servo thread: room for the prefaulted part plus ordinary use. (With
+/// locked memory every thread's whole stack is resident, so the threads get what they need
+/// rather than the 2 MiB default.)
+pub fn servo_stack_size(p: &RtParams) -> usize {
+    p.prefault_stack_bytes + 1024 * 1024
+}
+
+/// Stack size for the reporting thread (iceoryx2 set-up, 17 KiB responses, serialization).
+pub const REPORT_STACK: usize = 1024 * 1024;
+
+/// Stack size for the supervisor thread.
+pub const SUPERVISOR_STACK: usize = 256 * 1024;
+
+/// Pins the calling (servo) thread, raises it to SCHED_FIFO and prefaults its stack, as
+/// configured; each refusal falls back with one warning.
+pub fn setup_servo_thread(p: &RtParams) -> ThreadRt {
+    let mut out = ThreadRt {
+        flags: 0,
+        priority: 0,
+        cpu: -1,
+    };
+    if let Some(cpu) = p.cpu {
+        if core_affinity::set_for_current(core_affinity::CoreId { id: cpu }) {
+            out.flags |= rt_flags::PINNED;
+            out.cpu = cpu as i32;
+        } else {
+            warn(&format!(
+                "rt.cpu {cpu}: cannot pin the servo thread to CPU {cpu} ({}); it runs unpinned",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if p.priority > 0 {
+        let param = libc::sched_param {
+            sched_priority: p.priority as libc::c_int,
+        };
+        // SAFETY: valid sched_param for the calling thread.
+        let r =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        if r == 0 {
+            out.flags |= rt_flags::FIFO;
+            out.priority = p.priority;
+        } else {
+            warn(&format!(
+                "rt.priority {}: SCHED_FIFO refused ({}); the servo thread runs SCHED_OTHER \
+                 (grant CAP_SYS_NICE or raise RLIMIT_RTPRIO, e.g. LimitRTPRIO=)",
+                p.priority,
+                std::io::Error::from_raw_os_error(r)
+            ));
+        }
+    }
+    prefault_stack(p.prefault_stack_bytes);
+    out
+}
+
+/// One line describing what is in force, for the start-up log.
+pub fn describe(flags: u32, priority: u32, cpu: i32) -> String {
+    let mut parts = Vec::new();
+    parts.push(if flags & rt_flags::FIFO != 0 {
+        format!("SCHED_FIFO {priority}")
+    } else {
+        "SCHED_OTHER".to_string()
+    });
+    parts.push(if flags & rt_flags::PINNED != 0 {
+        format!("pinned to CPU {cpu}")
+    } else {
+        "not pinned".to_string()
+    });
+    parts.push(
+        if flags & rt_flags::MEMORY_LOCKED != 0 {
+            "memory locked"
+        } else {
+            "memory not locked"
+        }
+        .to_string(),
+    );
+    parts.push(
+        if flags & rt_flags::DMA_LATENCY != 0 {
+            "cpu_dma_latency 0 held"
+        } else {
+            "cpu_dma_latency not held"
+        }
+        .to_string(),
+    );
+    parts.join(", ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn prefault_touches_the_stack_and_returns() {
+        prefault_stack(256 * 1024);
+        prefault_stack(0);
+    }
+
+    #[test]
+    fn disabled_measures_do_nothing_and_warn_nothing() {
+        let p = RtParams {
+            priority: 0,
+            cpu: None,
+            lock_memory: false,
+            prefault_stack_bytes: 0,
+            cpu_dma_latency: false,
+        };
+        assert_eq!(setup_process(&p).flags, 0);
+        let t = std::thread::spawn(move || setup_servo_thread(&p))
+            .join()
+            .unwrap();
+        assert_eq!(
+            t,
+            ThreadRt {
+                flags: 0,
+                priority: 0,
+                cpu: -1
+            }
+        );
+    }
+
+    #[test]
+    fn describe_names_every_measure() {
+        let all =
+            rt_flags::FIFO | rt_flags::PINNED | rt_flags::MEMORY_LOCKED | rt_flags::DMA_LATENCY;
+        assert_eq!(
+            describe(all, 80, 1),
+            "SCHED_FIFO 80, pinned to CPU 1, memory locked, cpu_dma_latency 0 held"
+        );
+        assert!(describe(0, 0, -1).starts_with("SCHED_OTHER, not pinned"));
+    }
+}

@@ -1,0 +1,222 @@
+"""The handeye wire contract (docs/ipc.md), as far as a plant needs it, for iceoryx2's Python bindings.
+
+This module is written from docs/ipc.md alone. It holds:
+
+- the three payloads a plant exchanges, as ``ctypes.Structure`` types whose ``type_name()`` is the
+  Rust ``#[type_name]`` (sections 3.1-3.3), with their sizes checked at import;
+- the enumerations a plant reads or writes (section 3.8);
+- the iceoryx2 instance: a config built in code with ``global.prefix`` and the root path
+  (section 1), and a node with iceoryx2's signal handling disabled;
+- the publish-subscribe QoS every handeye process opens its streams with (section 2.1), and
+  that of the frame event (section 2.4), so that whichever process comes first creates the
+  service with properties the others accept;
+- latest-value reading (section 2.2): drain the subscriber and keep the newest sample.
+"""
+
+import ctypes
+import re
+
+import iceoryx2 as iox2
+
+#: iceoryx2 version the contract requires on every side (the version is part of the names of
+#: iceoryx2's shared-memory segments: another version silently sees nothing).
+ICEORYX2_VERSION = "0.10"
+
+#: ``Status.contract_version`` of the contract this module implements. (Version 2 added the
+#: daemon's real-time status fields and the frame_event, plant_latency and report services; the
+#: plant payloads are those of version 1.)
+CONTRACT_VERSION = 2
+
+
+# --- payloads (docs/ipc.md section 3) ---------------------------------------------------------
+
+Vec3 = ctypes.c_double * 3
+
+
+class FeatureSample(ctypes.Structure):
+    """plant -> daemon on ``<prefix>features``; 48 bytes, alignment 8."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),  # frame counter: 1, 2, ... (valid or not)
+        ("capture_time_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC exposure instant
+        ("feature", Vec3),  # [x, y, z], normalised image units
+        ("valid", ctypes.c_uint32),  # VALID / INVALID
+        ("reserved", ctypes.c_uint32),  # 0
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "handeye::FeatureSample"
+
+
+class Command(ctypes.Structure):
+    """daemon -> plant on ``<prefix>commands``; 64 bytes, alignment 8."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),  # command counter of the daemon run
+        ("feature_seq", ctypes.c_uint64),  # newest accepted FeatureSample.seq (0: none)
+        ("feature_capture_time_ns", ctypes.c_uint64),  # its capture time (0: none)
+        ("send_time_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC send instant
+        ("accel", Vec3),  # hand acceleration, m/s^2, base frame
+        ("mode", ctypes.c_uint32),  # CMD_REST / CMD_TRACK / CMD_COLLECT
+        ("reserved", ctypes.c_uint32),  # 0
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "handeye::Command"
+
+
+class GroundTruth(ctypes.Structure):
+    """plant -> observers on ``<prefix>ground_truth``; 104 bytes, alignment 8. Never read by the
+    controller."""
+
+    _fields_ = [
+        ("step", ctypes.c_uint64),  # physics step index of this state (first step: 0)
+        ("time_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC instant (= capture time of the frame)
+        ("hand_pos", Vec3),  # m, base frame
+        ("hand_vel", Vec3),  # m/s, base frame
+        ("object_pos", Vec3),  # feature point, m, base frame
+        ("last_command_seq", ctypes.c_uint64),  # seq of the last applied command (0: none)
+        ("resting", ctypes.c_uint32),  # 1 while no acceleration is applied
+        ("reserved", ctypes.c_uint32),  # 0
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "handeye::GroundTruth"
+
+
+def _check_layout(t, size, offsets):
+    assert ctypes.sizeof(t) == size, (t.__name__, ctypes.sizeof(t))
+    assert ctypes.alignment(t) == 8, (t.__name__, ctypes.alignment(t))
+    for name, offset in offsets.items():
+        assert getattr(t, name).offset == offset, (t.__name__, name)
+
+
+_check_layout(FeatureSample, 48, {"capture_time_ns": 8, "feature": 16, "valid": 40, "reserved": 44})
+_check_layout(Command, 64, {"feature_seq": 8, "send_time_ns": 24, "accel": 32, "mode": 56})
+_check_layout(
+    GroundTruth,
+    104,
+    {"time_ns": 8, "hand_pos": 16, "hand_vel": 40, "object_pos": 64,
+     "last_command_seq": 88, "resting": 96, "reserved": 100},
+)
+
+
+# --- enumerations (docs/ipc.md section 3.8) ---------------------------------------------------
+
+INVALID = 0
+VALID = 1
+
+CMD_REST = 0
+CMD_TRACK = 1
+CMD_COLLECT = 2
+
+
+# --- services and QoS (docs/ipc.md section 2) -------------------------------------------------
+
+FEATURES = "features"
+COMMANDS = "commands"
+GROUND_TRUTH = "ground_truth"
+#: Event (no payload) notified right after each FeatureSample (section 2.4); optional for a
+#: plant, it wakes a daemon running with servo.trigger = "frame", frame_wait = "event".
+FRAME_EVENT = "frame_event"
+
+#: Subscriber buffer of the latest-value streams (features, commands, ground_truth, status).
+LATEST_BUFFER = 4
+MAX_SUBSCRIBERS = 16
+MAX_PUBLISHERS = 4
+MAX_NODES = 32
+MAX_NOTIFIERS = 4
+MAX_LISTENERS = 16
+
+_PREFIX_CHARS = re.compile(r"^[A-Za-z0-9_.\-/]*$")
+
+
+class ContractError(Exception):
+    """A setting the contract does not allow (bad prefix or root path)."""
+
+
+def check_service_prefix(prefix: str) -> str:
+    """The prefix is used verbatim (no '/' inserted); only letters, digits, _ - . / allowed."""
+    if not _PREFIX_CHARS.match(prefix):
+        raise ContractError(
+            f"service prefix {prefix!r} may contain only letters, digits, '_', '-', '.' and '/'"
+        )
+    return prefix
+
+
+def iceoryx2_config(root: str, global_prefix: str = "iox2_"):
+    """The iceoryx2 config of a handeye instance, built in code (never read from a file):
+    iceoryx2's defaults with ``global.prefix`` and, if ``root`` is not empty, the root path
+    (absolute, with a trailing '/')."""
+    cfg = iox2.config.default()
+    cfg.global_cfg.prefix = iox2.FileName.new(global_prefix)
+    if root:
+        if not root.startswith("/"):
+            raise ContractError(f"iceoryx2 root {root!r} must be an absolute path or empty")
+        if not root.endswith("/"):
+            root += "/"
+        cfg.global_cfg.root_path = iox2.Path.new(root)
+    return cfg
+
+
+def create_node(cfg, name: str):
+    """An inter-process node with iceoryx2's own SIGINT/SIGTERM handling disabled (the plant
+    installs its own handlers)."""
+    return (
+        iox2.NodeBuilder.new()
+        .config(cfg)
+        .name(iox2.NodeName.new(name))
+        .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+        .create(iox2.ServiceType.Ipc)
+    )
+
+
+def open_stream(node, prefix: str, suffix: str, payload):
+    """Opens, or creates, the latest-value stream ``<prefix><suffix>`` with the contract's QoS."""
+    name = iox2.ServiceName.new(prefix + suffix)
+    return (
+        node.service_builder(name)
+        .publish_subscribe(payload)
+        .enable_safe_overflow(True)
+        .subscriber_max_buffer_size(LATEST_BUFFER)
+        .history_size(0)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+    )
+
+
+def open_frame_event(node, prefix: str):
+    """Opens, or creates, the event ``<prefix>frame_event`` with the contract's QoS (4
+    notifiers, 16 listeners, 32 nodes, iceoryx2's defaults otherwise)."""
+    return (
+        node.service_builder(iox2.ServiceName.new(prefix + FRAME_EVENT))
+        .event()
+        .max_notifiers(MAX_NOTIFIERS)
+        .max_listeners(MAX_LISTENERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+    )
+
+
+def subscriber(service):
+    """A subscriber with the latest-value buffer."""
+    return service.subscriber_builder().buffer_size(LATEST_BUFFER).create()
+
+
+def take_newest(sub, into) -> bool:
+    """Receives every queued sample and copies the newest into the ctypes structure ``into``.
+    Returns False when nothing was queued (``into`` is then unchanged)."""
+    got = False
+    size = ctypes.sizeof(into)
+    while True:
+        sample = sub.receive()
+        if sample is None:
+            return got
+        ctypes.memmove(ctypes.byref(into), sample.payload_ptr, size)
+        sample.delete()
+        got = True

@@ -1,0 +1,64 @@
+//! Client request decoding and validation (`handeye_core::request`): any 48 bytes a client can
+//! write into the control service decode to a request, encode back to the same bytes, and get an
+//! answer; an accepted request has every field it uses within the configured range.
+
+#![no_main]
+
+use handeye_core::config::daemon::DaemonConfig;
+use handeye_core::config::IpcOverrides;
+use handeye_core::ipc::{result, Mode, Status};
+use handeye_core::request::{decode, encode, validate, Policy, Valid, REQUEST_SIZE};
+use handeye_core::vec3::is_finite;
+use libfuzzer_sys::fuzz_target;
+use std::sync::OnceLock;
+
+fn config() -> &'static DaemonConfig {
+    static CFG: OnceLock<DaemonConfig> = OnceLock::new();
+    CFG.get_or_init(|| DaemonConfig::load(None, &IpcOverrides::default()).unwrap())
+}
+
+fuzz_target!(|data: &[u8]| {
+    if data.len() < REQUEST_SIZE + 1 {
+        return;
+    }
+    let req = decode(&data[..REQUEST_SIZE]).expect("any 48 bytes are a request");
+    assert_eq!(encode(&req)[..], data[..REQUEST_SIZE]);
+    let flags = data[REQUEST_SIZE];
+    let policy = Policy::new(config(), flags & 1 != 0);
+    let status = Status {
+        mode: u32::from(flags >> 1) % 4,
+        ..Default::default()
+    };
+    match validate(&req, &policy, &status) {
+        Ok(Valid::Status) => assert_eq!(req.kind, 0),
+        Ok(Valid::SetTarget(t)) => {
+            assert_eq!(req.kind, 1);
+            assert!(is_finite(t) && policy.target_in_range(t) && policy.has_network);
+            assert_eq!(t.map(f64::to_bits), req.target.map(f64::to_bits));
+        }
+        Ok(Valid::Stop) => assert_eq!(req.kind, 2),
+        Ok(Valid::Collect { count, seed }) => {
+            assert_eq!(req.kind, 3);
+            assert!(count >= 1 && count <= policy.max_samples);
+            assert_ne!(status.mode, Mode::Collect as u32);
+            assert_eq!((count, seed), (req.count, req.seed));
+        }
+        Err(code) => {
+            assert!(
+                matches!(
+                    code,
+                    result::UNKNOWN_REQUEST
+                        | result::TARGET_NOT_FINITE
+                        | result::TARGET_OUT_OF_RANGE
+                        | result::BAD_COUNT
+                        | result::COLLECTING
+                        | result::NO_NETWORK
+                ),
+                "code {code}"
+            );
+            if req.kind > 3 {
+                assert_eq!(code, result::UNKNOWN_REQUEST);
+            }
+        }
+    }
+});

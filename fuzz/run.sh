@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# Runs every fuzz target for a bounded number of executions (default 1,000,000 each) and prints
+# libFuzzer's closing line per target. Seeds each corpus from the repository's own files.
+#
+#   fuzz/run.sh [RUNS] [TARGET...]
+#
+# cargo-fuzz needs nightly compiler flags; on a stable toolchain RUSTC_BOOTSTRAP=1 enables them.
+# Needs `cargo install cargo-fuzz`. A crash leaves its input in fuzz/artifacts/<target>/ and
+# makes this script exit non-zero.
+set -euo pipefail
+cd "$(dirname "$0")"
+export RUSTC_BOOTSTRAP=1
+runs="${1:-1000000}"
+shift || true
+targets=("$@")
+if [ ${#targets[@]} -eq 0 ]; then
+    targets=(daemon_config plant_config weights samples request)
+fi
+root=..
+seed() {
+    local t="$1"
+    mkdir -p "corpus/$t"
+    case "$t" in
+    daemon_config)
+        cp "$root/config/handeyed.toml" "corpus/$t/handeyed.toml"
+        printf '[servo]\nrate_hz = 500.0\n[limits]\nmax_accel = 1.0\n' >"corpus/$t/small.toml"
+        ;;
+    plant_config)
+        for f in sim-plant.toml demo-fig5a.toml collect-plant.toml; do
+            cp "$root/config/$f" "corpus/$t/$f"
+        done
+        ;;
+    weights)
+        cp "$root/config/weights/default.json" "corpus/$t/default.json"
+        # A 9-1-3 network, small enough for the fuzzer to mutate structurally.
+        cat >"corpus/$t/tiny.json" <<'JSON'
+{"format":"handeye-mlp","version":1,"inputs":9,"hidden":1,"outputs":3,"activation":"tanh",
+"input_mean":[0,0,0,0,0,0,0,0,0],"input_scale":[1,1,1,1,1,1,1,1,1],
+"output_scale":[1,1,1],"output_mean":[0,0,0],"w1":[[1,0,0,0,0,0,0,0,0.5]],"b1":[0.1],
+"w2":[[1],[-1],[0.5]],"b2":[0,0.1,0]}
+JSON
+        ;;
+    samples)
+        head -n 20 "$root/config/weights/default-samples.csv" >"corpus/$t/default-head.csv"
+        ;;
+    request)
+        # kind 1 (SetTarget) [0, 0, 0.1], then one flags byte.
+        printf '\x01\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x9a\x99\x99\x99\x99\x99\xb9\x3f\x0a\x00\x00\x00\x00\x00\x00\x00\x03\x00\x00\x00\x00\x00\x00\x00\x01' >"corpus/$t/target.bin"
+        ;;
+    esac
+}
+status=0
+for t in "${targets[@]}"; do
+    seed "$t"
+    log="$(mktemp)"
+    if cargo fuzz run -O "$t" "corpus/$t" -- -runs="$runs" -max_len=65536 -print_final_stats=1 >"$log" 2>&1; then
+        printf '%-14s ok: %s\n' "$t" "$(grep -E '^Done [0-9]+ runs' "$log" | tail -n 1)"
+    else
+        printf '%-14s FAILED (log: %s)\n' "$t" "$log"
+        grep -E 'panicked|ERROR|SUMMARY|Test unit written' "$log" | head -n 10 || true
+        status=1
+        continue
+    fi
+    rm -f "$log"
+done
+exit "$status"

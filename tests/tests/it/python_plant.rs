@@ -1,0 +1,358 @@
+//! The wire contract is real: `examples/python-plant/`, a plant written in Python against
+//! docs/ipc.md alone (iceoryx2's own Python bindings, no code shared with `sim-plant`), runs the
+//! whole pipeline with the real `handeyed`: collect, train, track a static object, track an
+//! object at constant velocity, and brake to rest on its own when the daemon dies.
+//!
+//! The interpreter comes from `HANDEYE_PYTHON` (CI points it at a venv with
+//! `examples/python-plant/requirements.txt` installed); without it, the test uses (and on first
+//! use creates, from PyPI) the venv `target/py`. If that fails the test fails and says how to
+//! make the venv: it never skips.
+
+use handeye_core::vec3;
+use handeye_tests::{num, repo_root, Instance, Pid};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// Feature-error bound, normalised image units. Measured on the development VM over a dozen
+/// runs with the network trained below (600 samples, 9-16-3, 2000 iterations; the samples, and
+/// so the network, differ from run to run with the timing): the error fell below 1e-6 2.3 to
+/// 13 s (typically 3 s) after tracking began, the largest error seen 1 to 3 s later was 1e-10
+/// to 5e-7, and the error settles at 1e-16 (rounding) within about 6 s, static and at constant
+/// velocity alike. The PI regime starts at d2 = 1e-3, so 1e-6 fails any loop that does not
+/// converge. The whole test takes 15 to 35 s.
+const BOUND: f64 = 1e-6;
+
+/// Collection attempts (see `longest_stall_ms`).
+const COLLECT_ATTEMPTS: u32 = 3;
+
+/// `servo.max_feature_age_ms` (default): a plant stall longer than this makes the daemon see
+/// the stream stale.
+const STALE_MS: f64 = 50.0;
+
+/// The longest wake-up delay of the plant's loop, from its exit line. A plant held up longer
+/// than [`STALE_MS`] (a CPU-starved machine) interrupts a collect run: the daemon rests while
+/// its exploration keeps the velocity it had dead-reckoned, the arm brakes, and the samples
+/// after the gap come from a box that has drifted. Such a collection is redone.
+fn longest_stall_ms(log: &str) -> f64 {
+    let tail = log
+        .split("longest wake-up delay ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no stall report in the plant's log:\n{log}"));
+    tail.split(' ')
+        .next()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("unreadable stall report in the plant's log:\n{log}"))
+}
+
+/// How to make the interpreter the test needs (the same lines as `.ci/run`).
+const SETUP: &str = "python3 -m venv target/py && \
+     target/py/bin/pip install -q -r examples/python-plant/requirements.txt && \
+     export HANDEYE_PYTHON=$PWD/target/py/bin/python";
+
+/// `<repo>/target/py/bin/python`, creating that venv with the pinned requirements from PyPI if
+/// it does not exist yet, so that the README's test command works on a fresh clone.
+fn local_venv() -> PathBuf {
+    let root = repo_root();
+    let py = root.join("target/py/bin/python");
+    if py.exists() {
+        return py;
+    }
+    let run = |cmd: &mut Command| {
+        let out = cmd.current_dir(&root).output();
+        match out {
+            Ok(o) if o.status.success() => {}
+            Ok(o) => panic!(
+                "setting up target/py failed: {:?}\n{}\nSet it up by hand with:\n  {SETUP}",
+                cmd,
+                String::from_utf8_lossy(&o.stderr)
+            ),
+            Err(e) => panic!(
+                "setting up target/py failed: {cmd:?}: {e}\nSet it up by hand with:\n  {SETUP}"
+            ),
+        }
+    };
+    run(Command::new("python3").args(["-m", "venv", "target/py"]));
+    run(Command::new(&py).args([
+        "-m",
+        "pip",
+        "install",
+        "-q",
+        "--disable-pip-version-check",
+        "-r",
+        "examples/python-plant/requirements.txt",
+    ]));
+    py
+}
+
+/// The Python interpreter with the pinned `iceoryx2` package; panics (never skips) without one.
+fn python() -> PathBuf {
+    let (python, origin) = match std::env::var_os("HANDEYE_PYTHON").filter(|v| !v.is_empty()) {
+        Some(p) => {
+            let p = PathBuf::from(p);
+            let p = if p.is_relative() && p.components().count() > 1 {
+                repo_root().join(p)
+            } else {
+                p
+            };
+            (p, "HANDEYE_PYTHON")
+        }
+        None => (
+            local_venv(),
+            "target/py, made on first use; HANDEYE_PYTHON unset",
+        ),
+    };
+    let probe = Command::new(&python)
+        .args([
+            "-c",
+            "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))",
+        ])
+        .output();
+    let version = match probe {
+        Ok(out) if out.status.success() => String::from_utf8_lossy(&out.stdout).trim().to_string(),
+        Ok(out) => panic!(
+            "the Python plant test needs a Python with the iceoryx2 package, but {} ({origin}) \
+             cannot import it:\n{}\nSet up the venv from the repository root with:\n  {SETUP}",
+            python.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ),
+        Err(e) => panic!(
+            "the Python plant test needs a Python with the iceoryx2 package, but {} ({origin}) \
+             does not run: {e}\nSet up the venv from the repository root with:\n  {SETUP}",
+            python.display()
+        ),
+    };
+    assert!(
+        version.starts_with("0.10."),
+        "{} ({origin}) has iceoryx2 {version}; the daemon speaks 0.10 (segment names carry the \
+         version, so other versions never meet). Set up the venv with:\n  {SETUP}",
+        python.display()
+    );
+    python
+}
+
+/// Starts the Python plant with `args` under the instance's prefix and root.
+fn start_python_plant(inst: &mut Instance, python: &Path, args: &[&str]) -> Pid {
+    let script = repo_root().join("examples/python-plant/plant.py");
+    // -B: no __pycache__ in the source tree.
+    let mut all = vec!["-B".to_string(), script.display().to_string()];
+    all.extend(args.iter().map(|s| s.to_string()));
+    inst.start_program("python-plant", python, &all)
+}
+
+/// Waits for the daemon to see the plant's frames; fails early with the plant's log if the
+/// plant exits instead.
+fn wait_connected(inst: &mut Instance, plant: Pid) {
+    let start = Instant::now();
+    loop {
+        if !inst.running(plant) {
+            panic!(
+                "the Python plant exited before the daemon saw it:\n{}",
+                inst.log(plant)
+            );
+        }
+        if inst.status().is_some_and(|s| s["plant_connected"] == true) {
+            return;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "hang guard: the daemon never saw the Python plant's frames; plant log:\n{}",
+            inst.log(plant)
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// SIGTERM, then the exit code must be 0.
+fn stop(inst: &mut Instance, pid: Pid, what: &str) {
+    inst.signal(pid, libc::SIGTERM);
+    let code = inst.wait_exit(pid, Duration::from_secs(10));
+    let log = inst.log(pid);
+    assert_eq!(code, Some(0), "{what} on SIGTERM; log:\n{log}");
+    eprint!("{log}");
+}
+
+fn ctl_ok(inst: &Instance, args: &[&str]) -> String {
+    let out = inst.ctl(args);
+    assert!(
+        out.status.success(),
+        "handeyectl {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Waits (hang guard 60 s) for the tracking error to fall below [`BOUND`], lets it settle for
+/// a second, then requires it to stay below the bound, in the PI regime, for `hold`. Returns
+/// the seconds it took to get below the bound and the largest error seen while holding.
+fn converge(inst: &Instance, hold: Duration) -> (f64, f64) {
+    let t0 = Instant::now();
+    inst.wait_status("error below the bound", Duration::from_secs(60), |s| {
+        s["mode"] == "track" && num(s, "error") < BOUND
+    });
+    let reached = t0.elapsed().as_secs_f64();
+    std::thread::sleep(Duration::from_secs(1));
+    let until = Instant::now() + hold;
+    let mut worst = 0.0f64;
+    while Instant::now() < until {
+        let s = inst.status().expect("status");
+        assert_eq!(s["mode"], "track", "{s}");
+        assert_eq!(s["regime"], 3, "settled in the PI regime: {s}");
+        worst = worst.max(num(&s, "error"));
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(worst < BOUND, "max error over {hold:?}: {worst:e}");
+    (reached, worst)
+}
+
+#[test]
+fn python_plant_collects_trains_and_tracks() {
+    let python = python();
+    let mut inst = Instance::new("pyplant");
+    let home = handeye_core::config::plant::PlantConfig::from_file(None, &Default::default())
+        .expect("default plant config")
+        .object
+        .home;
+
+    // 1. Collect 600 random-motion samples from the Python plant (static object, start pose).
+    // A collection during which the plant was starved of CPU for longer than the daemon's
+    // feature-age limit is taken again (see `longest_stall_ms`).
+    let csv = inst.dir.join("samples.csv");
+    for attempt in 1..=COLLECT_ATTEMPTS {
+        let daemon = inst.start_daemon(
+            "[collect]\nsample_interval_ms = 10.0\n",
+            &["--weights", "none"],
+        );
+        let plant = start_python_plant(&mut inst, &python, &[]);
+        wait_connected(&mut inst, plant);
+        ctl_ok(
+            &inst,
+            &[
+                "collect",
+                "--samples",
+                "600",
+                "--out",
+                csv.to_str().unwrap(),
+                "--seed",
+                "3",
+            ],
+        );
+        let rows = handeye_core::samples::load(&csv).expect("sample file");
+        assert_eq!(rows.len(), 600);
+        let spread = |i: usize| {
+            let v = rows.iter().map(|r| r.output[i]);
+            v.clone().fold(f64::MIN, f64::max) - v.fold(f64::MAX, f64::min)
+        };
+        assert!(
+            spread(0) > 0.1 && spread(1) > 0.1 && spread(2) > 0.1,
+            "the arm explored"
+        );
+        stop(&mut inst, daemon, "handeyed");
+        stop(&mut inst, plant, "the Python plant");
+        let stall = longest_stall_ms(&inst.log(plant));
+        if stall < STALE_MS || attempt == COLLECT_ATTEMPTS {
+            break;
+        }
+        eprintln!(
+            "python plant: collect attempt {attempt}: the plant was held up {stall:.0} ms \
+             (CPU starvation, the feature stream went stale), collecting again"
+        );
+    }
+
+    // 2. Train a small network on them.
+    let weights = inst.dir.join("w.json");
+    let summary = ctl_ok(
+        &inst,
+        &[
+            "train",
+            "--samples",
+            csv.to_str().unwrap(),
+            "--out",
+            weights.to_str().unwrap(),
+            "--hidden",
+            "16",
+            "--iterations",
+            "2000",
+            "--seed",
+            "1",
+            "--quiet",
+        ],
+    );
+    eprintln!("python plant: training summary:\n{summary}");
+
+    // 3. Track a static object off target with the trained network.
+    let daemon = inst.start_daemon("", &["--weights", weights.to_str().unwrap()]);
+    let plant = start_python_plant(
+        &mut inst,
+        &python,
+        &["--object-offset", "0.04", "-0.03", "0.03"],
+    );
+    wait_connected(&mut inst, plant);
+    ctl_ok(&inst, &["target", "0", "0", "0.1"]);
+    let (reached, worst) = converge(&inst, Duration::from_secs(2));
+    eprintln!(
+        "python plant, static object: error < {BOUND:e} {reached:.1} s after the target was \
+         set; max over 2 s from 1 s later: {worst:e}"
+    );
+    let s = inst.status().expect("status");
+    assert_eq!(num(&s, "rejected_features"), 0.0, "{s}");
+    // Ground truth from the Python plant: the hand sits where the object is seen centred at
+    // 1 m, i.e. object − hand = the default home (R_default · [0, 0, 1]).
+    let obs = inst.observer();
+    let g = obs.newest(Duration::from_secs(5));
+    let miss = vec3::norm(vec3::sub(vec3::sub(g.object_pos, g.hand_pos), home));
+    assert!(miss < 1e-5, "hand-object geometry off by {miss} m: {g:?}");
+    assert_eq!(g.resting, 0, "tracking applies commands");
+    assert!(g.last_command_seq > 0);
+
+    // 4. A new Python plant with a moving object: the daemon drops the old stream once it is
+    // stale, picks up the new one (seq from 1 again) and tracks it.
+    stop(&mut inst, plant, "the Python plant");
+    let plant = start_python_plant(
+        &mut inst,
+        &python,
+        &[
+            "--motion",
+            "constant-velocity",
+            "--velocity",
+            "0.01",
+            "-0.008",
+            "0.005",
+            "--object-offset",
+            "0.02",
+            "0.0",
+            "0.0",
+        ],
+    );
+    wait_connected(&mut inst, plant);
+    let (reached, worst) = converge(&inst, Duration::from_secs(1));
+    eprintln!(
+        "python plant, constant velocity: error < {BOUND:e} {reached:.1} s after the plant was \
+         seen; max over 1 s from 1 s later: {worst:e}"
+    );
+    let g = obs.newest(Duration::from_secs(5));
+    let dv = vec3::norm(vec3::sub(g.hand_vel, [0.01, -0.008, 0.005]));
+    assert!(dv < 1e-3, "the hand follows the object's velocity: {g:?}");
+
+    // 5. The daemon dies: the Python plant's watchdog brakes the arm to rest, no coasting.
+    assert!(inst.running(daemon));
+    inst.signal(daemon, libc::SIGKILL);
+    inst.wait_exit(daemon, Duration::from_secs(5));
+    let start = Instant::now();
+    let g = loop {
+        let g = obs.newest(Duration::from_secs(5));
+        if g.resting == 1 && g.hand_vel == [0.0; 3] {
+            break g;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "hang guard: the arm did not come to rest after the daemon died: {g:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    let later = obs.newest(Duration::from_secs(5));
+    assert_eq!(later.hand_pos, g.hand_pos, "at rest means staying put");
+    assert!(later.step > g.step);
+    stop(&mut inst, plant, "the Python plant");
+}
