@@ -3,7 +3,11 @@
 # same interval and priority in the same run. Reports the numbers; this is a benchmark, not a
 # timed test (the VM is noisy: compare the two columns of one run, not runs with each other).
 #
-#   bench/overload.sh [--duration S] [--priority P]    (default 60 s; P = 0: SCHED_OTHER)
+#   bench/overload.sh [--duration S] [--priority P] [--cpu N]
+#
+# Defaults: 60 s; P = 0 (SCHED_OTHER); no --cpu: the daemon's own `rt.cpu` default and an
+# unpinned cyclictest. With --cpu N both the servo thread (`[rt] cpu`) and cyclictest (-a N)
+# are pinned to CPU N, to compare like with like.
 #
 # A daemon deadline miss is a wake-up more than one period (1 ms) late (the skip policy counts
 # the periods skipped); the cyclictest equivalent is a latency of 1000 us or more (histogram
@@ -14,11 +18,13 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 duration=60
 prio=0
+cpu=""
 while [ $# -gt 0 ]; do
     case "$1" in
     --duration) duration="$2"; shift 2 ;;
     --priority) prio="$2"; shift 2 ;;
-    *) echo "usage: $0 [--duration S] [--priority P]" >&2; exit 2 ;;
+    --cpu) cpu="$2"; shift 2 ;;
+    *) echo "usage: $0 [--duration S] [--priority P] [--cpu N]" >&2; exit 2 ;;
     esac
 done
 for t in cyclictest stress-ng; do
@@ -30,17 +36,17 @@ work="$(mktemp -d /tmp/handeye-overload.XXXXXX)"
 prefix="overload-$$/"
 root="$work/iox"
 mkdir -p "$root"
-if [ "$prio" -gt 0 ]; then
-    printf '[rt]\npriority = %d\n' "$prio" >"$work/handeyed.toml"
-else
-    : >"$work/handeyed.toml"
-fi
+{
+    if [ "$prio" -gt 0 ] || [ -n "$cpu" ]; then echo "[rt]"; fi
+    if [ "$prio" -gt 0 ]; then echo "priority = $prio"; fi
+    if [ -n "$cpu" ]; then echo "cpu = $cpu"; fi
+} >"$work/handeyed.toml"
 printf '[object]\nmotion = "sinusoidal"\namplitude = [0.03, 0.02, 0.01]\nfrequency_hz = 0.2\n' >"$work/plant.toml"
 pids=()
 cleanup() {
     for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
     for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
-    rm -rf "$work"
+    [ -n "${KEEP:-}" ] && cp "$work"/*.log /tmp/ 2>/dev/null; rm -rf "$work"
 }
 trap cleanup EXIT
 "$bin/handeyed" --config "$work/handeyed.toml" --prefix "$prefix" --iox-root "$root" 2>"$work/handeyed.log" &
@@ -59,7 +65,8 @@ stress-ng --cpu 2 --cpu-method all --timeout "${duration}s" --quiet &
 pids+=($!)
 stress=$!
 ct_args=(-q -i 1000 -D "${duration}s" -h 1000 -t 1)
-[ "$prio" -gt 0 ] && ct_args+=(-p "$prio" -m)
+if [ "$prio" -gt 0 ]; then ct_args+=(-p "$prio" -m); fi
+if [ -n "$cpu" ]; then ct_args+=(-a "$cpu"); fi
 cyclictest "${ct_args[@]}" >"$work/cyclictest.txt" 2>&1 &
 pids+=($!)
 ct=$!
@@ -82,7 +89,8 @@ ct_total=$(grep -E '^# Total:' "$work/cyclictest.txt" | awk '{print $3+0}')
 ct_over=$(grep -E '^# Histogram Overflows:' "$work/cyclictest.txt" | awk '{print $4+0}')
 ct_max=$(grep -E '^# Max Latencies:' "$work/cyclictest.txt" | awk '{print $4+0}')
 ct_avg=$(grep -E '^# Avg Latencies:' "$work/cyclictest.txt" | awk '{print $4+0}')
-echo "--- overload: stress-ng --cpu 2 for ${duration} s, priority ${prio} ---"
+echo "--- overload: stress-ng --cpu 2 for ${duration} s, priority ${prio}, cpu ${cpu:-default} ---"
+grep -m1 'servo thread' "$work/handeyed.log" || true
 printf '%-12s %12s %12s %10s\n' "" "wake-ups" "misses" "rate"
 printf '%-12s %12d %12d %9.4f%%\n' handeyed "$((cycles + misses))" "$misses" \
     "$(python3 -c "print(100*$misses/max(1,$cycles+$misses))")"
