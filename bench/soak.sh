@@ -2,11 +2,16 @@
 # Soak (issue 5): handeyed and sim-plant tracking a moving object for a bounded time, sampled
 # every --every seconds. Reports resident memory of both processes, cycles and deadline misses,
 # and the number of iceoryx2 files of the instance, and checks at the end that
-#   - resident memory is flat (growth after the first sample <= --rss-slack-kb),
+#   - resident memory is flat (growth after the warm-up <= --rss-slack-kb),
 #   - every period of the daemon's run is accounted for (cycles + misses ~ elapsed x rate),
 #   - the iceoryx2 files do not grow.
 #
-#   bench/soak.sh [--duration S] [--every S] [--rss-slack-kb K]     (default 3600 s, 10 s, 1024)
+#   bench/soak.sh [--duration S] [--every S] [--warmup S] [--rss-slack-kb K]
+#
+# Defaults: 3600 s, a sample every 10 s, the first 60 s as warm-up, 1024 KiB slack. The daemon
+# keeps a bounded ring of latency-report intervals (`report.log_intervals`, 600 by default: ten
+# minutes to fill); the soak sets it to 30 so that the ring is full before the warm-up ends and
+# any growth after it is real.
 #
 # Runs on a private service prefix and iceoryx2 root; stops both processes on exit.
 set -euo pipefail
@@ -14,12 +19,14 @@ cd "$(dirname "$0")/.."
 duration=3600
 every=10
 slack_kb=1024
+warmup=60
 while [ $# -gt 0 ]; do
     case "$1" in
     --duration) duration="$2"; shift 2 ;;
     --every) every="$2"; shift 2 ;;
     --rss-slack-kb) slack_kb="$2"; shift 2 ;;
-    *) echo "usage: $0 [--duration S] [--every S] [--rss-slack-kb K]" >&2; exit 2 ;;
+    --warmup) warmup="$2"; shift 2 ;;
+    *) echo "usage: $0 [--duration S] [--every S] [--warmup S] [--rss-slack-kb K]" >&2; exit 2 ;;
     esac
 done
 cargo build --release --workspace --quiet
@@ -34,6 +41,10 @@ motion = "sinusoidal"
 amplitude = [0.03, 0.02, 0.01]
 frequency_hz = 0.1
 TOML
+printf '[report]\nlog_intervals = 30\n' >"$work/handeyed.toml"
+if ! "$bin/handeyed" --config "$work/handeyed.toml" --check >/dev/null 2>&1; then
+    : >"$work/handeyed.toml" # a build without [report]
+fi
 pids=()
 cleanup() {
     for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
@@ -41,7 +52,7 @@ cleanup() {
     rm -rf "$work"
 }
 trap cleanup EXIT
-"$bin/handeyed" --prefix "$prefix" --iox-root "$root" 2>"$work/handeyed.log" &
+"$bin/handeyed" --config "$work/handeyed.toml" --prefix "$prefix" --iox-root "$root" 2>"$work/handeyed.log" &
 pids+=($!)
 daemon=$!
 "$bin/sim-plant" --config "$work/plant.toml" --prefix "$prefix" --iox-root "$root" 2>"$work/sim-plant.log" &
@@ -79,19 +90,25 @@ while :; do
     m=$(echo "$st" | field deadline_misses)
     d=$(rss "$daemon") p=$(rss "$plant") f=$(iox_files)
     printf '%8d %10d %10d %12d %10d %8d\n' "$now" "$d" "$p" "$c" "$m" "$f"
-    if [ -z "$first_d" ]; then
+    if [ -z "$first_d" ] && [ "$now" -ge "$warmup" ]; then
         first_d=$d first_p=$p first_f=$f first_c=$c first_m=$m first_t=$now
     fi
-    [ "$d" -gt "$max_d" ] && max_d=$d
-    [ "$p" -gt "$max_p" ] && max_p=$p
-    [ "$f" -gt "$max_f" ] && max_f=$f
+    if [ -n "$first_d" ]; then
+        [ "$d" -gt "$max_d" ] && max_d=$d
+        [ "$p" -gt "$max_p" ] && max_p=$p
+        [ "$f" -gt "$max_f" ] && max_f=$f
+    fi
     [ "$now" -ge "$duration" ] && break
     sleep "$every"
 done
+[ -n "$first_d" ] || { echo "soak: --duration must exceed --warmup" >&2; exit 2; }
 elapsed=$((now - first_t))
 periods=$(( (c - first_c) + (m - first_m) ))
-echo "--- soak summary over ${elapsed} s ---"
+echo "--- soak summary over ${elapsed} s after a ${warmup} s warm-up ---"
 echo "daemon RSS ${first_d} -> ${d} KB (max ${max_d}); plant RSS ${first_p} -> ${p} KB (max ${max_p})"
+if [ "$elapsed" -gt 0 ]; then
+    echo "RSS growth rate: daemon $(( (d - first_d) * 3600 / elapsed )) KB/h, plant $(( (p - first_p) * 3600 / elapsed )) KB/h"
+fi
 echo "cycles $((c - first_c)), deadline misses $((m - first_m)), periods accounted ${periods} of ~$((elapsed * 1000))"
 echo "iceoryx2 files ${first_f} -> ${f} (max ${max_f})"
 ok=1
