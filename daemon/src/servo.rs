@@ -71,6 +71,27 @@ struct Wake {
     by_frame: bool,
 }
 
+/// One check of the frame-mode wait: a new sample (woken by the frame), or the deadline has
+/// passed (woken by the watchdog); otherwise `Err(now)`.
+fn frame_or_deadline(sub: &FeatureSub, deadline: u64) -> Result<Wake, u64> {
+    if let Some(f) = ipc::take_newest(sub) {
+        return Ok(Wake {
+            at: monotonic_ns(),
+            sample: Some(f),
+            by_frame: true,
+        });
+    }
+    let now = monotonic_ns();
+    if now >= deadline {
+        return Ok(Wake {
+            at: now,
+            sample: None,
+            by_frame: false,
+        });
+    }
+    Err(now)
+}
+
 /// Frame mode, event: sleeps on the listener until a new sample is there or `deadline`.
 fn wait_event(
     listener: &Listener<ipc::IoxService>,
@@ -79,21 +100,10 @@ fn wait_event(
     deadline: u64,
 ) -> Wake {
     loop {
-        if let Some(f) = ipc::take_newest(sub) {
-            return Wake {
-                at: monotonic_ns(),
-                sample: Some(f),
-                by_frame: true,
-            };
-        }
-        let now = monotonic_ns();
-        if now >= deadline {
-            return Wake {
-                at: now,
-                sample: None,
-                by_frame: false,
-            };
-        }
+        let now = match frame_or_deadline(sub, deadline) {
+            Ok(wake) => return wake,
+            Err(now) => now,
+        };
         let ts = timespec(deadline - now);
         let mut pfd = libc::pollfd {
             fd,
@@ -112,20 +122,8 @@ fn wait_event(
 /// Frame mode, poll: spins on the subscriber until a new sample is there or `deadline`.
 fn wait_poll(sub: &FeatureSub, deadline: u64) -> Wake {
     loop {
-        if let Some(f) = ipc::take_newest(sub) {
-            return Wake {
-                at: monotonic_ns(),
-                sample: Some(f),
-                by_frame: true,
-            };
-        }
-        let now = monotonic_ns();
-        if now >= deadline {
-            return Wake {
-                at: now,
-                sample: None,
-                by_frame: false,
-            };
+        if let Ok(wake) = frame_or_deadline(sub, deadline) {
+            return wake;
         }
         std::hint::spin_loop();
     }
