@@ -5,7 +5,9 @@
 mod collect_cmd;
 mod conn;
 mod demo;
+mod log_cmd;
 mod plot;
+mod record_cmd;
 mod report_cmd;
 mod scenario;
 mod status_cmd;
@@ -63,6 +65,12 @@ enum Cmd {
     Scenario(scenario::ScenarioCmd),
     /// Latency report: percentiles of every histogram, an HdrHistogram log, a plot, or a reset.
     Report(report_cmd::ReportArgs),
+    /// Record the features, commands, status (and ground truth, lockstep ticks) streams to a
+    /// recording log file.
+    Record(record_cmd::RecordArgs),
+    /// Summarise or plot a recording made by `record`.
+    #[command(subcommand)]
+    Log(log_cmd::LogCmd),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -108,6 +116,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Demo(a) => return demo::run(&cli.conn, a),
         Cmd::Scenario(c) => scenario::run(&cli.conn, c)?,
         Cmd::Report(a) => report_cmd::run(&cli.conn, a)?,
+        Cmd::Record(a) => record_cmd::run(&cli.conn, a)?,
+        Cmd::Log(c) => log_cmd::run(c)?,
     }
     Ok(())
 }

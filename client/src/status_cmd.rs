@@ -22,6 +22,7 @@ pub fn to_json(s: &Status) -> serde_json::Value {
         "plant_connected": s.plant_connected == 1,
         "feature_age_us": if s.feature_age_us == u64::MAX { serde_json::Value::Null } else { json!(s.feature_age_us) },
         "rejected_features": s.rejected_features,
+        "dropped_samples": s.dropped,
         "faults": s.faults,
         "last_accel": s.last_accel,
         "hand_vel_estimate": s.hand_vel_estimate,
@@ -109,6 +110,7 @@ pub fn to_text(s: &Status) -> String {
     out += &format!("cycles           {}\n", s.cycles);
     out += &format!("deadline misses  {}\n", s.deadline_misses);
     out += &format!("rejected feats   {}\n", s.rejected_features);
+    out += &format!("dropped samples  {}\n", s.dropped);
     out += &format!("trigger          {}\n", trigger::name(s.trigger));
     out += &format!("real-time        {}\n", rt_text(s));
     if s.collect_target > 0 {

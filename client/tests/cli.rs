@@ -9,7 +9,7 @@ fn help_lists_the_subcommands() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     for cmd in [
-        "target", "status", "stop", "collect", "train", "demo", "report",
+        "target", "status", "stop", "collect", "train", "demo", "report", "record", "log",
     ] {
         assert!(text.contains(cmd), "missing {cmd}: {text}");
     }

@@ -111,6 +111,12 @@ pub struct TickOutput {
     pub feature_seq: u64,
     /// Its capture time.
     pub feature_capture_time_ns: u64,
+    /// `seq` of the sample passed to this tick, accepted or not (0: none).
+    pub input_seq: u64,
+    /// Velocity-generator regime of this tick (0 none, 1 approach, 2 slow-down, 3 PI).
+    pub regime: u32,
+    /// The target in force.
+    pub target: Option<V3>,
     /// A training sample completed in this tick (collect only).
     pub sample: Option<TrainingSample>,
     /// The incoming sample was rejected, and why.
@@ -395,6 +401,9 @@ impl<M: InverseMapping> Controller<M> {
             mode,
             feature_seq: self.feature_seq,
             feature_capture_time_ns: self.feature_capture_ns,
+            input_seq: newest.map_or(0, |f| f.seq),
+            regime: self.regime,
+            target: self.target,
             sample,
             rejected,
         }
@@ -593,6 +602,7 @@ impl<M: InverseMapping> Controller<M> {
             rt_priority: 0,
             rt_cpu: -1,
             trigger: 0,
+            dropped: 0,
         }
     }
 

@@ -12,7 +12,7 @@ use iceoryx2::prelude::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 2;
+pub const CONTRACT_VERSION: u32 = 3;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -37,6 +37,15 @@ pub mod service {
     /// client ⇄ daemon: [`super::ReportRequest`] / [`super::ReportResponse`], request-response:
     /// latency reports.
     pub const REPORT: &str = "report";
+    /// Lockstep only, plant → daemon: [`super::Tick`], publish-subscribe. The plant waits for the
+    /// [`super::Command`] answering each tick before it simulates the step.
+    pub const LOCKSTEP_TICK: &str = "lockstep_tick";
+    /// Lockstep only, driver → plant: [`super::Permit`], publish-subscribe: the plant may run
+    /// steps below `until_step`.
+    pub const LOCKSTEP_PERMIT: &str = "lockstep_permit";
+    /// Lockstep only, plant → driver: [`super::Permit`], publish-subscribe: every step below
+    /// `until_step` is done (its command applied, its frames and ground truth published).
+    pub const LOCKSTEP_DONE: &str = "lockstep_done";
 }
 
 /// Feature validity flag values ([`FeatureSample::valid`]).
@@ -90,25 +99,64 @@ impl CommandMode {
 }
 
 /// An end-effector acceleration command, published by the daemon every servo cycle.
+///
+/// Besides the acceleration it carries the inputs of the cycle that produced it (the feature
+/// sample read, the cycle's clock reading and the target), so that a recording of the command
+/// stream is enough to replay the session into a fresh daemon and compare command by command.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("handeye::Command")]
 pub struct Command {
     /// Command counter, strictly increasing by one per servo cycle, starting at 1.
     pub seq: u64,
-    /// `seq` of the newest [`FeatureSample`] this command was computed from (0: none yet).
+    /// `seq` of the newest accepted valid [`FeatureSample`] this command was computed from
+    /// (0: none yet).
     pub feature_seq: u64,
     /// Capture time of that feature sample (CLOCK_MONOTONIC ns), for end-to-end latency.
     pub feature_capture_time_ns: u64,
-    /// Time the command was sent (CLOCK_MONOTONIC ns).
+    /// The cycle's clock reading given to the controller (CLOCK_MONOTONIC ns), taken after the
+    /// newest feature was read; the command is sent within the cycle's compute time after it.
+    /// In lockstep, the [`Tick::time_ns`] this command answers.
     pub send_time_ns: u64,
     /// End-effector acceleration ΔT_h = [ΔT_hX, ΔT_hY, ΔT_hZ], m/s², base frame.
     /// Always finite and within the daemon's configured limit.
     pub accel: [f64; 3],
     /// A [`CommandMode`] value.
     pub mode: u32,
+    /// Velocity-generator regime of this cycle: 0 none, 1 approach, 2 slow-down, 3 PI.
+    pub regime: u32,
+    /// `seq` of the feature sample read in this cycle, accepted or not (0: none arrived).
+    pub input_seq: u64,
+    /// The target feature [x*, y*, z*] in force (zero when `target_set` is 0).
+    pub target: [f64; 3],
+    /// 1 when a target is set.
+    pub target_set: u32,
     /// Zero; reserved.
     pub reserved: u32,
+}
+
+/// Lockstep: the plant's request for the command of one step ([`service::LOCKSTEP_TICK`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::Tick")]
+pub struct Tick {
+    /// Physics step index (0, 1, ...; a resent tick repeats it).
+    pub step: u64,
+    /// Simulated time of the step (CLOCK_MONOTONIC ns on the plant's virtual time line): the
+    /// daemon's clock for the cycle, echoed in [`Command::send_time_ns`].
+    pub time_ns: u64,
+}
+
+/// Lockstep pacing between a driver and the plant ([`service::LOCKSTEP_PERMIT`],
+/// [`service::LOCKSTEP_DONE`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::Permit")]
+pub struct Permit {
+    /// Permit: steps below this may run. Done: every step below this has run.
+    pub until_step: u64,
+    /// Done only: simulated time after the last step run (ns).
+    pub time_ns: u64,
 }
 
 /// Ground truth from a simulated plant, for observers and metrics only.
@@ -331,6 +379,9 @@ pub struct Status {
     pub rt_cpu: i32,
     /// How a servo cycle is started: a [`trigger`] value.
     pub trigger: u32,
+    /// Training samples the servo loop dropped because the bounded queue to the sample
+    /// publisher was full (status snapshots are superseded, not counted).
+    pub dropped: u64,
 }
 
 /// Bits of [`Status::rt_flags`]: which real-time measures are in force.
@@ -354,6 +405,8 @@ pub mod trigger {
     pub const FRAME_EVENT: u32 = 1;
     /// A new feature sample, found by busy-polling the subscriber; the period is a watchdog.
     pub const FRAME_POLL: u32 = 2;
+    /// Lockstep: a [`super::Tick`] from the plant; time is the plant's simulated time.
+    pub const LOCKSTEP: u32 = 3;
 
     /// Name used by the CLI and JSON.
     pub fn name(v: u32) -> &'static str {
@@ -361,6 +414,7 @@ pub mod trigger {
             FIXED_RATE => "fixed-rate",
             FRAME_EVENT => "frame-event",
             FRAME_POLL => "frame-poll",
+            LOCKSTEP => "lockstep",
             _ => "unknown",
         }
     }
@@ -685,8 +739,15 @@ impl IpcSettings {
 /// service with the same properties: safe overflow (a publisher never blocks), newest-sample
 /// buffers and room for observers.
 pub mod qos {
-    /// Subscriber buffer for latest-value streams (features, commands, ground truth, status).
+    /// Subscriber buffer of the daemon and the plant on latest-value streams (features,
+    /// commands, ground truth, status): they only use the newest sample.
     pub const LATEST_BUFFER: usize = 4;
+    /// Largest subscriber buffer a latest-value stream offers (the service's
+    /// `subscriber_max_buffer_size`), for observers and recorders that must not lose samples
+    /// between two polls.
+    pub const STREAM_MAX_BUFFER: usize = 64;
+    /// Subscriber buffer of observers and recorders.
+    pub const OBSERVER_BUFFER: usize = 64;
     /// Subscriber buffer for the sample stream (must not lose samples at the collect rate).
     pub const SAMPLE_BUFFER: usize = 1024;
     /// Maximum subscribers per stream (daemon, recorder, observers, tests).
@@ -709,7 +770,9 @@ pub mod qos {
     pub const MAX_LISTENERS: usize = 16;
 }
 
-/// Opens (or creates) a latest-value publish-subscribe service with the contract's QoS.
+/// Opens (or creates) a publish-subscribe service with the contract's QoS. `buffer` is the
+/// largest subscriber buffer the caller needs; latest-value streams always offer at least
+/// [`qos::STREAM_MAX_BUFFER`], so that every opener asks for the same service.
 pub fn open_stream<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     settings: &IpcSettings,
@@ -723,7 +786,7 @@ pub fn open_stream<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node.service_builder(&name)
         .publish_subscribe::<T>()
         .enable_safe_overflow(true)
-        .subscriber_max_buffer_size(buffer)
+        .subscriber_max_buffer_size(buffer.max(qos::STREAM_MAX_BUFFER))
         .history_size(0)
         .max_subscribers(qos::MAX_SUBSCRIBERS)
         .max_publishers(qos::MAX_PUBLISHERS)
@@ -859,17 +922,25 @@ mod layout_tests {
     #[test]
     fn sizes_and_offsets_match_docs_ipc_md() {
         assert_eq!(size_of::<FeatureSample>(), 48);
-        assert_eq!(size_of::<Command>(), 64);
+        assert_eq!(size_of::<Command>(), 104);
+        assert_eq!(offset_of!(Command, mode), 56);
+        assert_eq!(offset_of!(Command, regime), 60);
+        assert_eq!(offset_of!(Command, input_seq), 64);
+        assert_eq!(offset_of!(Command, target), 72);
+        assert_eq!(offset_of!(Command, target_set), 96);
+        assert_eq!(size_of::<Tick>(), 16);
+        assert_eq!(size_of::<Permit>(), 16);
         assert_eq!(size_of::<GroundTruth>(), 104);
         assert_eq!(size_of::<TrainingSample>(), 112);
         assert_eq!(size_of::<Request>(), 48);
-        assert_eq!(size_of::<Status>(), 208);
+        assert_eq!(size_of::<Status>(), 216);
+        assert_eq!(offset_of!(Status, dropped), 208);
         assert_eq!(offset_of!(Status, time_ns), 184);
         assert_eq!(offset_of!(Status, rt_flags), 192);
         assert_eq!(offset_of!(Status, rt_priority), 196);
         assert_eq!(offset_of!(Status, rt_cpu), 200);
         assert_eq!(offset_of!(Status, trigger), 204);
-        assert_eq!(size_of::<Response>(), 216);
+        assert_eq!(size_of::<Response>(), 224);
         assert_eq!(size_of::<PlantLatency>(), 40 + BLOB_CAPACITY);
         assert_eq!(offset_of!(PlantLatency, data), 40);
         assert_eq!(size_of::<ReportRequest>(), 24);

@@ -18,6 +18,13 @@
 //! interval", adds the plant's end-to-end reports, summarises percentiles for the wire
 //! ([`crate::ipc::ReportScope`]), and writes standard HdrHistogram interval logs (V2 compressed
 //! histograms, one tag per histogram), which HdrHistogram's own tools read.
+//!
+//! Memory: one histogram is about 216 KiB (27 648 `u64` counts for 1 ns to 60 s at 3 digits), and
+//! with locked memory every one of them is resident. So the reporting side keeps only the
+//! since-start histograms and the one collecting the plant's reports; the last interval is kept
+//! as its summary and its interval-log lines, both computed from the loop's full set before it
+//! goes back as a spare. The daemon holds 14 histograms: 2 loop sets of 4, 5 since start, 1
+//! pending end-to-end (`docs/performance.md`, Memory).
 
 use crate::ipc::{histogram, LatencySummary, PlantLatency, ReportScope, BLOB_CAPACITY, HISTOGRAMS};
 use crossbeam_channel::{bounded, Receiver, Sender};
@@ -316,8 +323,8 @@ struct Span {
 pub struct Accumulator {
     since: [Hist; HISTOGRAMS],
     since_span: Span,
-    last: [Hist; HISTOGRAMS],
-    last_span: Span,
+    /// The last complete interval, summarised (its histograms went back to the loop).
+    last: ReportScope,
     e2e_pending: Hist,
     ring: VecDeque<Vec<u8>>,
     ring_cap: usize,
@@ -338,8 +345,7 @@ impl Accumulator {
         Self {
             since: std::array::from_fn(|_| new_histogram()),
             since_span: Span::default(),
-            last: std::array::from_fn(|_| new_histogram()),
-            last_span: Span::default(),
+            last: ReportScope::default(),
             e2e_pending: new_histogram(),
             ring: VecDeque::new(),
             ring_cap: log_intervals.max(1),
@@ -358,19 +364,26 @@ impl Accumulator {
         }
         for i in 0..LOOP_HISTOGRAMS {
             add_saturating(&mut self.since[i], &set.hist[i]);
-            self.last[i].reset();
-            add_saturating(&mut self.last[i], &set.hist[i]);
         }
-        self.last[histogram::END_TO_END].reset();
-        add_saturating(&mut self.last[histogram::END_TO_END], &self.e2e_pending);
-        self.e2e_pending.reset();
-        self.last_span = Span {
+        let span = Span {
             start_ns: set.start_ns,
             end_ns: set.end_ns,
             cycles: set.cycles,
             frame_cycles: set.frame_cycles,
             misses: set.deadline_misses,
         };
+        // The interval's histograms: the loop's four and the plant reports since the last one.
+        let e2e = &self.e2e_pending;
+        let hist: [&Hist; HISTOGRAMS] = std::array::from_fn(|i| {
+            if i < LOOP_HISTOGRAMS {
+                &set.hist[i]
+            } else {
+                e2e
+            }
+        });
+        self.last = Self::scope(hist, &span);
+        let lines = self.lines(hist, &span);
+        self.e2e_pending.reset();
         let s = &mut self.since_span;
         if s.start_ns == 0 {
             s.start_ns = set.start_ns;
@@ -379,7 +392,7 @@ impl Accumulator {
         s.cycles += set.cycles;
         s.frame_cycles += set.frame_cycles;
         s.misses += set.deadline_misses;
-        self.log_interval();
+        self.log_interval(lines);
         set.clear();
     }
 
@@ -410,35 +423,35 @@ impl Accumulator {
     /// Forgets everything recorded so far (the loop's current set is dropped separately, see
     /// [`LoopPeer::request_reset`]).
     pub fn reset(&mut self) {
-        for h in self.since.iter_mut().chain(self.last.iter_mut()) {
+        for h in &mut self.since {
             h.reset();
         }
         self.e2e_pending.reset();
         self.since_span = Span::default();
-        self.last_span = Span::default();
+        self.last = ReportScope::default();
         self.ring.clear();
         self.dropped = 0;
     }
 
-    fn scope(hist: &[Hist; HISTOGRAMS], s: &Span) -> ReportScope {
+    fn scope(hist: [&Hist; HISTOGRAMS], s: &Span) -> ReportScope {
         ReportScope {
             start_time_ns: s.start_ns,
             end_time_ns: s.end_ns,
             cycles: s.cycles,
             frame_cycles: s.frame_cycles,
             deadline_misses: s.misses,
-            histograms: std::array::from_fn(|i| summarize(&hist[i])),
+            histograms: std::array::from_fn(|i| summarize(hist[i])),
         }
     }
 
     /// Since start (or the last reset).
     pub fn since_start(&self) -> ReportScope {
-        Self::scope(&self.since, &self.since_span)
+        Self::scope(self.since.each_ref(), &self.since_span)
     }
 
     /// The last complete interval.
     pub fn last_interval(&self) -> ReportScope {
-        Self::scope(&self.last, &self.last_span)
+        self.last
     }
 
     /// The since-start histogram `which` (for tests and tools).
@@ -451,7 +464,7 @@ impl Accumulator {
     }
 
     /// The interval-log lines (no header) of the histograms `hist` over `span`.
-    fn lines(&self, hist: &[Hist; HISTOGRAMS], span: &Span) -> Vec<u8> {
+    fn lines(&self, hist: [&Hist; HISTOGRAMS], span: &Span) -> Vec<u8> {
         let mut buf = Vec::new();
         let mut ser = V2DeflateSerializer::new();
         {
@@ -477,8 +490,7 @@ impl Accumulator {
         }
     }
 
-    fn log_interval(&mut self) {
-        let lines = self.lines(&self.last, &self.last_span);
+    fn log_interval(&mut self, lines: Vec<u8>) {
         if self.ring.len() == self.ring_cap {
             self.ring.pop_front();
             self.dropped += 1;
@@ -527,7 +539,7 @@ impl Accumulator {
     /// since start (or reset).
     pub fn totals_log(&self) -> Vec<u8> {
         let mut out = self.header("since start");
-        out.extend_from_slice(&self.lines(&self.since, &self.since_span));
+        out.extend_from_slice(&self.lines(self.since.each_ref(), &self.since_span));
         out
     }
 }

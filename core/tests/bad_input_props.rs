@@ -275,7 +275,8 @@ fn cfg() -> impl Strategy<Value = Cfg> {
                     rate_hz,
                     max_accel,
                     max_speed,
-                    age_ms,
+                    // The validator refuses an age below one servo period.
+                    age_ms: age_ms.max(1000.0 / rate_hz),
                     max_abs_xy,
                     max_z,
                     collect_accel,

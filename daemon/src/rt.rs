@@ -176,13 +176,18 @@ fn prefault_stack(bytes: usize) {
 
 /// Stack size for the servo thread: room for the prefaulted part plus ordinary use. (With
 /// locked memory every thread's whole stack is resident, so the threads get what they need
-/// rather than the 2 MiB default.)
+/// rather than the 2 MiB default.) Measured with memory unlocked (pages touched, from
+/// /proc/PID/smaps, 2026-12-14): with the default 256 KiB prefault the thread had touched
+/// 288 KiB of its stack in all, so everything beyond the prefault, set-up included, fits in
+/// 32 KiB; 512 KiB is kept for rare paths (error formatting, a panic message).
 pub fn servo_stack_size(p: &RtParams) -> usize {
-    p.prefault_stack_bytes + 1024 * 1024
+    p.prefault_stack_bytes + 512 * 1024
 }
 
 /// Stack size for the reporting thread (iceoryx2 set-up, 17 KiB responses, serialization).
-pub const REPORT_STACK: usize = 1024 * 1024;
+/// Measured as above: 232 KiB touched after serving summary and interval-log requests; 512 KiB
+/// leaves more than twice that.
+pub const REPORT_STACK: usize = 512 * 1024;
 
 /// Stack size for the supervisor thread.
 pub const SUPERVISOR_STACK: usize = 256 * 1024;

@@ -15,6 +15,10 @@
 //!   timeout) or by busy-polling the subscriber (`"poll"`). The period stays as a watchdog: when
 //!   no frame arrives within one period of the previous cycle's start, a cycle runs anyway, so
 //!   staleness is detected and rest is commanded.
+//! - **lockstep**: a [`Tick`] from a lockstep plant (`sim-plant --lockstep`). The cycle's clock
+//!   is the tick's simulated time, the command answers it (`send_time_ns = tick.time_ns`), and a
+//!   repeated tick makes the loop resend its last command. Deterministic, for scenario runs and
+//!   replays (`handeye_core::lockstep`); wake-up, period and deadline figures do not apply.
 
 use crate::control::{ServoRequest, ServoSide};
 use crate::rt;
@@ -23,9 +27,10 @@ use handeye_core::clock::monotonic_ns;
 use handeye_core::config::daemon::{DaemonConfig, FrameWait, Trigger};
 use handeye_core::controller::{Controller, ControllerParams};
 use handeye_core::ipc::{
-    self, histogram, qos, rest_reason, service, Command, CommandMode, FeatureSample,
+    self, histogram, qos, rest_reason, service, Command, CommandMode, FeatureSample, Tick,
 };
 use handeye_core::latency::LoopRecorder;
+use handeye_core::lockstep::Backoff;
 use handeye_core::mapping::Mapping;
 use handeye_core::shutdown as signals;
 use iceoryx2::port::listener::Listener;
@@ -34,6 +39,8 @@ use iceoryx2::prelude::*;
 use std::sync::atomic::Ordering;
 
 type FeatureSub = Subscriber<ipc::IoxService, FeatureSample, ()>;
+type TickSub = Subscriber<ipc::IoxService, Tick, ()>;
+type CommandPub = iceoryx2::port::publisher::Publisher<ipc::IoxService, Command, ()>;
 
 fn timespec(ns: u64) -> libc::timespec {
     libc::timespec {
@@ -129,6 +136,43 @@ fn wait_poll(sub: &FeatureSub, deadline: u64) -> Wake {
     }
 }
 
+/// Lockstep: waits for a tick with a step after `last_step`, resending `last_cmd` whenever the
+/// tick of `last_step` comes again (the plant missed the answer). None once shutdown is
+/// requested.
+/// A status snapshot that found the channel full is retried while waiting (the run may end
+/// with it, and no further cycle would send it).
+fn wait_tick(
+    ticks: &TickSub,
+    publisher: &CommandPub,
+    last_step: Option<u64>,
+    last_cmd: &Command,
+    side: &ServoSide,
+    pending: &mut Option<handeye_core::ipc::Status>,
+) -> Option<Tick> {
+    let mut backoff = Backoff::new();
+    loop {
+        if let Some(st) = *pending {
+            if side.status.try_send(st).is_ok() {
+                *pending = None;
+            }
+        }
+        while let Ok(Some(t)) = ticks.receive() {
+            let t = *t;
+            match last_step {
+                Some(s) if t.step == s => {
+                    let _ = publisher.send_copy(*last_cmd);
+                }
+                Some(s) if t.step < s => {}
+                _ => return Some(t),
+            }
+        }
+        if signals::requested() {
+            return None;
+        }
+        backoff.snooze();
+    }
+}
+
 /// Runs the loop until shutdown is requested. `process_rt_flags` are the process-wide
 /// real-time measures in force (memory lock, DMA latency).
 pub fn run(
@@ -168,6 +212,16 @@ pub fn run(
         ),
         _ => None,
     };
+    let ticks = match cfg.trigger {
+        Trigger::Lockstep => Some(
+            ipc::open_stream::<Tick>(&node, &cfg.ipc, service::LOCKSTEP_TICK, qos::LATEST_BUFFER)?
+                .subscriber_builder()
+                .buffer_size(qos::OBSERVER_BUFFER)
+                .create()
+                .map_err(|e| anyhow::anyhow!("lockstep tick subscriber: {e:?}"))?,
+        ),
+        _ => None,
+    };
     // SAFETY: the descriptor stays valid while the listener lives (to the end of this function).
     let listener_fd = listener
         .as_ref()
@@ -184,13 +238,38 @@ pub fn run(
     let mut shutdown_cycles: u32 = 0;
     let mut prev_start: u64 = 0;
     let mut prev_feature_seq: u64 = 0;
+    let lockstep = trigger == Trigger::Lockstep;
+    let mut last_tick: Option<u64> = None;
+    let mut tick_time: u64 = 0;
+    let mut last_cmd = Command::default();
+    let mut pending_status = None;
     side.ready();
     let mut next = monotonic_ns() + period;
     rec.set().start_ns = next - period;
     loop {
-        let wake = match (trigger, listener.as_ref(), listener_fd) {
-            (Trigger::Frame(FrameWait::Event), Some(l), Some(fd)) => wait_event(l, fd, &sub, next),
-            (Trigger::Frame(_), _, _) => wait_poll(&sub, next),
+        let wake = match (trigger, listener.as_ref(), listener_fd, ticks.as_ref()) {
+            (Trigger::Lockstep, _, _, Some(t)) => {
+                if let Some(tick) = wait_tick(
+                    t,
+                    &publisher,
+                    last_tick,
+                    &last_cmd,
+                    &side,
+                    &mut pending_status,
+                ) {
+                    last_tick = Some(tick.step);
+                    tick_time = tick.time_ns;
+                }
+                Wake {
+                    at: monotonic_ns(),
+                    sample: None,
+                    by_frame: false,
+                }
+            }
+            (Trigger::Frame(FrameWait::Event), Some(l), Some(fd), _) => {
+                wait_event(l, fd, &sub, next)
+            }
+            (Trigger::Frame(_), _, _, _) => wait_poll(&sub, next),
             _ => {
                 sleep_until(next);
                 Wake {
@@ -202,7 +281,9 @@ pub fn run(
         };
         let woke = wake.at;
         let set = rec.set();
-        if wake.by_frame {
+        if lockstep {
+            // Neither wake-up, period nor deadlines exist on the simulated clock.
+        } else if wake.by_frame {
             set.frame_cycles += 1;
         } else {
             set.record(histogram::WAKEUP, woke.saturating_sub(next));
@@ -213,12 +294,12 @@ pub fn run(
                 next += late * period;
             }
         }
-        if prev_start != 0 {
+        if prev_start != 0 && !lockstep {
             set.record(histogram::PERIOD, woke.saturating_sub(prev_start));
         }
         prev_start = woke;
         next = match trigger {
-            Trigger::FixedRate => next + period,
+            Trigger::FixedRate | Trigger::Lockstep => next + period,
             Trigger::Frame(_) => woke + period,
         };
 
@@ -235,7 +316,7 @@ pub fn run(
         }
         let read_at = monotonic_ns();
         let newest = ipc::take_newest(&sub).or(wake.sample);
-        let now = monotonic_ns();
+        let now = if lockstep { tick_time } else { monotonic_ns() };
         let out = ctl.tick(now, newest.as_ref());
         seq += 1;
         let (accel, mode) = if shutting_down {
@@ -247,13 +328,18 @@ pub fn run(
             seq,
             feature_seq: out.feature_seq,
             feature_capture_time_ns: out.feature_capture_time_ns,
-            send_time_ns: monotonic_ns(),
+            send_time_ns: now,
             accel,
             mode: mode as u32,
+            regime: out.regime,
+            input_seq: out.input_seq,
+            target: out.target.unwrap_or([0.0; 3]),
+            target_set: u32::from(out.target.is_some()),
             reserved: 0,
         };
         // A failed send (no room) is not retried: the next cycle sends a newer command.
         let _ = publisher.send_copy(cmd);
+        last_cmd = cmd;
         let sent = monotonic_ns();
         let set = rec.set();
         set.record(histogram::COMPUTE, sent.saturating_sub(read_at));
@@ -272,7 +358,7 @@ pub fn run(
                 dropped += 1;
             }
         }
-        if cycles.is_multiple_of(status_every) || shutting_down {
+        if cycles.is_multiple_of(status_every) || shutting_down || pending_status.is_some() {
             let mut st = ctl.status();
             st.cycles = cycles;
             st.deadline_misses = misses;
@@ -280,20 +366,23 @@ pub fn run(
             st.rt_priority = thread_rt.priority;
             st.rt_cpu = thread_rt.cpu;
             st.trigger = trigger.code();
+            st.dropped = dropped;
             if shutting_down {
                 st.rest_reason = rest_reason::SHUTDOWN;
             }
-            let _ = side.status.try_send(st);
+            // A full channel (the control thread is behind) keeps the snapshot for a retry:
+            // snapshots supersede each other, so only the newest matters.
+            pending_status = side.status.try_send(st).err().map(|e| e.into_inner());
         }
         rec.end_cycle(sent);
         if shutting_down {
             shutdown_cycles += 1;
-            if shutdown_cycles >= 20 {
+            // In lockstep no further tick may come: one rest command is the last word.
+            if shutdown_cycles >= 20 || lockstep {
                 break;
             }
         }
     }
     rec.finish(monotonic_ns());
-    let _ = dropped;
     Ok(())
 }

@@ -23,9 +23,10 @@ import iceoryx2 as iox2
 ICEORYX2_VERSION = "0.10"
 
 #: ``Status.contract_version`` of the contract this module implements. (Version 2 added the
-#: daemon's real-time status fields and the frame_event, plant_latency and report services; the
-#: plant payloads are those of version 1.)
-CONTRACT_VERSION = 2
+#: daemon's real-time status fields and the frame_event, plant_latency and report services;
+#: version 3 added the cycle's inputs (regime, input_seq, target) to Command, the lockstep
+#: services, and a 64-sample subscriber buffer on every latest-value stream.)
+CONTRACT_VERSION = 3
 
 
 # --- payloads (docs/ipc.md section 3) ---------------------------------------------------------
@@ -50,15 +51,19 @@ class FeatureSample(ctypes.Structure):
 
 
 class Command(ctypes.Structure):
-    """daemon -> plant on ``<prefix>commands``; 64 bytes, alignment 8."""
+    """daemon -> plant on ``<prefix>commands``; 104 bytes, alignment 8."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),  # command counter of the daemon run
         ("feature_seq", ctypes.c_uint64),  # newest accepted FeatureSample.seq (0: none)
         ("feature_capture_time_ns", ctypes.c_uint64),  # its capture time (0: none)
-        ("send_time_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC send instant
+        ("send_time_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC instant of the cycle
         ("accel", Vec3),  # hand acceleration, m/s^2, base frame
         ("mode", ctypes.c_uint32),  # CMD_REST / CMD_TRACK / CMD_COLLECT
+        ("regime", ctypes.c_uint32),  # velocity-generator regime 0..3
+        ("input_seq", ctypes.c_uint64),  # FeatureSample.seq read this cycle (0: none)
+        ("target", Vec3),  # target feature in force
+        ("target_set", ctypes.c_uint32),  # 1 when a target is set
         ("reserved", ctypes.c_uint32),  # 0
     ]
 
@@ -95,7 +100,12 @@ def _check_layout(t, size, offsets):
 
 
 _check_layout(FeatureSample, 48, {"capture_time_ns": 8, "feature": 16, "valid": 40, "reserved": 44})
-_check_layout(Command, 64, {"feature_seq": 8, "send_time_ns": 24, "accel": 32, "mode": 56})
+_check_layout(
+    Command,
+    104,
+    {"feature_seq": 8, "send_time_ns": 24, "accel": 32, "mode": 56, "regime": 60,
+     "input_seq": 64, "target": 72, "target_set": 96, "reserved": 100},
+)
 _check_layout(
     GroundTruth,
     104,
@@ -125,6 +135,8 @@ FRAME_EVENT = "frame_event"
 
 #: Subscriber buffer of the latest-value streams (features, commands, ground_truth, status).
 LATEST_BUFFER = 4
+#: the service's subscriber_max_buffer_size on every latest-value stream (observers use 64)
+STREAM_MAX_BUFFER = 64
 MAX_SUBSCRIBERS = 16
 MAX_PUBLISHERS = 4
 MAX_NODES = 32
@@ -181,7 +193,7 @@ def open_stream(node, prefix: str, suffix: str, payload):
         node.service_builder(name)
         .publish_subscribe(payload)
         .enable_safe_overflow(True)
-        .subscriber_max_buffer_size(LATEST_BUFFER)
+        .subscriber_max_buffer_size(STREAM_MAX_BUFFER)
         .history_size(0)
         .max_subscribers(MAX_SUBSCRIBERS)
         .max_publishers(MAX_PUBLISHERS)

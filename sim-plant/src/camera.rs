@@ -8,8 +8,9 @@
 //! Frames are published after a configurable latency through a fixed-capacity ring, sized once
 //! at start-up so that nothing allocates in the loop.
 
+use crate::hardware::feature_sample;
 use handeye_core::config::plant::{CameraConfig, PhysicsConfig};
-use handeye_core::ipc::{validity, FeatureSample};
+use handeye_core::ipc::FeatureSample;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -198,19 +199,10 @@ impl Camera {
     pub fn capture(&mut self, step: u64, feature: Option<[f64; 3]>, capture_time_ns: u64) -> u64 {
         self.frames += 1;
         let n = self.noise.draw();
-        let (feature, valid) = match feature {
-            Some(f) => ([f[0] + n[0], f[1] + n[1], f[2] + n[2]], validity::VALID),
-            None => ([0.0; 3], validity::INVALID),
-        };
+        let feature = feature.map(|f| [f[0] + n[0], f[1] + n[1], f[2] + n[2]]);
         self.queue.push(
             step + self.latency_steps,
-            FeatureSample {
-                seq: self.frames,
-                capture_time_ns,
-                feature,
-                valid,
-                reserved: 0,
-            },
+            feature_sample(self.frames, capture_time_ns, feature),
         );
         self.frames
     }
@@ -245,6 +237,7 @@ pub fn latency_steps(latency_s: f64, physics_rate_hz: f64) -> u64 {
 mod tests {
     use super::*;
     use handeye_core::config::plant::PlantConfig;
+    use handeye_core::ipc::validity;
 
     fn frame_steps(physics: f64, camera: f64, steps: u64) -> Vec<u64> {
         let mut c = FrameClock::new(physics, camera);

@@ -6,9 +6,9 @@
 //! and object positions into that feature vector, or into "invalid" when the camera cannot see
 //! the object.
 //!
-//! The rotation convention and the projection themselves live in
-//! [`handeye_core::config::plant`] (the config validator needs them to refuse an object that
-//! starts out of view), so this module only binds them to a validated configuration:
+//! The rotation convention and the projection themselves live in [`handeye_core::geometry`]
+//! (the config validator needs them to refuse an object that starts out of view), so this
+//! module only binds them to a validated configuration:
 //!
 //! - mount rotation R = Rz(yaw)·Ry(pitch)·Rx(roll) maps camera-frame vectors into the
 //!   end-effector frame; the arm only translates, so that is the base orientation;
@@ -19,7 +19,8 @@
 //! Sign conventions: positive roll tilts the optical axis (camera +z) from base +z toward base −y;
 //! positive pitch tilts it toward base +x; positive yaw turns the camera x axis toward base +y.
 
-use handeye_core::config::plant::{CameraConfig, Mat3, ObjectConfig, StickView};
+use handeye_core::config::plant::{CameraConfig, ObjectConfig};
+use handeye_core::geometry::{Mat3, StickView};
 use handeye_core::vec3::{self, V3};
 
 /// The true state the camera looks at.
@@ -84,7 +85,7 @@ impl Geometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::config::plant::{mount_rotation, rotate};
+    use handeye_core::geometry::{mount_rotation, rotate};
 
     fn identity_geometry(stick_direction: V3, stick_length: f64) -> Geometry {
         Geometry {
@@ -158,52 +159,7 @@ mod tests {
         );
     }
 
-    #[test]
-    fn rotation_is_orthonormal_and_right_handed() {
-        for (r, p, y) in [(30.0, 20.0, 0.0), (0.0, -20.0, 0.0), (-75.0, 140.0, 33.0)] {
-            let m = mount_rotation(r, p, y);
-            for i in 0..3 {
-                for j in 0..3 {
-                    let dot: f64 = (0..3).map(|k| m[k][i] * m[k][j]).sum();
-                    assert!(near(dot, if i == j { 1.0 } else { 0.0 }));
-                }
-            }
-            // det = +1: x × y = z for the columns.
-            let (cx, cy, cz) = (
-                [m[0][0], m[1][0], m[2][0]],
-                [m[0][1], m[1][1], m[2][1]],
-                [m[0][2], m[1][2], m[2][2]],
-            );
-            let cross = [
-                cx[1] * cy[2] - cx[2] * cy[1],
-                cx[2] * cy[0] - cx[0] * cy[2],
-                cx[0] * cy[1] - cx[1] * cy[0],
-            ];
-            assert!((0..3).all(|i| near(cross[i], cz[i])));
-        }
-    }
-
-    #[test]
-    fn sign_conventions() {
-        let (s, c) = 30f64.to_radians().sin_cos();
-        // Positive roll: optical axis from +z toward -y.
-        let z = rotate(&mount_rotation(30.0, 0.0, 0.0), [0.0, 0.0, 1.0]);
-        assert!(near(z[0], 0.0) && near(z[1], -s) && near(z[2], c), "{z:?}");
-        // Positive pitch: optical axis toward +x.
-        let z = rotate(&mount_rotation(0.0, 30.0, 0.0), [0.0, 0.0, 1.0]);
-        assert!(near(z[0], s) && near(z[1], 0.0) && near(z[2], c), "{z:?}");
-        // Positive yaw: camera x toward +y.
-        let x = rotate(&mount_rotation(0.0, 0.0, 30.0), [1.0, 0.0, 0.0]);
-        assert!(near(x[0], c) && near(x[1], s) && near(x[2], 0.0), "{x:?}");
-        // Order R = Rz·Ry·Rx (roll applied first): Rx(90°) sends camera y to +z, then Ry(90°)
-        // sends +z to +x.
-        let r = mount_rotation(90.0, 90.0, 0.0);
-        let y = rotate(&r, [0.0, 1.0, 0.0]);
-        assert!(
-            near(y[0], 1.0) && near(y[1], 0.0) && near(y[2], 0.0),
-            "{y:?}"
-        );
-    }
+    // The rotation convention itself is tested in `handeye_core::geometry`.
 
     #[test]
     fn a_rotated_camera_sees_its_own_axis_at_the_centre() {

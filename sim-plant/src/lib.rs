@@ -8,12 +8,17 @@
 //! - [`camera`]: frame timing, sequence numbers, latency and noise;
 //! - [`sim`]: one physics step of the whole plant, with the command watchdog;
 //! - [`latency`]: end-to-end latency histograms, recorded in the loop and published;
-//! - [`run`]: the real-time loop and its iceoryx2 ports.
+//! - [`run`]: the real-time loop and its iceoryx2 ports;
+//! - [`lockstep`]: the same plant stepped by the daemon's commands on a simulated clock.
 
 pub mod arm;
 pub mod camera;
 pub mod geometry;
+pub mod hardware;
 pub mod latency;
+pub mod lockstep;
 pub mod object;
+pub mod replay;
 pub mod run;
 pub mod sim;
+pub mod watchdog;

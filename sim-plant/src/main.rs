@@ -23,18 +23,52 @@ struct Args {
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Override `ipc.service_prefix`.
-    #[arg(long, value_name = "PREFIX", env = "HANDEYE_PREFIX")]
+    #[arg(long, value_name = "PREFIX", env = "HANDEYE_PREFIX", global = true)]
     prefix: Option<String>,
     /// Override `ipc.iceoryx2_root`.
-    #[arg(long = "iox-root", value_name = "DIR", env = "HANDEYE_IOX_ROOT")]
+    #[arg(
+        long = "iox-root",
+        value_name = "DIR",
+        env = "HANDEYE_IOX_ROOT",
+        global = true
+    )]
     iox_root: Option<String>,
     /// Stop after this many seconds of wall-clock time (default: run until SIGTERM/SIGINT).
     #[arg(long, value_name = "SECONDS", value_parser = parse_duration)]
     duration: Option<f64>,
+    /// Lockstep: advance one physics step only when the daemon's command for it has arrived
+    /// (daemon with `servo.trigger = "lockstep"`), on a simulated clock, paced by a driver such
+    /// as `handeyectl scenario run --lockstep` (see --free). `--duration` is then simulated time.
+    #[arg(long)]
+    lockstep: bool,
+    /// Lockstep: ask for a command every N physics steps (physics rate / daemon rate).
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "lockstep")]
+    lockstep_every: u64,
+    /// Lockstep without a driver: every step is permitted, as fast as the daemon answers.
+    #[arg(long, requires = "lockstep")]
+    free: bool,
     /// Print the validated configuration (the defaults unless --config is given) as TOML and
     /// exit.
     #[arg(long)]
     print_config: bool,
+    #[command(subcommand)]
+    command: Option<Sub>,
+}
+
+/// Subcommands: without one, `sim-plant` simulates.
+#[derive(Debug, clap::Subcommand)]
+enum Sub {
+    /// Replay a recording made by `handeyectl record` instead of simulating (docs/plant.md):
+    /// publish its features at their original pace, time stamps shifted to now; or, with
+    /// --lockstep, drive a lockstep daemon through the recorded session and check that it
+    /// reproduces every recorded command exactly (exit 1 if any differs).
+    Replay {
+        /// The recording.
+        file: PathBuf,
+        /// Lockstep replay against a daemon with `servo.trigger = "lockstep"`.
+        #[arg(long)]
+        lockstep: bool,
+    },
 }
 
 fn parse_duration(s: &str) -> Result<f64, String> {
@@ -77,7 +111,21 @@ fn real_main(args: Args) -> Result<()> {
         return Ok(());
     }
     install_signal_handlers()?;
-    let stats = run::run(&cfg, &STOP, args.duration.map(|d| (d * 1e9) as u64))?;
+    if let Some(Sub::Replay { file, lockstep }) = &args.command {
+        return replay_main(&cfg, file, *lockstep);
+    }
+    let stats = if args.lockstep {
+        let opts = sim_plant::lockstep::Options {
+            every: args.lockstep_every,
+            free: args.free,
+            max_steps: args
+                .duration
+                .map(|d| (d * cfg.physics.rate_hz).round() as u64),
+        };
+        sim_plant::lockstep::run(&cfg, &STOP, opts)?
+    } else {
+        run::run(&cfg, &STOP, args.duration.map(|d| (d * 1e9) as u64))?
+    };
     eprintln!(
         "sim-plant: stopped after {} steps ({:.3} s simulated), {} frames, {} late steps caught up, \
          {} deadline misses, {} malformed commands, {} frames dropped",
@@ -89,6 +137,31 @@ fn real_main(args: Args) -> Result<()> {
         stats.rejected_commands,
         stats.dropped_frames
     );
+    Ok(())
+}
+
+/// `sim-plant replay`: prints the outcome on stdout; a lockstep difference is an error (exit 1).
+fn replay_main(cfg: &PlantConfig, file: &std::path::Path, lockstep: bool) -> Result<()> {
+    use sim_plant::replay;
+    if lockstep {
+        let o = replay::run_lockstep(&cfg.ipc, file, &STOP)?;
+        println!("{}", o.line());
+        if o.identical != o.replayed {
+            anyhow::bail!(
+                "{} of {} replayed commands differ from the recording",
+                o.replayed - o.identical,
+                o.replayed
+            );
+        }
+    } else {
+        let o = replay::run_realtime(&cfg.ipc, file, &STOP)?;
+        println!(
+            "replayed {} features and {} ground-truth samples over {:.3} s",
+            o.features,
+            o.ground_truth,
+            o.span_ns as f64 * 1e-9
+        );
+    }
     Ok(())
 }
 

@@ -1,96 +1,32 @@
 //! One physics step of the whole plant, free of IPC and sleeping so that it can be tested.
 //!
-//! The plant obeys only fresh, well-formed commands: the command watchdog records when each
+//! The plant obeys only fresh, well-formed commands: the command [`Watchdog`] records when each
 //! command arrived (by the plant's own clock) and lets the arm apply its acceleration only while
-//! it is younger than `arm.command_timeout_ms` and in Track or Collect mode. Everything else
+//! it is at most `arm.command_timeout_ms` old and in Track or Collect mode. Everything else
 //! (no command yet, a stale one, a Rest command, an unknown mode, a non-finite acceleration)
 //! brings the arm to rest. Simulation time is `step · dt`; the clock only stamps receipts and
 //! captures.
+//!
+//! [`Plant`] is the simulation's implementation of the hardware boundary
+//! ([`crate::hardware`]): one value is both the [`ArmSide`] and the [`CameraSide`], because the
+//! simulated camera sees the simulated hand. Its [`ArmSide::apply`] runs the whole physics step
+//! (the frame due at that step is captured there, before the arm moves on), and
+//! [`CameraSide::next_frame`] is [`Plant::pop_due`]. Driven through
+//! [`ArmSide::cycle`]`(t, cmd)`, it does exactly what [`Plant::step`] does with a clock reading
+//! t.
 
 use crate::arm::Arm;
 use crate::camera::Camera;
 use crate::geometry::{Geometry, Scene};
+use crate::hardware::{ArmSide, CameraSide, HardwareError};
 use crate::object::Trajectory;
 use handeye_core::clock::Clock;
 use handeye_core::config::plant::PlantConfig;
-use handeye_core::ipc::{Command, CommandMode, FeatureSample, GroundTruth};
-use handeye_core::vec3::{self, V3};
+use handeye_core::ipc::{Command, FeatureSample, GroundTruth};
+use handeye_core::vec3::V3;
 
-/// The newest command received, as judged on receipt.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Received {
-    seq: u64,
-    /// The acceleration to apply, or None when the command asks for (or forces) rest.
-    accel: Option<V3>,
-    received_ns: u64,
-}
-
-/// Judges incoming commands and decides, each step, whether an acceleration is applied.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Watchdog {
-    timeout_ns: u64,
-    newest: Option<Received>,
-    last_applied_seq: u64,
-    rejected: u64,
-}
-
-impl Watchdog {
-    /// A watchdog with the given command timeout.
-    pub fn new(timeout_ns: u64) -> Self {
-        Self {
-            timeout_ns,
-            newest: None,
-            last_applied_seq: 0,
-            rejected: 0,
-        }
-    }
-
-    /// Records a newly received command at `now_ns`. A command with a new `seq` replaces the
-    /// earlier one, even when it is malformed (a malformed newest command means rest); a repeat
-    /// of the current `seq` is ignored, so a resent command cannot keep itself fresh. Any other
-    /// `seq`, lower ones included, counts as new, so that a restarted daemon is obeyed.
-    pub fn receive(&mut self, cmd: &Command, now_ns: u64) {
-        if self.newest.is_some_and(|n| n.seq == cmd.seq) {
-            return;
-        }
-        let accel = match CommandMode::from_u32(cmd.mode) {
-            Some(CommandMode::Track | CommandMode::Collect) if vec3::is_finite(cmd.accel) => {
-                Some(cmd.accel)
-            }
-            Some(CommandMode::Rest) => None,
-            _ => {
-                self.rejected += 1;
-                None
-            }
-        };
-        self.newest = Some(Received {
-            seq: cmd.seq,
-            accel,
-            received_ns: now_ns,
-        });
-    }
-
-    /// The acceleration to apply at `now_ns`, or None to brake to rest.
-    pub fn decide(&mut self, now_ns: u64) -> Option<V3> {
-        let r = self.newest?;
-        let accel = r.accel?;
-        if now_ns.saturating_sub(r.received_ns) > self.timeout_ns {
-            return None;
-        }
-        self.last_applied_seq = r.seq;
-        Some(accel)
-    }
-
-    /// `seq` of the last command whose acceleration was applied (0: none).
-    pub fn last_applied_seq(&self) -> u64 {
-        self.last_applied_seq
-    }
-
-    /// Commands refused as malformed (unknown mode or non-finite acceleration).
-    pub fn rejected(&self) -> u64 {
-        self.rejected
-    }
-}
+/// The command watchdog (it lives in [`crate::watchdog`], shared with hardware drivers).
+pub use crate::watchdog::Watchdog;
 
 /// The simulated plant: arm, object, camera and watchdog, advanced one physics step at a time.
 #[derive(Debug, Clone)]
@@ -146,6 +82,12 @@ impl Plant {
             self.watchdog.receive(cmd, now);
         }
         let accel = self.watchdog.decide(now);
+        self.advance(clock, accel)
+    }
+
+    /// The rest of [`Plant::step`] once the watchdog has decided: `accel` is the acceleration to
+    /// apply, or None to brake.
+    fn advance(&mut self, clock: &impl Clock, accel: Option<V3>) -> Option<GroundTruth> {
         let k = self.step;
         let mut truth = None;
         if self.camera.is_frame(k) {
@@ -180,12 +122,63 @@ impl Plant {
     }
 }
 
+/// A clock that reads one fixed instant: the deadline of the step being run.
+struct At(u64);
+
+impl Clock for At {
+    #[inline]
+    fn now_ns(&self) -> u64 {
+        self.0
+    }
+}
+
+impl ArmSide for Plant {
+    fn watchdog(&self) -> &Watchdog {
+        &self.watchdog
+    }
+
+    fn watchdog_mut(&mut self) -> &mut Watchdog {
+        &mut self.watchdog
+    }
+
+    /// One physics step stamped `now_ns`: captures the frame due at this step (with the ground
+    /// truth of that instant), then integrates the arm. Never fails.
+    #[inline]
+    fn apply(
+        &mut self,
+        now_ns: u64,
+        accel: Option<V3>,
+    ) -> Result<Option<GroundTruth>, HardwareError> {
+        Ok(self.advance(&At(now_ns), accel))
+    }
+
+    /// Nothing: the simulation just stops (`docs/plant.md` §5, SIGTERM).
+    fn rest(&mut self) -> Result<(), HardwareError> {
+        Ok(())
+    }
+}
+
+impl CameraSide for Plant {
+    #[inline]
+    fn next_frame(&mut self) -> Result<Option<FeatureSample>, HardwareError> {
+        Ok(self.pop_due())
+    }
+
+    fn frames_captured(&self) -> u64 {
+        self.camera.frames()
+    }
+
+    fn frames_dropped(&self) -> u64 {
+        self.camera.queue().dropped()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use handeye_core::clock::MockClock;
     use handeye_core::config::plant::PlantConfig;
-    use handeye_core::ipc::validity;
+    use handeye_core::ipc::{validity, CommandMode};
 
     const MS: u64 = 1_000_000;
 
@@ -200,46 +193,6 @@ mod tests {
             mode,
             ..Default::default()
         }
-    }
-
-    #[test]
-    fn watchdog_rules() {
-        let mut w = Watchdog::new(50 * MS);
-        assert_eq!(w.decide(0), None, "no command yet");
-        w.receive(&cmd(1, CommandMode::Track as u32, [1.0, 0.0, 0.0]), 10 * MS);
-        assert_eq!(w.decide(10 * MS), Some([1.0, 0.0, 0.0]));
-        assert_eq!(
-            w.decide(60 * MS),
-            Some([1.0, 0.0, 0.0]),
-            "exactly at the timeout"
-        );
-        assert_eq!(w.last_applied_seq(), 1);
-        assert_eq!(w.decide(60 * MS + 1), None, "stale");
-        w.receive(
-            &cmd(2, CommandMode::Collect as u32, [0.0, 2.0, 0.0]),
-            70 * MS,
-        );
-        assert_eq!(w.decide(71 * MS), Some([0.0, 2.0, 0.0]));
-        w.receive(&cmd(3, CommandMode::Rest as u32, [5.0, 0.0, 0.0]), 72 * MS);
-        assert_eq!(w.decide(72 * MS), None, "rest ignores accel");
-        w.receive(&cmd(4, 9, [1.0, 0.0, 0.0]), 73 * MS);
-        assert_eq!(w.decide(73 * MS), None, "unknown mode");
-        w.receive(
-            &cmd(5, CommandMode::Track as u32, [f64::NAN, 0.0, 0.0]),
-            74 * MS,
-        );
-        assert_eq!(w.decide(74 * MS), None, "non-finite");
-        assert_eq!(w.rejected(), 2);
-        assert_eq!(w.last_applied_seq(), 2);
-        // A restarted daemon (seq back to 1) is obeyed; a resent seq does not refresh.
-        w.receive(&cmd(1, CommandMode::Track as u32, [0.5, 0.0, 0.0]), 80 * MS);
-        assert_eq!(w.decide(80 * MS), Some([0.5, 0.0, 0.0]));
-        w.receive(
-            &cmd(1, CommandMode::Track as u32, [0.5, 0.0, 0.0]),
-            120 * MS,
-        );
-        assert_eq!(w.decide(131 * MS), None, "stale despite the resend");
-        assert_eq!(w.last_applied_seq(), 1);
     }
 
     #[test]
@@ -325,6 +278,40 @@ mod tests {
             validity::INVALID,
             "object left the view"
         );
+    }
+
+    #[test]
+    fn the_hardware_traits_drive_the_plant_exactly_as_step_does() {
+        let toml = "[camera]\nnoise_std = 0.002\nlatency_ms = 7.0\nrate_hz = 60.0\n\
+                    [object]\nmotion = \"sinusoidal\"\n";
+        let (mut a, mut b) = (plant(toml), plant(toml));
+        let clock = MockClock::new(5_000 * MS);
+        let (mut out_a, mut out_b) = (Vec::new(), Vec::new());
+        for k in 0..3000u64 {
+            // Commands in bursts with gaps past the timeout, a Rest and a malformed one.
+            let c = match k % 400 {
+                0..=199 => Some(cmd(k + 1, CommandMode::Track as u32, [0.3, -0.2, 0.1])),
+                250 => Some(cmd(k + 1, CommandMode::Rest as u32, [0.0; 3])),
+                260 => Some(cmd(k + 1, 7, [1.0; 3])),
+                _ => None,
+            };
+            let t = clock.now_ns();
+            out_a.push((a.step(&clock, c.as_ref()), None));
+            while let Some(f) = a.pop_due() {
+                out_a.push((None, Some(f)));
+            }
+            out_b.push((b.cycle(t, c.as_ref()).unwrap(), None));
+            while let Some(f) = b.next_frame().unwrap() {
+                out_b.push((None, Some(f)));
+            }
+            clock.advance(MS);
+        }
+        assert_eq!(out_a, out_b);
+        assert_eq!((a.arm, a.steps()), (b.arm, b.steps()));
+        assert_eq!(a.watchdog, b.watchdog);
+        assert_eq!(b.frames_captured(), a.camera.frames());
+        assert_eq!(ArmSide::watchdog(&b).rejected(), 7);
+        assert!(b.rest().is_ok());
     }
 
     #[test]

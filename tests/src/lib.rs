@@ -244,13 +244,18 @@ impl Instance {
         std::fs::read_to_string(self.dir.join(format!("{name}-{pid}.log"))).unwrap_or_default()
     }
 
-    /// Runs `handeyectl` with this instance's prefix and root.
+    /// Runs `handeyectl` with this instance's prefix and root, in the instance's directory.
     pub fn ctl(&self, args: &[&str]) -> Output {
+        self.ctl_in(&self.dir, args)
+    }
+
+    /// Runs `handeyectl` with this instance's prefix and root, in `dir`.
+    pub fn ctl_in(&self, dir: &Path, args: &[&str]) -> Output {
         let mut all = self.common_args();
         all.extend(args.iter().map(|s| s.to_string()));
         Command::new(self.bins.join("handeyectl"))
             .args(&all)
-            .current_dir(&self.dir)
+            .current_dir(dir)
             .output()
             .expect("running handeyectl")
     }

@@ -62,6 +62,7 @@ pub fn run(
     out: &Path,
     table: &Path,
     kinds: &[ControllerKind],
+    lockstep: bool,
 ) -> anyhow::Result<()> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("reading {}", dir.display()))?
@@ -88,7 +89,7 @@ pub fn run(
             let run_dir = out.join(&name).join(k.name());
             let s = Scenario::load(f, Some(*k), &run_dir.join("sim-plant.toml"))?;
             println!("=== {} with {} ===", name, k.label());
-            let o = run::run(&s, conn, &run_dir)?;
+            let o = run::run(&s, conn, &run_dir, lockstep)?;
             super::print_summary(&o);
             runs.push(o);
         }
@@ -102,7 +103,7 @@ pub fn run(
         std::fs::write(out.join(&name).join("overlay.svg"), overlay.render())?;
         all.push((f.clone(), runs));
     }
-    let section = render(&all, out, table);
+    let section = render(&all, out, table, lockstep);
     let old = std::fs::read_to_string(table).unwrap_or_default();
     let text = match (old.find(BEGIN), old.find(END)) {
         (Some(a), Some(b)) if b > a => format!("{}{section}{}", &old[..a], &old[b + END.len()..]),
@@ -127,17 +128,22 @@ fn find<'a>(
         .find(|o| o.name.starts_with(prefix) && o.controller == k)
 }
 
-fn render(all: &[(PathBuf, Vec<Outcome>)], out: &Path, table: &Path) -> String {
+fn render(all: &[(PathBuf, Vec<Outcome>)], out: &Path, table: &Path, lockstep: bool) -> String {
     let from = table.parent().unwrap_or(Path::new("."));
     let mut s = String::new();
     let _ = writeln!(s, "{BEGIN}\n");
     let _ = writeln!(
         s,
-        "Regenerate with `handeyectl scenario compare scenarios/paper --out results/` (about 35 s \
-         per run, real time). Feature errors are true errors (ground truth projected with the \
+        "Regenerate with `handeyectl scenario compare scenarios/paper --out results/` ({}). \
+         Feature errors are true errors (ground truth projected with the \
          plant's real geometry) in normalised image units; \"calibrated\" controllers read the \
          plant's real parameters and are yardsticks, not the method. Definitions of every column: \
-         `docs/scenarios.md`.\n"
+         `docs/scenarios.md`.\n",
+        if lockstep {
+            "lockstep: deterministic, the same table on every run, about 2 s per run"
+        } else {
+            "`--real-time`: about 35 s per run; figures vary with the machine's load"
+        }
     );
     let _ = writeln!(
         s,

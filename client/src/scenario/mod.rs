@@ -25,6 +25,10 @@ pub enum ScenarioCmd {
         /// Replace the file's `daemon.mapping.controller`.
         #[arg(long)]
         controller: Option<String>,
+        /// Lockstep: the plant advances one step only when the daemon's command for it has
+        /// arrived; deterministic and faster than real time (docs/scenarios.md).
+        #[arg(long)]
+        lockstep: bool,
     },
     /// Validate a scenario file and print what it would run.
     Check {
@@ -44,6 +48,10 @@ pub enum ScenarioCmd {
         /// Only these controllers (comma-separated names); default all.
         #[arg(long, value_delimiter = ',')]
         controllers: Vec<String>,
+        /// Run in real time instead of lockstep (the table then varies from run to run with
+        /// the machine's load, and shows deadline misses).
+        #[arg(long)]
+        real_time: bool,
     },
 }
 
@@ -63,16 +71,18 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
             file,
             out,
             controller,
+            lockstep,
         } => {
             let kind = controller.as_deref().map(parse_kind).transpose()?;
             let s = file::Scenario::load(file, kind, &out.join("sim-plant.toml"))?;
             println!(
-                "scenario {}: {} s with controller {}",
+                "scenario {}: {} s with controller {}{}",
                 s.header.name,
                 s.header.duration_s,
-                s.controller().label()
+                s.controller().label(),
+                if *lockstep { ", lockstep" } else { "" }
             );
-            let o = run::run(&s, conn, out)?;
+            let o = run::run(&s, conn, out, *lockstep)?;
             print_summary(&o);
             Ok(())
         }
@@ -92,6 +102,7 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
             out,
             table,
             controllers,
+            real_time,
         } => {
             let kinds = if controllers.is_empty() {
                 ControllerKind::ALL.to_vec()
@@ -101,7 +112,7 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
                     .map(|c| parse_kind(c))
                     .collect::<anyhow::Result<_>>()?
             };
-            compare::run(conn, dir, out, table, &kinds)
+            compare::run(conn, dir, out, table, &kinds, !*real_time)
         }
     }
 }

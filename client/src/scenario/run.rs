@@ -2,15 +2,22 @@
 //! files into the output directory, starts `handeyed` and `sim-plant` on a private service
 //! prefix, sets the targets on the plant's simulation clock, records every frame's ground truth
 //! with the features, commands and regime, and writes `trace.csv`, `metrics.json` and the plots.
+//!
+//! In real time the plant runs against CLOCK_MONOTONIC and this process observes it. With
+//! `lockstep` (`handeye_core::lockstep`) this process is the driver: it permits the plant one
+//! camera frame's worth of steps at a time, waits until they are done, reads everything they
+//! produced (no buffer can overflow), and sets each target exactly at its step, between two
+//! chunks; the run is then deterministic and faster than real time.
 
 use super::file::Scenario;
 use super::svg::{Plot, Series, PALETTE};
 use crate::conn::{Conn, ConnArgs};
 use anyhow::{anyhow, bail, Context};
 use handeye_core::ipc::{
-    self, qos, result, service, validity, Command, CommandMode, FeatureSample, GroundTruth,
-    Request, RequestKind, Status,
+    self, qos, result, service, validity, Command, CommandMode, FeatureSample, GroundTruth, Permit,
+    Request, RequestKind,
 };
+use handeye_core::lockstep::{Backoff, RESEND_NS};
 use handeye_core::mapping::ControllerKind;
 use handeye_core::metrics::{self, Metrics, Row};
 use handeye_core::vec3::{norm, sub, V3};
@@ -114,13 +121,222 @@ struct Truth {
     gt: GroundTruth,
 }
 
-/// Runs `scenario` and writes its outputs into `out`.
-pub fn run(scenario: &Scenario, conn_args: &ConnArgs, out: &Path) -> anyhow::Result<Outcome> {
+/// What one run collected, before joining.
+#[derive(Default)]
+struct Collected {
+    truths: Vec<Truth>,
+    features: HashMap<u64, FeatureSample>,
+    /// (send_time_ns, accel, mode, regime).
+    commands: Vec<(u64, V3, u32, u32)>,
+    /// (sim time, target) as applied.
+    applied: Vec<(f64, V3)>,
+}
+
+type Sub<T> = iceoryx2::port::subscriber::Subscriber<ipc::IoxService, T, ()>;
+
+/// The observer's subscriptions.
+struct Observer {
+    gt: Sub<GroundTruth>,
+    features: Sub<FeatureSample>,
+    commands: Sub<Command>,
+}
+
+impl Observer {
+    fn open(conn: &Conn) -> anyhow::Result<Self> {
+        fn sub<T: core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static>(
+            conn: &Conn,
+            suffix: &str,
+        ) -> anyhow::Result<Sub<T>> {
+            ipc::open_stream::<T>(&conn.node, &conn.settings, suffix, qos::OBSERVER_BUFFER)?
+                .subscriber_builder()
+                .buffer_size(qos::OBSERVER_BUFFER)
+                .create()
+                .map_err(|e| anyhow!("{suffix} subscriber: {e:?}"))
+        }
+        Ok(Self {
+            gt: sub(conn, service::GROUND_TRUTH)?,
+            features: sub(conn, service::FEATURES)?,
+            commands: sub(conn, service::COMMANDS)?,
+        })
+    }
+
+    /// Takes in everything received; returns the simulated time of the newest ground truth.
+    fn drain(&self, dt: f64, c: &mut Collected) -> Option<f64> {
+        let mut newest = None;
+        while let Ok(Some(g)) = self.gt.receive() {
+            let g = *g;
+            let t = g.step as f64 * dt;
+            c.truths.push(Truth { t, gt: g });
+            newest = Some(t);
+        }
+        while let Ok(Some(f)) = self.features.receive() {
+            c.features.insert(f.capture_time_ns, *f);
+        }
+        while let Ok(Some(x)) = self.commands.receive() {
+            c.commands.push((x.send_time_ns, x.accel, x.mode, x.regime));
+        }
+        newest
+    }
+}
+
+/// Sets `target` on the daemon (retrying while its request queue is full).
+fn set_target(conn: &Conn, target: V3) -> anyhow::Result<()> {
+    for _ in 0..1000 {
+        let r = conn.request(Request {
+            kind: RequestKind::SetTarget as u32,
+            target,
+            ..Default::default()
+        })?;
+        match r.result {
+            result::OK => return Ok(()),
+            result::BUSY => std::thread::sleep(Duration::from_millis(1)),
+            code => bail!(
+                "the daemon refused target {target:?}: {}",
+                crate::conn::result_message(code)
+            ),
+        }
+    }
+    bail!("the daemon stayed busy for 1 s and did not take target {target:?}")
+}
+
+/// Real time: observes the free-running plant and sets each target once its time has come.
+fn observe_real_time(
+    scenario: &Scenario,
+    conn: &Conn,
+    obs: &Observer,
+    children: &mut Children,
+    c: &mut Collected,
+) -> anyhow::Result<()> {
+    let dt = scenario.plant.physics.dt();
+    let duration = scenario.header.duration_s;
+    let mut next_target = 0usize;
+    let mut sim_t = -1.0f64;
+    let mut last_gt = Instant::now();
+    let started = Instant::now();
+    while sim_t < duration {
+        children.check()?;
+        if let Some(t) = obs.drain(dt, c) {
+            sim_t = t;
+            last_gt = Instant::now();
+        }
+        if let Some(&(time, target)) = scenario.targets.get(next_target) {
+            if sim_t >= time {
+                set_target(conn, target)?;
+                c.applied.push((sim_t.max(time), target));
+                next_target += 1;
+            }
+        }
+        if last_gt.elapsed() > Duration::from_secs(10) {
+            bail!("no ground truth from sim-plant for 10 s");
+        }
+        if started.elapsed().as_secs_f64() > 3.0 * duration + 60.0 {
+            bail!("hang guard: the run took more than 3 × its duration + 60 s of wall time");
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(())
+}
+
+/// Lockstep: drives the plant chunk by chunk (at most one camera frame, never across a
+/// target's step), reads all each chunk produced, sets targets between chunks.
+fn drive_lockstep(
+    scenario: &Scenario,
+    conn: &Conn,
+    obs: &Observer,
+    children: &mut Children,
+    c: &mut Collected,
+) -> anyhow::Result<()> {
+    let physics = &scenario.plant.physics;
+    let dt = physics.dt();
+    let total = (scenario.header.duration_s / dt + 1e-9).floor() as u64 + 1;
+    let per_frame = (physics.rate_hz / scenario.plant.camera.rate_hz).floor() as u64;
+    // Commands per chunk must fit the observer's buffer.
+    let chunk = per_frame.clamp(1, qos::OBSERVER_BUFFER as u64 / 2);
+    let permit_pub = ipc::open_stream::<Permit>(
+        &conn.node,
+        &conn.settings,
+        service::LOCKSTEP_PERMIT,
+        qos::LATEST_BUFFER,
+    )?
+    .publisher_builder()
+    .create()
+    .map_err(|e| anyhow!("permit publisher: {e:?}"))?;
+    let done_sub = ipc::open_stream::<Permit>(
+        &conn.node,
+        &conn.settings,
+        service::LOCKSTEP_DONE,
+        qos::LATEST_BUFFER,
+    )?
+    .subscriber_builder()
+    .buffer_size(qos::LATEST_BUFFER)
+    .create()
+    .map_err(|e| anyhow!("done subscriber: {e:?}"))?;
+    let target_step = |time: f64| (time / dt - 1e-9).ceil().max(0.0) as u64;
+    let mut next_target = 0usize;
+    let mut done = 0u64;
+    while done < total {
+        while let Some(&(time, target)) = scenario.targets.get(next_target) {
+            if target_step(time) > done {
+                break;
+            }
+            set_target(conn, target)?;
+            c.applied.push((done as f64 * dt, target));
+            next_target += 1;
+        }
+        let mut until = (done + chunk).min(total);
+        if let Some(&(time, _)) = scenario.targets.get(next_target) {
+            until = until.min(target_step(time));
+        }
+        let permit = Permit {
+            until_step: until,
+            time_ns: 0,
+        };
+        permit_pub
+            .send_copy(permit)
+            .map_err(|e| anyhow!("cannot publish a permit: {e:?}"))?;
+        let mut sent = Instant::now();
+        let waiting = Instant::now();
+        let mut backoff = Backoff::new();
+        while done < until {
+            while let Ok(Some(d)) = done_sub.receive() {
+                done = done.max(d.until_step);
+            }
+            if done >= until {
+                break;
+            }
+            if sent.elapsed() > Duration::from_nanos(RESEND_NS) {
+                children.check()?;
+                let _ = permit_pub.send_copy(permit);
+                sent = Instant::now();
+            }
+            if waiting.elapsed() > Duration::from_secs(10) {
+                bail!("lockstep stalled: step {done} not done after 10 s (see the logs in the output directory)");
+            }
+            backoff.snooze();
+        }
+        obs.drain(dt, c);
+    }
+    Ok(())
+}
+
+/// Runs `scenario` and writes its outputs into `out`; `lockstep` drives the plant step by step
+/// (deterministic) instead of running it in real time.
+pub fn run(
+    scenario: &Scenario,
+    conn_args: &ConnArgs,
+    out: &Path,
+    lockstep: bool,
+) -> anyhow::Result<Outcome> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let every = if lockstep {
+        Some(scenario.lockstep_every()?)
+    } else {
+        None
+    };
     let plant_file = out.join("sim-plant.toml");
     let daemon_file = out.join("handeyed.toml");
     std::fs::write(&plant_file, scenario.plant_toml())?;
-    std::fs::write(&daemon_file, scenario.daemon_toml())?;
+    std::fs::write(&daemon_file, scenario.daemon_toml_for(lockstep))?;
     let n = RUNS.fetch_add(1, Ordering::SeqCst);
     let mut conn_args = conn_args.clone();
     if conn_args.prefix == "handeye/" {
@@ -149,115 +365,37 @@ pub fn run(scenario: &Scenario, conn_args: &ConnArgs, out: &Path) -> anyhow::Res
         }
     };
     // Subscribe before the plant starts, so that the trace starts at step 0.
-    let gt_svc = ipc::open_stream::<GroundTruth>(
-        &conn.node,
-        &conn.settings,
-        service::GROUND_TRUTH,
-        qos::LATEST_BUFFER,
-    )?;
-    let gt_sub = gt_svc
-        .subscriber_builder()
-        .buffer_size(qos::LATEST_BUFFER)
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let f_svc = ipc::open_stream::<FeatureSample>(
-        &conn.node,
-        &conn.settings,
-        service::FEATURES,
-        qos::LATEST_BUFFER,
-    )?;
-    let f_sub = f_svc
-        .subscriber_builder()
-        .buffer_size(qos::LATEST_BUFFER)
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let c_svc = ipc::open_stream::<Command>(
-        &conn.node,
-        &conn.settings,
-        service::COMMANDS,
-        qos::LATEST_BUFFER,
-    )?;
-    let c_sub = c_svc
-        .subscriber_builder()
-        .buffer_size(qos::LATEST_BUFFER)
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let s_svc = ipc::open_stream::<Status>(
-        &conn.node,
-        &conn.settings,
-        service::STATUS,
-        qos::LATEST_BUFFER,
-    )?;
-    let s_sub = s_svc
-        .subscriber_builder()
-        .buffer_size(qos::LATEST_BUFFER)
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
+    let obs = Observer::open(&conn)?;
     let mut pargs = common.clone();
     pargs.extend(["--config".into(), plant_file.display().to_string()]);
+    if let Some(every) = every {
+        pargs.extend([
+            "--lockstep".into(),
+            "--lockstep-every".into(),
+            every.to_string(),
+        ]);
+    }
     children.0.push((
         "sim-plant".into(),
         spawn("sim-plant", &pargs, &out.join("sim-plant.log"))?,
     ));
-
-    let dt = scenario.plant.physics.dt();
-    let duration = scenario.header.duration_s;
-    let mut truths: Vec<Truth> = Vec::new();
-    let mut features: HashMap<u64, FeatureSample> = HashMap::new();
-    let mut commands: Vec<(u64, V3, u32)> = Vec::new();
-    let mut statuses: Vec<(u64, u32)> = Vec::new();
-    let mut applied: Vec<(f64, V3)> = Vec::new();
-    let mut next_target = 0usize;
-    let mut sim_t = -1.0f64;
-    let mut last_gt = Instant::now();
-    let started = Instant::now();
-    while sim_t < duration {
-        children.check()?;
-        while let Ok(Some(g)) = gt_sub.receive() {
-            let g = *g;
-            sim_t = g.step as f64 * dt;
-            truths.push(Truth { t: sim_t, gt: g });
-            last_gt = Instant::now();
-        }
-        while let Ok(Some(f)) = f_sub.receive() {
-            features.insert(f.capture_time_ns, *f);
-        }
-        while let Ok(Some(c)) = c_sub.receive() {
-            commands.push((c.send_time_ns, c.accel, c.mode));
-        }
-        while let Ok(Some(s)) = s_sub.receive() {
-            statuses.push((s.time_ns, s.regime));
-        }
-        if let Some(&(time, target)) = scenario.targets.get(next_target) {
-            if sim_t >= time {
-                let r = conn.request(Request {
-                    kind: RequestKind::SetTarget as u32,
-                    target,
-                    ..Default::default()
-                })?;
-                match r.result {
-                    result::OK => {
-                        applied.push((sim_t.max(time), target));
-                        next_target += 1;
-                    }
-                    result::BUSY => {}
-                    code => bail!(
-                        "the daemon refused target {target:?}: {}",
-                        crate::conn::result_message(code)
-                    ),
-                }
-            }
-        }
-        if last_gt.elapsed() > Duration::from_secs(10) {
-            bail!("no ground truth from sim-plant for 10 s");
-        }
-        if started.elapsed().as_secs_f64() > 3.0 * duration + 60.0 {
-            bail!("hang guard: the run took more than 3 × its duration + 60 s of wall time");
-        }
-        std::thread::sleep(Duration::from_millis(1));
+    let wall = Instant::now();
+    let mut col = Collected::default();
+    if lockstep {
+        drive_lockstep(scenario, &conn, &obs, &mut children, &mut col)?;
+    } else {
+        observe_real_time(scenario, &conn, &obs, &mut children, &mut col)?;
     }
+    let wall_s = wall.elapsed().as_secs_f64();
     let status = conn.request(Request::default())?.status;
     drop(children);
+    let Collected {
+        truths,
+        features,
+        commands,
+        applied,
+    } = col;
+    let duration = scenario.header.duration_s;
 
     // Join: one row per frame.
     let cam = &scenario.plant.camera;
@@ -269,18 +407,14 @@ pub fn run(scenario: &Scenario, conn_args: &ConnArgs, out: &Path) -> anyhow::Res
         "t,x,y,z,valid,x_true,y_true,z_true,tx,ty,tz,error,ax,ay,az,mode,regime,\
          hand_x,hand_y,hand_z,hand_vx,hand_vy,hand_vz,obj_x,obj_y,obj_z"
     )?;
-    let (mut ci, mut si, mut ti) = (0usize, 0usize, 0usize);
+    let (mut ci, mut ti) = (0usize, 0usize);
     let (mut cmd, mut mode, mut regime) = ([0.0; 3], 0u32, 0u32);
     let mut target: Option<V3> = None;
     for tr in &truths {
         let g = &tr.gt;
         while ci < commands.len() && commands[ci].0 <= g.time_ns {
-            (cmd, mode) = (commands[ci].1, commands[ci].2);
+            (cmd, mode, regime) = (commands[ci].1, commands[ci].2, commands[ci].3);
             ci += 1;
-        }
-        while si < statuses.len() && statuses[si].0 <= g.time_ns {
-            regime = statuses[si].1;
-            si += 1;
         }
         while ti < applied.len() && applied[ti].0 <= tr.t {
             target = Some(applied[ti].1);
@@ -333,6 +467,8 @@ pub fn run(scenario: &Scenario, conn_args: &ConnArgs, out: &Path) -> anyhow::Res
         "controller_label": controller.label(),
         "calibrated": controller.calibrated(),
         "duration_s": duration,
+        "lockstep": lockstep,
+        "wall_time_s": wall_s,
         "targets": scenario.targets,
         "metric_params": {
             "band": scenario.metrics.band,

@@ -128,6 +128,9 @@ pub enum Trigger {
     FixedRate,
     /// A new feature sample; the period is a watchdog.
     Frame(FrameWait),
+    /// A [`crate::ipc::Tick`] from a lockstep plant: one cycle per tick, on the plant's
+    /// simulated clock (scenario runs and replays, never a real arm).
+    Lockstep,
 }
 
 impl Trigger {
@@ -137,6 +140,7 @@ impl Trigger {
             Self::FixedRate => crate::ipc::trigger::FIXED_RATE,
             Self::Frame(FrameWait::Event) => crate::ipc::trigger::FRAME_EVENT,
             Self::Frame(FrameWait::Poll) => crate::ipc::trigger::FRAME_POLL,
+            Self::Lockstep => crate::ipc::trigger::LOCKSTEP,
         }
     }
 }
@@ -444,6 +448,16 @@ impl RawDaemonConfig {
             self.servo.max_feature_age_ms,
             10_000.0,
         )?;
+        if (age * 1e6).round() < period_ns as f64 {
+            return Err(c.err(
+                "servo.max_feature_age_ms",
+                format!(
+                    "{age} ms is shorter than one servo period ({} ms at {rate} Hz): every \
+                     feature would be stale by the next cycle",
+                    period_ns as f64 / 1e6
+                ),
+            ));
+        }
         let status = c.range(
             "servo.status_rate_hz",
             self.servo.status_rate_hz,
@@ -561,10 +575,11 @@ impl RawDaemonConfig {
                     ))
                 }
             }),
+            "lockstep" => Trigger::Lockstep,
             other => {
                 return Err(c.err(
                     "servo.trigger",
-                    format!("{other:?}: use \"fixed-rate\" or \"frame\""),
+                    format!("{other:?}: use \"fixed-rate\", \"frame\" or \"lockstep\""),
                 ))
             }
         };
@@ -730,6 +745,15 @@ mod tests {
             ),
             ("[mapping]\nweights = \"\"\n", "mapping.weights"),
             ("[servo]\ntrigger = \"sometimes\"\n", "servo.trigger"),
+            // Shorter than one period (1 ms at 1 kHz): every feature stale by the next cycle.
+            (
+                "[servo]\nmax_feature_age_ms = 0.5\n",
+                "servo.max_feature_age_ms",
+            ),
+            (
+                "[servo]\nrate_hz = 10.0\nmax_feature_age_ms = 50.0\n",
+                "servo.max_feature_age_ms",
+            ),
             (
                 "[servo]\ntrigger = \"frame\"\nframe_wait = \"spin\"\n",
                 "servo.frame_wait",

@@ -5,15 +5,20 @@
 //! object that moves in pure translation. The defaults place the object 1 m in front of the camera
 //! on its optical axis, with the stick along the camera's image y axis.
 //!
-//! The mount-rotation convention and the pinhole projection live here, not in `sim-plant`, so that
-//! the config validator (which refuses an object that starts out of view) and the simulator can
-//! never disagree about them.
+//! This module only parses and validates. The mount-rotation convention and the pinhole
+//! projection are in [`crate::geometry`], shared with the simulator, so that the validator (which
+//! refuses an object that starts out of view, through [`CameraConfig::view`]) and the simulator
+//! can never disagree about them.
 
 use super::{parse_toml, read_toml, Check, ConfigError, IpcOverrides, RawIpc};
 use crate::ipc::IpcSettings;
 use crate::vec3::{self, V3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+/// The geometry at its former path (`config::plant::StickView` etc.), so that existing users keep
+/// compiling; new code uses [`crate::geometry`].
+pub use crate::geometry::{mat_mul, mount_rotation, rotate, rotate_t, Mat3, StickView};
 
 /// Highest physics rate accepted, Hz.
 pub const MAX_PHYSICS_RATE_HZ: f64 = 20_000.0;
@@ -28,111 +33,6 @@ pub const DEFAULT_PITCH_DEG: f64 = 20.0;
 pub const DEFAULT_YAW_DEG: f64 = 0.0;
 /// Distance of the default object home from the camera, along the default optical axis, m.
 pub const DEFAULT_STANDOFF_M: f64 = 1.0;
-
-// ---------------------------------------------------------------------------------------------
-// Geometry shared by the validator and the simulator.
-// ---------------------------------------------------------------------------------------------
-
-/// A 3×3 matrix, row-major: `m[row][col]`.
-pub type Mat3 = [[f64; 3]; 3];
-
-/// The camera mount rotation R = Rz(yaw)·Ry(pitch)·Rx(roll), angles in degrees.
-///
-/// R maps camera-frame vectors into the end-effector frame, which (the arm only translates) has
-/// the base frame's orientation. Its columns are the camera's x, y and z (optical) axes expressed
-/// in the base frame. The elementary rotations are right-handed and active:
-/// - positive roll turns the camera about its x axis so that, from the identity mount, the optical
-///   axis tilts from base +z toward base −y;
-/// - positive pitch turns it about y so that the optical axis tilts from +z toward base +x;
-/// - positive yaw turns it about z, x axis toward base +y.
-pub fn mount_rotation(roll_deg: f64, pitch_deg: f64, yaw_deg: f64) -> Mat3 {
-    let (sr, cr) = roll_deg.to_radians().sin_cos();
-    let (sp, cp) = pitch_deg.to_radians().sin_cos();
-    let (sy, cy) = yaw_deg.to_radians().sin_cos();
-    let rx = [[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]];
-    let ry = [[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]];
-    let rz = [[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]];
-    mat_mul(&rz, &mat_mul(&ry, &rx))
-}
-
-/// Matrix product a·b.
-pub fn mat_mul(a: &Mat3, b: &Mat3) -> Mat3 {
-    let mut m = [[0.0; 3]; 3];
-    for (i, row) in m.iter_mut().enumerate() {
-        for (j, x) in row.iter_mut().enumerate() {
-            *x = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
-        }
-    }
-    m
-}
-
-/// R·v.
-pub fn rotate(r: &Mat3, v: V3) -> V3 {
-    [
-        r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2],
-        r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
-        r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2],
-    ]
-}
-
-/// Rᵀ·v (the inverse rotation, for an orthonormal R).
-pub fn rotate_t(r: &Mat3, v: V3) -> V3 {
-    [
-        r[0][0] * v[0] + r[1][0] * v[1] + r[2][0] * v[2],
-        r[0][1] * v[0] + r[1][1] * v[1] + r[2][1] * v[2],
-        r[0][2] * v[0] + r[1][2] * v[1] + r[2][2] * v[2],
-    ]
-}
-
-/// What the camera sees of the stick: the pinhole projection of both ends.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StickView {
-    /// Normalised image x of the feature point (p_c.x / p_c.z).
-    pub x: f64,
-    /// Normalised image y of the feature point (p_c.y / p_c.z).
-    pub y: f64,
-    /// Stick length in the image, |π(q) − π(p)|, normalised units.
-    pub z: f64,
-    /// Depth of the feature point along the optical axis, m (negative: behind the camera).
-    pub depth: f64,
-    /// Depth of the stick's other end, m.
-    pub end_depth: f64,
-}
-
-impl StickView {
-    /// Projects the stick from feature point `p` to end `q` (base frame, m) into a camera with
-    /// mount rotation `r` and centre `c` (base frame, m). Focal length 1, so x, y are normalised
-    /// image coordinates. Values may be infinite or NaN when a depth is zero; check
-    /// [`StickView::is_valid`].
-    pub fn project(r: &Mat3, c: V3, p: V3, q: V3) -> Self {
-        let pc = rotate_t(r, vec3::sub(p, c));
-        let qc = rotate_t(r, vec3::sub(q, c));
-        let (px, py) = (pc[0] / pc[2], pc[1] / pc[2]);
-        let (qx, qy) = (qc[0] / qc[2], qc[1] / qc[2]);
-        Self {
-            x: px,
-            y: py,
-            z: (qx - px).hypot(qy - py),
-            depth: pc[2],
-            end_depth: qc[2],
-        }
-    }
-
-    /// A measurement is valid when both ends lie at least `min_depth` in front of the camera and
-    /// the feature point lies within `fov_half_width` in |x| and |y|.
-    pub fn is_valid(&self, min_depth: f64, fov_half_width: f64) -> bool {
-        self.depth >= min_depth
-            && self.end_depth >= min_depth
-            && self.x.abs() <= fov_half_width
-            && self.y.abs() <= fov_half_width
-            && self.z.is_finite()
-    }
-
-    /// The feature vector `[x, y, z]`.
-    pub fn feature(&self) -> V3 {
-        [self.x, self.y, self.z]
-    }
-}
 
 /// Default object home: 1 m along the default mount's optical axis from the default start pose.
 fn default_home() -> V3 {
@@ -419,16 +319,6 @@ impl CameraConfig {
     /// Capture-to-publish delay, s.
     pub fn latency_s(&self) -> f64 {
         self.latency_ms / 1000.0
-    }
-
-    /// What the camera sees with the hand at `hand` and the stick's feature point at `point`.
-    pub fn view(&self, hand: V3, point: V3, object: &ObjectConfig) -> StickView {
-        let c = vec3::add(hand, self.offset);
-        let q = vec3::add(
-            point,
-            vec3::scale(object.stick_direction, object.stick_length),
-        );
-        StickView::project(&self.rotation, c, point, q)
     }
 }
 
@@ -992,26 +882,5 @@ mod tests {
         let c = PlantConfig::from_file(None, &ov).unwrap();
         assert_eq!(c.ipc.service_prefix, "t1/");
         assert_eq!(c.ipc.iceoryx2_root, "/tmp/x");
-    }
-
-    #[test]
-    fn rotation_is_orthonormal() {
-        let r = mount_rotation(30.0, 20.0, -15.0);
-        let rtr = mat_mul(
-            &[
-                [r[0][0], r[1][0], r[2][0]],
-                [r[0][1], r[1][1], r[2][1]],
-                [r[0][2], r[1][2], r[2][2]],
-            ],
-            &r,
-        );
-        for (i, row) in rtr.iter().enumerate() {
-            for (j, x) in row.iter().enumerate() {
-                let want = if i == j { 1.0 } else { 0.0 };
-                assert!((x - want).abs() < 1e-12);
-            }
-        }
-        let v = [0.3, -0.2, 0.9];
-        assert!(close(rotate_t(&r, rotate(&r, v)), v));
     }
 }

@@ -10,16 +10,17 @@
 //! Guards: no update when |Δq| is below `min_motion` (the quotient would amplify noise); the
 //! step α ∈ (0, 1] and the change ‖ΔĴ‖_F ≤ ½‖Ĵ‖_F bound each update; an update whose result has
 //! a conditioning |det Ĵ| / (‖Ĵ‖_F/√3)³ below `min_conditioning` times that of the initial
-//! estimate is refused, so Ĵ stays invertible and never much worse conditioned than the
-//! exploration found it. The initial Ĵ comes from the exploratory motion of [`super::explore`], run once
-//! when tracking first starts (no calibration and no config matrix needed).
+//! estimate is refused ([`mat3::GuardedInverse`], shared with `dynamic-broyden`), so Ĵ stays
+//! invertible and never much worse conditioned than the exploration found it. The initial Ĵ
+//! comes from the exploratory motion of [`super::explore`], run once when tracking first starts
+//! (no calibration and no config matrix needed).
 //!
 //! The mapping is a = Ĵ⁻¹ A': the velocity-dependent term h and the object's motion are not
 //! modelled. This is the static Broyden estimator: a moving object's share of Δs is attributed
 //! to the hand (the reason for `dynamic-broyden`).
 
 use super::explore::{Explore, ExploreParams, ExploreStep};
-use super::mat3::{self, Mat3};
+use super::mat3::{self, GuardedInverse, Mat3};
 use crate::controller::Observation;
 use crate::vec3::{norm, sub, V3};
 
@@ -54,9 +55,9 @@ pub struct Broyden {
     p: BroydenParams,
     explore: Option<Explore>,
     j: Mat3,
-    j_inv: Mat3,
+    /// Ĵ⁻¹ and the conditioning guard.
+    inv: GuardedInverse,
     prev: Option<(V3, V3)>,
-    floor: f64,
     updates: u64,
     refused: u64,
 }
@@ -68,9 +69,8 @@ impl Broyden {
             explore: Some(Explore::new(p.explore)),
             p,
             j: mat3::IDENTITY,
-            j_inv: mat3::IDENTITY,
+            inv: GuardedInverse::UNSET,
             prev: None,
-            floor: 0.0,
             updates: 0,
             refused: 0,
         }
@@ -84,19 +84,19 @@ impl Broyden {
     }
 
     fn init(&mut self, j: Mat3) -> bool {
-        self.floor = self.p.min_conditioning * mat3::conditioning(&j);
-        self.floor > 0.0 && self.set(j)
+        let ok = self.inv.start(&j, self.p.min_conditioning);
+        if ok {
+            self.j = j;
+        }
+        ok
     }
 
     fn set(&mut self, j: Mat3) -> bool {
-        match mat3::inverse(&j) {
-            Some(ji) if mat3::conditioning(&j) >= self.floor => {
-                self.j = j;
-                self.j_inv = ji;
-                true
-            }
-            _ => false,
+        let ok = self.inv.accept(&j);
+        if ok {
+            self.j = j;
         }
+        ok
     }
 
     /// The current estimate Ĵ.
@@ -154,7 +154,7 @@ impl Broyden {
 
     /// a = Ĵ⁻¹ A'.
     pub fn map(&self, planned: V3) -> V3 {
-        mat3::mul_vec(&self.j_inv, planned)
+        self.inv.solve(planned)
     }
 }
 

@@ -18,14 +18,15 @@
 //! the Δt term). Guards: the covariance is not inflated (λ = 1 for that step) while trace(P) is
 //! above `max_covariance` (covariance wind-up when the motion does not excite every direction,
 //! e.g. hand and object moving together); an update whose Ĵ part falls below
-//! `min_conditioning` times the initial estimate's conditioning is refused; the initial Ĵ comes from the exploratory motion, b̂ = 0,
-//! P = `initial_covariance`·I.
+//! `min_conditioning` times the initial estimate's conditioning is refused (the guard of
+//! [`GuardedInverse`], shared with `broyden`); the initial Ĵ comes from the exploratory motion,
+//! b̂ = 0, P = `initial_covariance`·I.
 //!
 //! The mapping is a = Ĵ⁻¹ A'. The generator's A' is formed against the measured V, which
 //! already contains the object's share b, so b is not fed forward a second time.
 
 use super::explore::{Explore, ExploreParams, ExploreStep};
-use super::mat3::{self, Mat3};
+use super::mat3::{GuardedInverse, Mat3};
 use crate::controller::Observation;
 use crate::vec3::{sub, V3};
 
@@ -67,9 +68,9 @@ pub struct DynamicBroyden {
     explore: Option<Explore>,
     theta: M34,
     cov: M44,
-    j_inv: Mat3,
+    /// Ĵ⁻¹ and the conditioning guard.
+    inv: GuardedInverse,
     prev: Option<(u64, V3, V3)>,
-    floor: f64,
     updates: u64,
     refused: u64,
 }
@@ -94,9 +95,8 @@ impl DynamicBroyden {
             p,
             theta: [[0.0; 4]; 3],
             cov,
-            j_inv: mat3::IDENTITY,
+            inv: GuardedInverse::UNSET,
             prev: None,
-            floor: 0.0,
             updates: 0,
             refused: 0,
         }
@@ -110,17 +110,13 @@ impl DynamicBroyden {
     }
 
     fn set_jacobian(&mut self, j: Mat3) -> bool {
-        self.floor = self.p.min_conditioning * mat3::conditioning(&j);
-        match mat3::inverse(&j) {
-            Some(ji) if self.floor > 0.0 => {
-                for r in 0..3 {
-                    self.theta[r][..3].copy_from_slice(&j[r]);
-                }
-                self.j_inv = ji;
-                true
+        let ok = self.inv.start(&j, self.p.min_conditioning);
+        if ok {
+            for r in 0..3 {
+                self.theta[r][..3].copy_from_slice(&j[r]);
             }
-            _ => false,
         }
+        ok
     }
 
     /// The current Ĵ.
@@ -196,20 +192,13 @@ impl DynamicBroyden {
                 theta[r][c] += y * k[c];
             }
         }
-        let j = jac(&theta);
-        match mat3::inverse(&j) {
-            Some(ji)
-                if mat3::conditioning(&j) >= self.floor
-                    && theta.iter().flatten().all(|x| x.is_finite()) =>
-            {
-                self.theta = theta;
-                self.j_inv = ji;
-                self.updates += 1;
-            }
-            _ => {
-                self.refused += 1;
-                return;
-            }
+        // The b̂ column must stay finite too; Ĵ itself is checked by the guard.
+        if theta.iter().flatten().all(|x| x.is_finite()) && self.inv.accept(&jac(&theta)) {
+            self.theta = theta;
+            self.updates += 1;
+        } else {
+            self.refused += 1;
+            return;
         }
         // P ← (P − k (Pφ)ᵀ) / λ   (P symmetric, so φᵀP = (Pφ)ᵀ).
         let mut np = [[0.0; 4]; 4];
@@ -231,13 +220,14 @@ impl DynamicBroyden {
 
     /// a = Ĵ⁻¹ A'.
     pub fn map(&self, planned: V3) -> V3 {
-        mat3::mul_vec(&self.j_inv, planned)
+        self.inv.solve(planned)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mapping::mat3;
     use crate::vec3::{add, norm, scale};
 
     fn obs(k: u64, s: V3, q: V3) -> Observation {

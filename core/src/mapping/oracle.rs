@@ -153,7 +153,7 @@ fn mat_mul_rt(a: &Mat3, r: &Mat3) -> Mat3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::plant::{mount_rotation, StickView};
+    use crate::geometry::{mount_rotation, StickView};
 
     /// The paper's mount, and a stick that is not along any camera axis.
     fn setup() -> (Mat3, V3, V3) {

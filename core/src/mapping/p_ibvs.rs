@@ -60,7 +60,7 @@ impl PIbvs {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::plant::{mount_rotation, StickView};
+    use crate::geometry::{mount_rotation, StickView};
     use crate::vec3::{add, norm};
 
     #[test]

@@ -7,6 +7,7 @@ mod faults;
 mod faults_loop;
 mod python_plant;
 mod realtime;
+mod record_replay;
 mod scenarios;
 mod security;
 mod systemd;

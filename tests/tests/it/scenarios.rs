@@ -1,7 +1,10 @@
-//! Scenario runs (issue 3): `handeyectl scenario run` on the paper's Fig. 5(a) with the real
-//! processes, and the refusal of bad scenario files before anything starts.
+//! Scenario runs (issue 3): `handeyectl scenario run` with the real processes, in lockstep for
+//! every case of the paper's Fig. 5 (deterministic, so the bounds are tight), once in real time
+//! (Fig. 5(a)), the identical-traces check, and the refusal of bad scenario files before anything
+//! starts.
 
 use handeye_tests::{repo_root, Instance};
+use std::path::{Path, PathBuf};
 
 fn metric(m: &serde_json::Value, key: &str) -> f64 {
     m["metrics"][key]
@@ -9,8 +12,110 @@ fn metric(m: &serde_json::Value, key: &str) -> f64 {
         .unwrap_or_else(|| panic!("metrics.{key} missing or null: {m}"))
 }
 
-/// Fig. 5(a) with the network: acquire the object, then track it at constant velocity out of
-/// the training space. Bounds the code reaches, with margin: on the development VM the
+/// Runs `scenarios/paper/{name}.toml` in lockstep (optionally with another controller) into
+/// `inst.dir/{out}`; returns the metrics and the output directory.
+fn lockstep(
+    inst: &Instance,
+    name: &str,
+    controller: Option<&str>,
+    out: &str,
+) -> (serde_json::Value, PathBuf) {
+    let file = repo_root().join(format!("scenarios/paper/{name}.toml"));
+    let dir = inst.dir.join(out);
+    let mut args = vec![
+        "scenario".to_string(),
+        "run".into(),
+        file.display().to_string(),
+        "--out".into(),
+        dir.display().to_string(),
+        "--lockstep".into(),
+    ];
+    if let Some(c) = controller {
+        args.extend(["--controller".into(), c.into()]);
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    // From the repository root, as docs/scenarios.md says (5d names its weights by a relative path).
+    let run = inst.ctl_in(&repo_root(), &args);
+    assert!(
+        run.status.success(),
+        "{name}: {}\n{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    (read_metrics(&dir), dir)
+}
+
+fn read_metrics(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
+}
+
+/// Fig. 5(a) in lockstep. Measured (deterministic): PI regime entered at 1.26 s, error first
+/// below 1e-6 at 2.28 s (1.02 s later; goal: within 2 s), and below it for good from 5.96 s (the
+/// object starts at 5 s); steady-state max 6.7e-16; hand 0.45 m out (twice the training
+/// half-range is 0.2 m); final hand-object drift 4.5e-15 m.
+#[test]
+fn lockstep_paper_5a_converges_below_1e_6_within_2_s_of_the_pi_regime() {
+    let inst = Instance::new("ls5a");
+    let (m, dir) = lockstep(&inst, "5a", None, "5a");
+    assert_eq!(m["lockstep"], true);
+    assert!(
+        metric(&m, "first_below_threshold_s") - metric(&m, "pi_entry_s") < 2.0,
+        "{m}"
+    );
+    assert!(metric(&m, "below_threshold_from_s") < 6.5, "{m}");
+    assert!(metric(&m, "steady_state_max") < 1e-12, "{m}");
+    assert!(metric(&m, "settling_time_s") < 2.0, "{m}");
+    assert!(metric(&m, "hand_max_axis_excursion_m") > 0.4, "{m}");
+    assert!(metric(&m, "offset_drift_final_m") < 1e-9, "{m}");
+    assert_eq!(m["metrics"]["stayed_in_view"], true);
+    assert_eq!(m["daemon"]["deadline_misses"], 0);
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(
+        trace.lines().count(),
+        3002,
+        "header + one row per 100 Hz frame, 0..=30 s"
+    );
+}
+
+/// Fig. 5(b)-(d) in lockstep, against the calibrated oracle on 5b. Measured: 5b network RMS
+/// 3.44e-4 against the oracle's 3.58e-4 (0.96x; goal <= 1.05x); 5c (mount changed, not
+/// retrained) 3.50e-4 and 5d (rough network) 3.50e-4, 1.02x the network on 5b (goal <= 2x);
+/// their constant-velocity variants converge to 8.3e-16 and 6.2e-16 (goal: below 1e-5).
+#[test]
+fn lockstep_paper_5b_5c_5d_against_the_calibrated_oracle() {
+    let inst = Instance::new("ls5bcd");
+    let (b, _) = lockstep(&inst, "5b", None, "5b");
+    let (oracle, _) = lockstep(&inst, "5b", Some("jacobian-oracle"), "5b-oracle");
+    let (c, _) = lockstep(&inst, "5c", None, "5c");
+    let (d, _) = lockstep(&inst, "5d", None, "5d");
+    let rms = |m: &serde_json::Value| metric(m, "rms_error");
+    assert!(rms(&b) <= 1.05 * rms(&oracle), "5b {b}\noracle {oracle}");
+    for (name, m) in [("5c", &c), ("5d", &d)] {
+        assert!(rms(m) <= 2.0 * rms(&b), "{name} {m}\n5b {b}");
+        assert_eq!(m["metrics"]["stayed_in_view"], true, "{name}");
+        assert!(metric(m, "settling_time_s") < 6.0, "{name} {m}");
+    }
+    for name in ["5c-cv", "5d-cv"] {
+        let (m, _) = lockstep(&inst, name, None, name);
+        assert!(metric(&m, "steady_state_max") < 1e-5, "{name} {m}");
+        assert!(metric(&m, "below_threshold_from_s") < 7.0, "{name} {m}");
+    }
+}
+
+/// Lockstep is deterministic: two runs of one scenario write byte-identical traces.
+#[test]
+fn two_lockstep_runs_give_identical_traces() {
+    let inst = Instance::new("lsdet");
+    let (_, one) = lockstep(&inst, "5b", None, "one");
+    let (_, two) = lockstep(&inst, "5b", None, "two");
+    let a = std::fs::read(one.join("trace.csv")).unwrap();
+    let b = std::fs::read(two.join("trace.csv")).unwrap();
+    assert!(a.len() > 100_000, "a full trace ({} bytes)", a.len());
+    assert!(a == b, "the traces differ");
+}
+
+/// Fig. 5(a) with the network in real time: acquire the object, then track it at constant
+/// velocity out of the training space. Bounds the code reaches, with margin: on the development VM the
 /// steady-state error over the final 3 s was 5.5e-16 (max) and the error stayed below 1e-6
 /// from t = 5.96 s (the object starts moving at 5.0 s) to the end.
 #[test]
