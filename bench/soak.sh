@@ -4,9 +4,11 @@
 # and the number of iceoryx2 files of the instance, and checks at the end that
 #   - resident memory is flat (growth after the warm-up <= --rss-slack-kb),
 #   - every period of the daemon's run is accounted for (cycles + misses ~ elapsed x rate),
-#   - the iceoryx2 files do not grow.
+#   - the iceoryx2 files do not grow,
+#   - the latency histograms count every cycle: in each report sample, the since-start
+#     compute and wake-up histograms hold exactly as many values as the report's cycle count.
 #
-#   bench/soak.sh [--duration S] [--every S] [--warmup S] [--rss-slack-kb K]
+#   [BIN=DIR] bench/soak.sh [--duration S] [--every S] [--warmup S] [--rss-slack-kb K]
 #
 # Defaults: 3600 s, a sample every 10 s, the first 60 s as warm-up, 1024 KiB slack. The daemon
 # keeps a bounded ring of latency-report intervals (`report.log_intervals`, 600 by default: ten
@@ -29,8 +31,14 @@ while [ $# -gt 0 ]; do
     *) echo "usage: $0 [--duration S] [--every S] [--warmup S] [--rss-slack-kb K]" >&2; exit 2 ;;
     esac
 done
-cargo build --release --workspace --quiet
-bin=target/release
+# BIN=DIR runs prebuilt binaries (e.g. a copy, so that rebuilding the tree during a long soak
+# does not matter); otherwise the workspace is built first.
+if [ -n "${BIN:-}" ]; then
+    bin="$BIN"
+else
+    cargo build --release --workspace --quiet
+    bin=target/release
+fi
 work="$(mktemp -d /tmp/handeye-soak.XXXXXX)"
 prefix="soak-$$/"
 root="$work/iox"
@@ -81,7 +89,7 @@ iox_files() {
 printf '%8s %10s %10s %12s %10s %8s\n' "t [s]" "daemon KB" "plant KB" "cycles" "misses" "iox"
 start=$(date +%s)
 first_d="" first_p="" first_f="" first_c="" first_m="" first_t=""
-max_d=0 max_p=0 max_f=0
+max_d=0 max_p=0 max_f=0 hist_checks=0 hist_fail=0
 while :; do
     now=$(( $(date +%s) - start ))
     kill -0 "$daemon" && kill -0 "$plant" || { echo "soak: a process died" >&2; exit 1; }
@@ -89,6 +97,14 @@ while :; do
     c=$(echo "$st" | field cycles)
     m=$(echo "$st" | field deadline_misses)
     d=$(rss "$daemon") p=$(rss "$plant") f=$(iox_files)
+    # One report: its cycle count and its histogram counts come from the same snapshot.
+    hist_bad=$(ctl report --json | python3 -c "
+import json, sys
+s = json.load(sys.stdin)['since_start']
+h = s['histograms']
+print(0 if h['compute']['count'] == s['cycles'] == h['wakeup']['count'] else 1)")
+    if [ "$hist_bad" != 0 ]; then hist_fail=$((hist_fail + 1)); fi
+    hist_checks=$((hist_checks + 1))
     printf '%8d %10d %10d %12d %10d %8d\n' "$now" "$d" "$p" "$c" "$m" "$f"
     if [ -z "$first_d" ] && [ "$now" -ge "$warmup" ]; then
         first_d=$d first_p=$p first_f=$f first_c=$c first_m=$m first_t=$now
@@ -111,10 +127,12 @@ if [ "$elapsed" -gt 0 ]; then
 fi
 echo "cycles $((c - first_c)), deadline misses $((m - first_m)), periods accounted ${periods} of ~$((elapsed * 1000))"
 echo "iceoryx2 files ${first_f} -> ${f} (max ${max_f})"
+echo "histogram counts equal to cycles in $((hist_checks - hist_fail)) of ${hist_checks} reports"
 ok=1
 [ $((max_d - first_d)) -le "$slack_kb" ] || { echo "FAIL: daemon RSS grew by $((max_d - first_d)) KB"; ok=0; }
 [ $((max_p - first_p)) -le "$slack_kb" ] || { echo "FAIL: plant RSS grew by $((max_p - first_p)) KB"; ok=0; }
 [ "$max_f" -le "$first_f" ] || { echo "FAIL: iceoryx2 files grew from ${first_f} to ${max_f}"; ok=0; }
+[ "$hist_fail" = 0 ] || { echo "FAIL: histogram counts differed from cycles in ${hist_fail} reports"; ok=0; }
 if [ "$elapsed" -gt 0 ]; then
     # Coarse: the wall clock here is sampled by this script, one status call apart.
     lo=$(( elapsed * 1000 * 95 / 100 - 2000 ))

@@ -492,6 +492,23 @@ impl Batch {
 
     /// Forward pass over the whole batch; leaves activations and residuals, returns the MSE.
     fn forward(&mut self, theta: &[f64]) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { self.forward_avx2(theta) };
+        }
+        self.forward_body(theta)
+    }
+
+    /// [`Batch::forward`] compiled for AVX2 (see [`Batch::value_grad_avx2`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn forward_avx2(&mut self, theta: &[f64]) -> f64 {
+        self.forward_body(theta)
+    }
+
+    #[inline(always)]
+    fn forward_body(&mut self, theta: &[f64]) -> f64 {
         let h = self.hidden;
         let (w1a, w2at) = layers(theta, h);
         // Z = W1a · Xa into the first H rows of A (the ones row stays untouched).
@@ -508,6 +525,7 @@ impl Batch {
     }
 
     /// Gradient of the MSE of the last [`Batch::forward`] at the same `theta`, into `grad`.
+    #[inline(always)]
     fn backward(&mut self, theta: &[f64], grad: &mut [f64]) {
         let h = self.hidden;
         let n = self.r.nrows();
@@ -541,7 +559,29 @@ impl Batch {
 
     /// Loss and gradient at `theta`.
     fn value_grad(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
-        let f = self.forward(theta);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { self.value_grad_avx2(theta, grad) };
+        }
+        self.value_grad_body(theta, grad)
+    }
+
+    /// [`Batch::value_grad`] compiled for AVX2, chosen at run time. Two thirds of the training
+    /// time were the hidden layer's `tanh` and the element-wise loops around the matrix
+    /// products, which the x86-64 baseline build runs two lanes wide (SSE2); the products
+    /// themselves already dispatch at run time (matrixmultiply). The arithmetic is the same
+    /// IEEE operations in the same order (Rust never contracts `a * b + c` into an FMA), so the
+    /// results are bit-identical to the baseline build's; only the vector width differs.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn value_grad_avx2(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
+        self.value_grad_body(theta, grad)
+    }
+
+    #[inline(always)]
+    fn value_grad_body(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
+        let f = self.forward_body(theta);
         if f.is_finite() {
             self.backward(theta, grad);
         }

@@ -6,10 +6,13 @@
 //! - [`object`]: the stick's trajectory over simulation time;
 //! - [`geometry`]: the mounted camera's projection of the stick into image features;
 //! - [`camera`]: frame timing, sequence numbers, latency and noise;
-//! - [`sim`]: one physics step of the whole plant, with the command watchdog;
+//! - [`watchdog`]: the command watchdog every plant implements;
+//! - [`sim`]: one physics step of the whole plant;
+//! - [`hardware`]: the camera-side and arm-side traits, the boundary a real driver implements;
 //! - [`latency`]: end-to-end latency histograms, recorded in the loop and published;
-//! - [`run`]: the real-time loop and its iceoryx2 ports;
-//! - [`lockstep`]: the same plant stepped by the daemon's commands on a simulated clock.
+//! - [`run`]: the real-time loop (generic over the hardware traits) and its iceoryx2 ports;
+//! - [`lockstep`]: the simulation stepped by the daemon's commands on a simulated clock;
+//! - [`replay`]: a recorded feature stream played back into a daemon.
 
 pub mod arm;
 pub mod camera;

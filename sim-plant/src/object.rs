@@ -22,6 +22,8 @@ pub struct Trajectory {
     pub amplitude: V3,
     /// Sinusoid frequency, Hz.
     pub frequency_hz: f64,
+    /// Waypoints [t, dx, dy, dz] of the waypoints motion (t strictly increasing, > 0).
+    pub waypoints: Vec<[f64; 4]>,
 }
 
 impl Trajectory {
@@ -34,7 +36,25 @@ impl Trajectory {
             velocity: cfg.velocity,
             amplitude: cfg.amplitude,
             frequency_hz: cfg.frequency_hz,
+            waypoints: cfg.waypoints.clone(),
         }
+    }
+
+    /// The waypoint leg at motion time `tm` > 0: (t0, offset0, t1, offset1), or the held last
+    /// offset (t1 = None). Linear search: trajectories are short and this is no hot path of the
+    /// daemon (the plant evaluates it once per frame).
+    fn leg(&self, tm: f64) -> (f64, V3, Option<(f64, V3)>) {
+        let mut t0 = 0.0;
+        let mut p0 = [0.0; 3];
+        for w in &self.waypoints {
+            let p1 = [w[1], w[2], w[3]];
+            if tm < w[0] {
+                return (t0, p0, Some((w[0], p1)));
+            }
+            t0 = w[0];
+            p0 = p1;
+        }
+        (t0, p0, None)
     }
 
     /// Feature-point position at simulation time `t` (s), m, base frame.
@@ -50,6 +70,13 @@ impl Trajectory {
                 let s = (2.0 * std::f64::consts::PI * self.frequency_hz * tm).sin();
                 vec3::scale(self.amplitude, s)
             }
+            Motion::Waypoints => match self.leg(tm) {
+                (t0, p0, Some((t1, p1))) => {
+                    let a = (tm - t0) / (t1 - t0);
+                    vec3::add(p0, vec3::scale(vec3::sub(p1, p0), a))
+                }
+                (_, p, None) => p,
+            },
         };
         vec3::add(self.start, offset)
     }
@@ -67,6 +94,10 @@ impl Trajectory {
                 let w = 2.0 * std::f64::consts::PI * self.frequency_hz;
                 vec3::scale(self.amplitude, w * (w * tm).cos())
             }
+            Motion::Waypoints => match self.leg(tm) {
+                (t0, p0, Some((t1, p1))) => vec3::scale(vec3::sub(p1, p0), 1.0 / (t1 - t0)),
+                (_, _, None) => [0.0; 3],
+            },
         }
     }
 }
@@ -83,6 +114,7 @@ mod tests {
             velocity: [0.02, 0.015, -0.01],
             amplitude: [0.05, 0.05, 0.02],
             frequency_hz: 0.1,
+            waypoints: vec![[2.0, 0.02, 0.0, 0.0], [4.0, 0.02, 0.04, -0.02]],
         }
     }
 
@@ -113,6 +145,40 @@ mod tests {
             assert_eq!(t.velocity_at(1.0), [0.0; 3]);
             assert_eq!(t.velocity_at(3.0), t.velocity);
         }
+    }
+
+    #[test]
+    fn waypoints_are_linear_between_rows_and_hold_the_last() {
+        let t = traj(Motion::Waypoints, 1.0);
+        assert_eq!(t.position(0.5), t.start);
+        // Leg 1: 0 -> [0.02, 0, 0] over 2 s.
+        assert!(close(t.position(2.0), vec3::add(t.start, [0.01, 0.0, 0.0])));
+        assert!(close(t.velocity_at(2.0), [0.01, 0.0, 0.0]));
+        // At the first waypoint exactly, then leg 2: -> [0.02, 0.04, -0.02] over 2 s.
+        assert!(close(t.position(3.0), vec3::add(t.start, [0.02, 0.0, 0.0])));
+        assert!(close(
+            t.position(4.0),
+            vec3::add(t.start, [0.02, 0.02, -0.01])
+        ));
+        assert!(close(t.velocity_at(4.0), [0.0, 0.02, -0.01]));
+        // Held.
+        for s in [5.0, 100.0] {
+            assert!(close(
+                t.position(s),
+                vec3::add(t.start, [0.02, 0.04, -0.02])
+            ));
+            assert_eq!(t.velocity_at(s), [0.0; 3]);
+        }
+        // Velocity is the derivative of position on each leg.
+        for s in [1.7, 2.9, 3.3, 4.6] {
+            let h = 1e-6;
+            let d = vec3::scale(vec3::sub(t.position(s + h), t.position(s - h)), 0.5 / h);
+            assert!(close_to(d, t.velocity_at(s), 1e-6), "{s}: {d:?}");
+        }
+    }
+
+    fn close_to(a: V3, b: V3, tol: f64) -> bool {
+        (0..3).all(|i| (a[i] - b[i]).abs() < tol)
     }
 
     #[test]

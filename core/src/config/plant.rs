@@ -179,6 +179,10 @@ pub enum Motion {
     /// Constant velocity whose `velocity` is meant to carry the object beyond the training box
     /// (paper Fig. 5(a)); same motion as `constant-velocity`, kept as its own scenario name.
     LeaveTrainingSpace,
+    /// After `start_delay_s`, the offset follows `waypoints` ([t, dx, dy, dz] rows, t from the
+    /// motion's start), linearly in time between them (from [0, 0, 0] at t = 0), and holds the
+    /// last one: constant velocity on each leg, a velocity step at each waypoint.
+    Waypoints,
 }
 
 impl Motion {
@@ -189,6 +193,7 @@ impl Motion {
             Self::ConstantVelocity => "constant-velocity",
             Self::Sinusoidal => "sinusoidal",
             Self::LeaveTrainingSpace => "leave-training-space",
+            Self::Waypoints => "waypoints",
         }
     }
 }
@@ -210,7 +215,8 @@ pub struct RawObject {
     pub stick_direction: [f64; 3],
     /// Offset added to `home` from t = 0, m; each component -1000 ..= 1000. Default [0, 0, 0].
     pub initial_offset: [f64; 3],
-    /// "static" | "constant-velocity" | "sinusoidal" | "leave-training-space". Default "static".
+    /// "static" | "constant-velocity" | "sinusoidal" | "leave-training-space" | "waypoints".
+    /// Default "static".
     pub motion: Motion,
     /// Time before the motion starts, s; 0 ..= 1e6. Default 0.0.
     pub start_delay_s: f64,
@@ -222,7 +228,14 @@ pub struct RawObject {
     pub amplitude: [f64; 3],
     /// Frequency of the sinusoidal motion, Hz; 0 ..= 100. Default 0.1.
     pub frequency_hz: f64,
+    /// Waypoints of the `waypoints` motion: rows [t, dx, dy, dz] (s from the motion's start;
+    /// offset from the start position, m, base frame); t strictly increasing and > 0; at most
+    /// [`MAX_WAYPOINTS`]. Default [] (required, non-empty, for `waypoints`).
+    pub waypoints: Vec<[f64; 4]>,
 }
+
+/// Most waypoints an object trajectory may have.
+pub const MAX_WAYPOINTS: usize = 1000;
 
 impl Default for RawObject {
     fn default() -> Self {
@@ -236,6 +249,7 @@ impl Default for RawObject {
             velocity: [0.02, 0.015, -0.01],
             amplitude: [0.05, 0.05, 0.02],
             frequency_hz: 0.1,
+            waypoints: Vec::new(),
         }
     }
 }
@@ -343,6 +357,8 @@ pub struct ObjectConfig {
     pub amplitude: V3,
     /// Sinusoid frequency, Hz.
     pub frequency_hz: f64,
+    /// Waypoints [t, dx, dy, dz] (validated: t strictly increasing, > 0).
+    pub waypoints: Vec<[f64; 4]>,
 }
 
 impl ObjectConfig {
@@ -465,6 +481,7 @@ impl RawPlantConfig {
             velocity: c.vec3("object.velocity", o.velocity, -10.0, 10.0)?,
             amplitude: c.vec3("object.amplitude", o.amplitude, -10.0, 10.0)?,
             frequency_hz: c.range("object.frequency_hz", o.frequency_hz, 0.0, 100.0)?,
+            waypoints: validate_waypoints(&c, o)?,
         };
 
         let view = camera.view(arm.start, object.start_position(), &object);
@@ -573,7 +590,7 @@ home = {home}
 stick_direction = {stick_direction}
 # Offset added to home from t = 0, m.
 initial_offset = {initial_offset}
-# \"static\" | \"constant-velocity\" | \"sinusoidal\" | \"leave-training-space\".
+# \"static\" | \"constant-velocity\" | \"sinusoidal\" | \"leave-training-space\" | \"waypoints\".
 motion = {motion}
 # Time before the motion starts, s.
 start_delay_s = {start_delay_s}
@@ -582,6 +599,9 @@ velocity = {velocity}
 # Sinusoidal motion: offset = amplitude ⊙ sin(2π·frequency_hz·(t − start_delay_s)).
 amplitude = {amplitude}
 frequency_hz = {frequency_hz}
+# Waypoints motion: rows [t, dx, dy, dz] (s from the motion's start; offset from the start, m),
+# linear in time between rows, holding the last.
+waypoints = {waypoints}
 ",
             service_prefix = s(&i.service_prefix),
             iceoryx2_prefix = s(&i.iceoryx2_prefix),
@@ -613,8 +633,58 @@ frequency_hz = {frequency_hz}
             velocity = v(o.velocity),
             amplitude = v(o.amplitude),
             frequency_hz = f(o.frequency_hz),
+            waypoints = format!(
+                "[{}]",
+                o.waypoints
+                    .iter()
+                    .map(|r| format!("[{}, {}, {}, {}]", f(r[0]), f(r[1]), f(r[2]), f(r[3])))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
         )
     }
+}
+
+/// Checks `object.waypoints`: finite, times strictly increasing from > 0, offsets within
+/// ±1000 m, at most [`MAX_WAYPOINTS`], and at least one for `motion = "waypoints"`.
+fn validate_waypoints(c: &Check, o: &RawObject) -> Result<Vec<[f64; 4]>, ConfigError> {
+    let w = &o.waypoints;
+    if o.motion == Motion::Waypoints && w.is_empty() {
+        return Err(c.err(
+            "object.waypoints",
+            "motion = \"waypoints\" needs at least one [t, dx, dy, dz] row",
+        ));
+    }
+    if w.len() > MAX_WAYPOINTS {
+        return Err(c.err(
+            "object.waypoints",
+            format!("{} rows: at most {MAX_WAYPOINTS}", w.len()),
+        ));
+    }
+    let mut prev = 0.0;
+    for (i, row) in w.iter().enumerate() {
+        let key = format!("object.waypoints[{i}]");
+        if row.iter().any(|v| !v.is_finite()) {
+            return Err(c.err(&key, format!("{row:?}: every value must be finite")));
+        }
+        if row[0] <= prev {
+            return Err(c.err(
+                &key,
+                format!(
+                    "time {} s: waypoint times must be strictly increasing and above 0 (previous: {prev} s)",
+                    row[0]
+                ),
+            ));
+        }
+        if row[0] > 1e6 || row[1..].iter().any(|v| v.abs() > 1000.0) {
+            return Err(c.err(
+                &key,
+                format!("{row:?}: time must be <= 1e6 s and offsets within ±1000 m"),
+            ));
+        }
+        prev = row[0];
+    }
+    Ok(w.clone())
 }
 
 impl PlantConfig {
@@ -681,6 +751,7 @@ impl PlantConfig {
                 velocity: self.object.velocity,
                 amplitude: self.object.amplitude,
                 frequency_hz: self.object.frequency_hz,
+                waypoints: self.object.waypoints.clone(),
             },
         }
     }
@@ -759,8 +830,12 @@ mod tests {
             ("constant-velocity", Motion::ConstantVelocity),
             ("sinusoidal", Motion::Sinusoidal),
             ("leave-training-space", Motion::LeaveTrainingSpace),
+            ("waypoints", Motion::Waypoints),
         ] {
-            let c = load(&format!("[object]\nmotion = \"{name}\"\n")).unwrap();
+            let c = load(&format!(
+                "[object]\nmotion = \"{name}\"\nwaypoints = [[1.0, 0.0, 0.01, 0.0]]\n"
+            ))
+            .unwrap();
             assert_eq!(c.object.motion, m);
             assert_eq!(m.name(), name);
         }
@@ -768,6 +843,45 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("p.toml") && e.contains("zigzag"), "{e}");
+    }
+
+    #[test]
+    fn waypoints_are_validated_and_round_trip() {
+        let text = "[object]\nmotion = \"waypoints\"\n\
+                    waypoints = [[1.0, 0.01, 0.0, 0.0], [2.5, 0.01, -0.02, 0.005]]\n";
+        let c = load(text).unwrap();
+        assert_eq!(
+            c.object.waypoints,
+            vec![[1.0, 0.01, 0.0, 0.0], [2.5, 0.01, -0.02, 0.005]]
+        );
+        let again = PlantConfig::from_toml_str(&c.to_toml(), "again", &Default::default()).unwrap();
+        assert_eq!(again.object, c.object, "to_toml writes the waypoints back");
+        for (bad, key, why) in [
+            (
+                "motion = \"waypoints\"\n",
+                "object.waypoints",
+                "at least one",
+            ),
+            (
+                "waypoints = [[1.0, 0.0, 0.0, 0.0], [1.0, 0.1, 0.0, 0.0]]\n",
+                "object.waypoints[1]",
+                "strictly increasing",
+            ),
+            (
+                "waypoints = [[0.0, 0.0, 0.0, 0.0]]\n",
+                "object.waypoints[0]",
+                "above 0",
+            ),
+            (
+                "waypoints = [[1.0, 2000.0, 0.0, 0.0]]\n",
+                "object.waypoints[0]",
+                "1000",
+            ),
+            ("waypoints = [[1.0, 0.0, 0.0]]\n", "waypoints", "4"),
+        ] {
+            let e = load(&format!("[object]\n{bad}")).unwrap_err().to_string();
+            assert!(e.contains(key) && e.contains(why), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -102,6 +102,41 @@ fn lockstep_paper_5b_5c_5d_against_the_calibrated_oracle() {
     }
 }
 
+/// A waypoint trajectory (four legs, a velocity step at each corner) and a target change, in
+/// lockstep. Measured: in view throughout, two target segments, the error below 1e-6 from
+/// t = 20.95 s (the object stops at 20 s), steady-state max 6.6e-7, peak accel 0.39 m/s².
+#[test]
+fn lockstep_waypoints_with_a_target_change() {
+    let inst = Instance::new("lswp");
+    let file = repo_root().join("scenarios/examples/waypoints.toml");
+    let dir = inst.dir.join("wp");
+    let run = inst.ctl_in(
+        &repo_root(),
+        &[
+            "scenario",
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--lockstep",
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let m = read_metrics(&dir);
+    assert_eq!(m["metrics"]["stayed_in_view"], true, "{m}");
+    assert_eq!(m["metrics"]["segments"].as_array().unwrap().len(), 2, "{m}");
+    assert!(metric(&m, "below_threshold_from_s") < 22.0, "{m}");
+    assert!(metric(&m, "steady_state_max") < 1e-5, "{m}");
+    assert!(
+        metric(&m, "object_max_axis_excursion_m") > 0.029,
+        "the object moved: {m}"
+    );
+}
+
 /// Lockstep is deterministic: two runs of one scenario write byte-identical traces.
 #[test]
 fn two_lockstep_runs_give_identical_traces() {
