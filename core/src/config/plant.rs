@@ -530,6 +530,14 @@ impl RawPlantConfig {
             &self.camera,
             &self.object,
         );
+        let waypoints = format!(
+            "[{}]",
+            o.waypoints
+                .iter()
+                .map(|r| format!("[{}, {}, {}, {}]", f(r[0]), f(r[1]), f(r[2]), f(r[3])))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
         format!(
             "\
 # sim-plant configuration. Every key is optional; omitted keys take the values shown here.
@@ -633,14 +641,7 @@ waypoints = {waypoints}
             velocity = v(o.velocity),
             amplitude = v(o.amplitude),
             frequency_hz = f(o.frequency_hz),
-            waypoints = format!(
-                "[{}]",
-                o.waypoints
-                    .iter()
-                    .map(|r| format!("[{}, {}, {}, {}]", f(r[0]), f(r[1]), f(r[2]), f(r[3])))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
+            waypoints = waypoints,
         )
     }
 }
