@@ -4,14 +4,14 @@
 //! line per second, writes a trace CSV, and exits 0 only if tracking converged.
 
 use crate::conn::{result_message, Conn, ConnArgs};
+use crate::procs::Children;
 use anyhow::{anyhow, bail, Context};
 use handeye_core::ipc::{
     self, qos, result, service, Command, FeatureSample, GroundTruth, Mode, Request, RequestKind,
 };
 use handeye_core::vec3::{norm, sub};
 use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Proc};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Arguments.
@@ -38,56 +38,6 @@ pub struct DemoArgs {
     /// Final window for the steady-state figures, s.
     #[arg(long, default_value_t = 3.0)]
     pub window: f64,
-}
-
-struct Children(Vec<(String, Child)>);
-
-impl Drop for Children {
-    fn drop(&mut self) {
-        for (_, c) in self.0.iter_mut() {
-            // SAFETY: plain kill(2) on our own child's pid.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-        }
-        let deadline = Instant::now() + Duration::from_secs(3);
-        for (name, c) in self.0.iter_mut() {
-            loop {
-                match c.try_wait() {
-                    Ok(Some(_)) => break,
-                    Ok(None) if Instant::now() < deadline => {
-                        std::thread::sleep(Duration::from_millis(20))
-                    }
-                    _ => {
-                        eprintln!("demo: {name} did not stop on SIGTERM; killing it");
-                        let _ = c.kill();
-                        let _ = c.wait();
-                        break;
-                    }
-                }
-            }
-        }
-    }
-}
-
-fn sibling(name: &str) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe().context("locating handeyectl")?;
-    let p = exe
-        .parent()
-        .map(|d| d.join(name))
-        .ok_or_else(|| anyhow!("no parent dir"))?;
-    if !p.exists() {
-        bail!(
-            "{} not found next to handeyectl; build the workspace first (cargo build --release)",
-            p.display()
-        );
-    }
-    Ok(p)
-}
-
-fn spawn(bin: &Path, args: &[String]) -> anyhow::Result<Child> {
-    Proc::new(bin)
-        .args(args)
-        .spawn()
-        .with_context(|| format!("starting {}", bin.display()))
 }
 
 /// Runs the demo.
@@ -117,15 +67,9 @@ pub fn run(conn_args: &ConnArgs, args: &DemoArgs) -> anyhow::Result<()> {
         "demo: Fig. 5(a): object moving at constant velocity out of the training space; prefix {}",
         conn_args.prefix
     );
-    let mut children = Children(Vec::new());
-    children.0.push((
-        "handeyed".into(),
-        spawn(&sibling("handeyed")?, &daemon_args)?,
-    ));
-    children.0.push((
-        "sim-plant".into(),
-        spawn(&sibling("sim-plant")?, &plant_args)?,
-    ));
+    let mut children = Children::default();
+    children.spawn("handeyed", &daemon_args, None)?;
+    children.spawn("sim-plant", &plant_args, None)?;
 
     // Wait for the daemon and the plant.
     let t0 = Instant::now();
@@ -139,11 +83,7 @@ pub fn run(conn_args: &ConnArgs, args: &DemoArgs) -> anyhow::Result<()> {
         }
     };
     loop {
-        for (name, c) in children.0.iter_mut() {
-            if let Ok(Some(st)) = c.try_wait() {
-                bail!("{name} exited early with {st}");
-            }
-        }
+        children.check()?;
         if let Ok(r) = conn.request(Request::default()) {
             if r.status.plant_connected == 1 {
                 break;
@@ -215,11 +155,7 @@ pub fn run(conn_args: &ConnArgs, args: &DemoArgs) -> anyhow::Result<()> {
         "t [s]", "feature err", "hand-object [m]", "regime"
     );
     while start.elapsed().as_secs_f64() < args.duration {
-        for (name, c) in children.0.iter_mut() {
-            if let Ok(Some(st)) = c.try_wait() {
-                bail!("{name} exited during the demo with {st}");
-            }
-        }
+        children.check()?;
         if let Some(f) = ipc::take_newest(&f_sub) {
             feature = f;
         }

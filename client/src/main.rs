@@ -7,6 +7,7 @@ mod conn;
 mod demo;
 mod log_cmd;
 mod plot;
+mod procs;
 mod record_cmd;
 mod report_cmd;
 mod scenario;

@@ -12,6 +12,7 @@
 use super::file::Scenario;
 use super::svg::{Plot, Series, PALETTE};
 use crate::conn::{Conn, ConnArgs};
+use crate::procs::Children;
 use anyhow::{anyhow, bail, Context};
 use handeye_core::ipc::{
     self, qos, result, service, validity, Command, CommandMode, FeatureSample, GroundTruth, Permit,
@@ -24,75 +25,10 @@ use handeye_core::vec3::{norm, sub, V3};
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Proc, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 static RUNS: AtomicU32 = AtomicU32::new(0);
-
-/// Child processes, stopped with SIGTERM (then SIGKILL) and reaped on drop.
-struct Children(Vec<(String, Child)>);
-
-impl Drop for Children {
-    fn drop(&mut self) {
-        for (_, c) in self.0.iter_mut() {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-        }
-        let deadline = Instant::now() + Duration::from_secs(5);
-        for (_, c) in self.0.iter_mut() {
-            loop {
-                match c.try_wait() {
-                    Ok(Some(_)) => break,
-                    Ok(None) if Instant::now() < deadline => {
-                        std::thread::sleep(Duration::from_millis(10))
-                    }
-                    _ => {
-                        let _ = c.kill();
-                        let _ = c.wait();
-                        break;
-                    }
-                }
-            }
-        }
-    }
-}
-
-impl Children {
-    fn check(&mut self) -> anyhow::Result<()> {
-        for (name, c) in self.0.iter_mut() {
-            if let Ok(Some(st)) = c.try_wait() {
-                bail!("{name} exited early with {st} (see its log in the output directory)");
-            }
-        }
-        Ok(())
-    }
-}
-
-fn sibling(name: &str) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe().context("locating handeyectl")?;
-    let p = exe
-        .parent()
-        .map(|d| d.join(name))
-        .ok_or_else(|| anyhow!("no parent dir"))?;
-    if !p.exists() {
-        bail!(
-            "{} not found next to handeyectl; build the workspace first (cargo build --release)",
-            p.display()
-        );
-    }
-    Ok(p)
-}
-
-fn spawn(bin: &str, args: &[String], log: &Path) -> anyhow::Result<Child> {
-    let log = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
-    Proc::new(sibling(bin)?)
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(log)
-        .spawn()
-        .with_context(|| format!("starting {bin}"))
-}
 
 /// Everything one run produced.
 #[derive(Debug, Clone)]
@@ -346,13 +282,10 @@ pub fn run(
     if !conn_args.iox_root.is_empty() {
         common.extend(["--iox-root".to_string(), conn_args.iox_root.clone()]);
     }
-    let mut children = Children(Vec::new());
+    let mut children = Children::default();
     let mut dargs = common.clone();
     dargs.extend(["--config".into(), daemon_file.display().to_string()]);
-    children.0.push((
-        "handeyed".into(),
-        spawn("handeyed", &dargs, &out.join("handeyed.log"))?,
-    ));
+    children.spawn("handeyed", &dargs, Some(&out.join("handeyed.log")))?;
     let t0 = Instant::now();
     let conn = loop {
         children.check()?;
@@ -375,10 +308,7 @@ pub fn run(
             every.to_string(),
         ]);
     }
-    children.0.push((
-        "sim-plant".into(),
-        spawn("sim-plant", &pargs, &out.join("sim-plant.log"))?,
-    ));
+    children.spawn("sim-plant", &pargs, Some(&out.join("sim-plant.log")))?;
     let wall = Instant::now();
     let mut col = Collected::default();
     if lockstep {
