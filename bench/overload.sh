@@ -9,9 +9,16 @@
 # unpinned cyclictest. With --cpu N both the servo thread (`[rt] cpu`) and cyclictest (-a N)
 # are pinned to CPU N, to compare like with like.
 #
-# A daemon deadline miss is a wake-up more than one period (1 ms) late (the skip policy counts
-# the periods skipped); the cyclictest equivalent is a latency of 1000 us or more (histogram
-# overflows with -h 1000). Needs rt-tests and stress-ng (apt-get install rt-tests stress-ng);
+# Misses are counted the same way for both, from full wake-up latency histograms (handeyed: the
+# `wakeup` histogram of its interval log; cyclictest: -h, 1 us buckets up to 100 ms):
+#   late wake-ups:   latency > one period (1 ms);
+#   skipped periods: sum of floor(latency / period) over the late wake-ups.
+# handeyed's own `deadline_misses` counter is the skipped periods (its skip policy); cyclictest
+# skips the same periods after a late wake-up (it moves its next deadline past "now": a 200 ms
+# stall is ONE late sample, checked with SIGSTOP) and counts none of them. Until 2026-12-14 this
+# script compared handeyed's skipped periods with cyclictest's late wake-ups (its histogram
+# overflows), so every multi-period stall counted several times for the daemon and once for
+# cyclictest (docs/performance.md). Needs rt-tests and stress-ng (apt-get install rt-tests stress-ng);
 # P > 0 needs root or CAP_SYS_NICE. Also checks that the loop never stalls (its cycle count
 # rises at every one-second sample) and that the sample queue reports no drops beyond its bound.
 set -euo pipefail
@@ -30,8 +37,12 @@ done
 for t in cyclictest stress-ng; do
     command -v "$t" >/dev/null || { echo "$t missing: apt-get install rt-tests stress-ng" >&2; exit 2; }
 done
-cargo build --release --workspace --quiet
-bin=target/release
+TARGET_DIR=${TARGET_DIR:-target}
+if [ -z "${NO_BUILD:-}" ]; then
+    CARGO_TARGET_DIR="$TARGET_DIR" cargo build --release --workspace --quiet
+    CARGO_TARGET_DIR="$TARGET_DIR" cargo build --release --quiet -p handeyed --example hdr_stats
+fi
+bin="$TARGET_DIR/release"
 work="$(mktemp -d /tmp/handeye-overload.XXXXXX)"
 prefix="overload-$$/"
 root="$work/iox"
@@ -61,10 +72,11 @@ field() { python3 -c "import json,sys; print(json.load(sys.stdin)['$1'])"; }
 st0=$(ctl status --json)
 c0=$(echo "$st0" | field cycles)
 m0=$(echo "$st0" | field deadline_misses)
+ctl report --reset >/dev/null
 stress-ng --cpu 2 --cpu-method all --timeout "${duration}s" --quiet &
 pids+=($!)
 stress=$!
-ct_args=(-q -i 1000 -D "${duration}s" -h 1000 -t 1)
+ct_args=(-q -i 1000 -D "${duration}s" -h 100000 -t 1)
 if [ "$prio" -gt 0 ]; then ct_args+=(-p "$prio" -m); fi
 if [ -n "$cpu" ]; then ct_args+=(-a "$cpu"); fi
 cyclictest "${ct_args[@]}" >"$work/cyclictest.txt" 2>&1 &
@@ -85,21 +97,42 @@ c1=$(echo "$st1" | field cycles)
 m1=$(echo "$st1" | field deadline_misses)
 cycles=$((c1 - c0))
 misses=$((m1 - m0))
-ct_total=$(grep -E '^# Total:' "$work/cyclictest.txt" | awk '{print $3+0}')
-ct_over=$(grep -E '^# Histogram Overflows:' "$work/cyclictest.txt" | awk '{print $4+0}')
+ctl report --hdr-log "$work/lat.hdr" >/dev/null
+read -r d_n d_late d_skip < <("$bin/examples/hdr_stats" "$work/lat.hdr" --tag wakeup --period-ns 1000000 |
+    python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["count"], d["above_period"], d["periods_skipped"])')
+read -r ct_total ct_late ct_skip ct_over < <(python3 - "$work/cyclictest.txt" <<'EOF'
+import re, sys
+b, total, over, mx = {}, 0, 0, 0
+for line in open(sys.argv[1]):
+    m = re.match(r'^(\d{6,}) (\d+)\s*$', line)
+    if m:
+        b[int(m.group(1))] = int(m.group(2))
+    elif line.startswith('# Total:'):
+        total = int(line.split()[2])
+    elif line.startswith('# Histogram Overflows:'):
+        over = int(line.split()[3])
+    elif line.startswith('# Max Latencies:'):
+        mx = int(line.split()[3])
+late = sum(c for k, c in b.items() if k >= 1000) + over
+skip = sum(c * ((k + 1) // 1000) for k, c in b.items() if k >= 1000) + over * (mx // 1000)
+print(total, late, skip, over)
+EOF
+)
 ct_max=$(grep -E '^# Max Latencies:' "$work/cyclictest.txt" | awk '{print $4+0}')
 ct_avg=$(grep -E '^# Avg Latencies:' "$work/cyclictest.txt" | awk '{print $4+0}')
 echo "--- overload: stress-ng --cpu 2 for ${duration} s, priority ${prio}, cpu ${cpu:-default} ---"
 grep -m1 'servo thread' "$work/handeyed.log" || true
-printf '%-12s %12s %12s %10s\n' "" "wake-ups" "misses" "rate"
-printf '%-12s %12d %12d %9.4f%%\n' handeyed "$((cycles + misses))" "$misses" \
-    "$(python3 -c "print(100*$misses/max(1,$cycles+$misses))")"
-printf '%-12s %12d %12d %9.4f%%\n' cyclictest "$ct_total" "$ct_over" \
-    "$(python3 -c "print(100*$ct_over/max(1,$ct_total))")"
+printf '%-12s %10s %8s %10s %8s %10s\n' "" "wake-ups" "late" "late rate" "skipped" "skip rate"
+printf '%-12s %10d %8d %9.4f%% %8d %9.4f%%\n' handeyed "$d_n" "$d_late" \
+    "$(python3 -c "print(100*$d_late/max(1,$d_n))")" "$d_skip" "$(python3 -c "print(100*$d_skip/max(1,$d_n+$d_skip))")"
+printf '%-12s %10d %8d %9.4f%% %8d %9.4f%%\n' cyclictest "$ct_total" "$ct_late" \
+    "$(python3 -c "print(100*$ct_late/max(1,$ct_total))")" "$ct_skip" "$(python3 -c "print(100*$ct_skip/max(1,$ct_total+$ct_skip))")"
+echo "handeyed deadline_misses counter over the run: ${misses} (status), cycles ${cycles}"
+if [ "$ct_over" -gt 0 ]; then echo "note: ${ct_over} cyclictest samples beyond 100 ms, counted at its max latency"; fi
 echo "cyclictest latency: avg ${ct_avg} us, max ${ct_max} us"
 echo "loop stalls (no cycle in a 1 s sample): ${stalls}"
-if [ "$stalls" -eq 0 ] && python3 -c "import sys; sys.exit(0 if $misses/max(1,$cycles+$misses) <= $ct_over/max(1,$ct_total) else 1)"; then
-    echo "result: the loop missed no more deadlines than cyclictest"
+if [ "$stalls" -eq 0 ] && python3 -c "import sys; sys.exit(0 if $d_late/max(1,$d_n) <= $ct_late/max(1,$ct_total) else 1)"; then
+    echo "result: the loop had no more late wake-ups (per wake-up) than cyclictest"
 else
-    echo "result: the loop missed MORE deadlines than cyclictest, or stalled"
+    echo "result: the loop had MORE late wake-ups (per wake-up) than cyclictest, or stalled"
 fi

@@ -89,16 +89,23 @@ iox_files() {
 printf '%8s %10s %10s %12s %10s %8s\n' "t [s]" "daemon KB" "plant KB" "cycles" "misses" "iox"
 start=$(date +%s)
 first_d="" first_p="" first_f="" first_c="" first_m="" first_t=""
-max_d=0 max_p=0 max_f=0 hist_checks=0 hist_fail=0
+max_d=0 max_p=0 max_f=0 hist_checks=0 hist_fail=0 unanswered=0
 while :; do
     now=$(( $(date +%s) - start ))
     kill -0 "$daemon" && kill -0 "$plant" || { echo "soak: a process died" >&2; exit 1; }
-    st=$(ctl status --json)
+    # A loaded machine can delay an answer past the client's timeout: retry, and count samples
+    # the daemon did not answer at all (any is a failure, reported at the end).
+    st=""
+    for _ in 1 2 3; do st=$(ctl status --timeout-ms 5000 --json 2>/dev/null) && break; st=""; done
+    if [ -z "$st" ]; then unanswered=$((unanswered + 1)); sleep "$every"; continue; fi
     c=$(echo "$st" | field cycles)
     m=$(echo "$st" | field deadline_misses)
     d=$(rss "$daemon") p=$(rss "$plant") f=$(iox_files)
     # One report: its cycle count and its histogram counts come from the same snapshot.
-    hist_bad=$(ctl report --json | python3 -c "
+    rep=""
+    for _ in 1 2 3; do rep=$(ctl report --timeout-ms 5000 --json 2>/dev/null) && break; rep=""; done
+    if [ -z "$rep" ]; then unanswered=$((unanswered + 1)); sleep "$every"; continue; fi
+    hist_bad=$(echo "$rep" | python3 -c "
 import json, sys
 s = json.load(sys.stdin)['since_start']
 h = s['histograms']
@@ -132,6 +139,7 @@ ok=1
 [ $((max_d - first_d)) -le "$slack_kb" ] || { echo "FAIL: daemon RSS grew by $((max_d - first_d)) KB"; ok=0; }
 [ $((max_p - first_p)) -le "$slack_kb" ] || { echo "FAIL: plant RSS grew by $((max_p - first_p)) KB"; ok=0; }
 [ "$max_f" -le "$first_f" ] || { echo "FAIL: iceoryx2 files grew from ${first_f} to ${max_f}"; ok=0; }
+[ "$unanswered" = 0 ] || { echo "FAIL: the daemon left ${unanswered} samples unanswered (3 tries of 5 s)"; ok=0; }
 [ "$hist_fail" = 0 ] || { echo "FAIL: histogram counts differed from cycles in ${hist_fail} reports"; ok=0; }
 if [ "$elapsed" -gt 0 ]; then
     # Coarse: the wall clock here is sampled by this script, one status call apart.

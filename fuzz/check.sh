@@ -15,4 +15,5 @@ root=..
 "$bin/weights" "$root/config/weights/default.json"
 "$bin/samples" "$root/config/weights/default-samples.csv"
 "$bin/request" "$root/config/handeyed.toml"
-echo "fuzz targets: 5 built, each ran over the repository's files"
+"$bin/recording" seeds/recording-short-session.hel "$root/config/handeyed.toml"
+echo "fuzz targets: 6 built, each ran over the repository's files"

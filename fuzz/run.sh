@@ -14,7 +14,7 @@ runs="${1:-1000000}"
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(daemon_config plant_config weights samples request)
+    targets=(daemon_config plant_config weights samples request recording)
 fi
 root=..
 seed() {
@@ -46,6 +46,10 @@ JSON
     request)
         # kind 1 (SetTarget) [0, 0, 0.1], then one flags byte.
         printf '\x01\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x9a\x99\x99\x99\x99\x99\xb9\x3f\x0a\x00\x00\x00\x00\x00\x00\x00\x03\x00\x00\x00\x00\x00\x00\x00\x01' >"corpus/$t/target.bin"
+        ;;
+    recording)
+        # A 50 ms recording of a tracking session (handeyectl record), committed as the seed.
+        cp seeds/recording-short-session.hel "corpus/$t/"
         ;;
     esac
 }

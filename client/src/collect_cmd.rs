@@ -6,7 +6,7 @@
 
 use crate::conn::{result_message, Conn, ConnArgs};
 use anyhow::{anyhow, bail, Context};
-use handeye_core::ipc::{self, qos, result, service, Request, RequestKind, TrainingSample};
+use handeye_core::ipc::{self, qos, result, Request, RequestKind};
 use handeye_core::samples::SampleWriter;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -35,12 +35,7 @@ pub fn run(conn_args: &ConnArgs, args: &CollectArgs) -> anyhow::Result<()> {
     }
     handeye_core::shutdown::install().context("installing signal handlers")?;
     let conn = Conn::open(conn_args)?;
-    let svc = ipc::open_stream::<TrainingSample>(
-        &conn.node,
-        &conn.settings,
-        service::SAMPLES,
-        qos::SAMPLE_BUFFER,
-    )?;
+    let svc = ipc::open_sample_stream(&conn.node, &conn.settings)?;
     let sub = svc
         .subscriber_builder()
         .buffer_size(qos::SAMPLE_BUFFER)

@@ -23,14 +23,15 @@
 //! with locked memory every one of them is resident. So the reporting side keeps only the
 //! since-start histograms and the one collecting the plant's reports; the last interval is kept
 //! as its summary and its interval-log lines, both computed from the loop's full set before it
-//! goes back as a spare. The daemon holds 14 histograms: 2 loop sets of 4, 5 since start, 1
-//! pending end-to-end (`docs/performance.md`, Memory).
+//! goes back as a spare. The loop's sets use 32-bit counts ([`LoopHist`], 108 KiB each): one
+//! interval cannot fill them. The daemon holds 2 loop sets of 4 and 6 full histograms (5 since
+//! start, 1 pending end-to-end), 2.1 MiB (`docs/performance.md`, Memory).
 
 use crate::ipc::{histogram, LatencySummary, PlantLatency, ReportScope, BLOB_CAPACITY, HISTOGRAMS};
 use crossbeam_channel::{bounded, Receiver, Sender};
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
 use hdrhistogram::serialization::{Deserializer, Serializer, V2DeflateSerializer};
-use hdrhistogram::Histogram;
+use hdrhistogram::{Counter, Histogram};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -46,12 +47,33 @@ pub const LOOP_HISTOGRAMS: usize = 4;
 /// A latency histogram, ns.
 pub type Hist = Histogram<u64>;
 
+/// A histogram of one interval of the servo loop: the same bounds as [`Hist`], 32-bit counts
+/// (half the memory). One interval is about a second, so a bucket would need 4·10⁹ values in it
+/// to saturate (five days at 10 kHz without a rotation); the reporting side adds it into 64-bit
+/// [`Hist`]s.
+pub type LoopHist = Histogram<u32>;
+
 /// A histogram with the fixed bounds used everywhere; auto-resize is off, so recording never
 /// allocates.
 pub fn new_histogram() -> Hist {
     let mut h = Hist::new_with_bounds(1, HIGHEST_NS, SIGFIG).expect("valid fixed bounds");
     h.auto(false);
     h
+}
+
+/// A [`LoopHist`] with the fixed bounds of [`new_histogram`]; recording never allocates.
+pub fn new_loop_histogram() -> LoopHist {
+    let mut h = LoopHist::new_with_bounds(1, HIGHEST_NS, SIGFIG).expect("valid fixed bounds");
+    h.auto(false);
+    h
+}
+
+/// Adds a loop histogram into a 64-bit one (same bounds: each recorded bucket lands in the same
+/// bucket).
+pub fn add_loop(dst: &mut Hist, src: &LoopHist) {
+    for v in src.iter_recorded() {
+        dst.saturating_record_n(v.value_iterated_to(), u64::from(v.count_at_value()));
+    }
 }
 
 /// Adds `src` into `dst`; values beyond `dst`'s range (a foreign encoder's wider bounds) are
@@ -65,7 +87,7 @@ pub fn add_saturating(dst: &mut Hist, src: &Hist) {
 }
 
 /// The percentiles of `h` for the wire.
-pub fn summarize(h: &Hist) -> LatencySummary {
+pub fn summarize<C: Counter>(h: &Histogram<C>) -> LatencySummary {
     if h.is_empty() {
         return LatencySummary::default();
     }
@@ -101,7 +123,7 @@ pub fn decode(bytes: &[u8]) -> Result<Hist, String> {
 /// What the servo loop records over one interval.
 pub struct LoopSet {
     /// Indexed by [`histogram`] (`WAKEUP`, `COMPUTE`, `FEATURE_AGE`, `PERIOD`).
-    pub hist: [Hist; LOOP_HISTOGRAMS],
+    pub hist: [LoopHist; LOOP_HISTOGRAMS],
     /// Interval start (CLOCK_MONOTONIC ns).
     pub start_ns: u64,
     /// Interval end (set when the loop hands the set over).
@@ -120,7 +142,7 @@ impl LoopSet {
     /// An empty set (allocates the histograms).
     pub fn new() -> Self {
         Self {
-            hist: std::array::from_fn(|_| new_histogram()),
+            hist: std::array::from_fn(|_| new_loop_histogram()),
             start_ns: 0,
             end_ns: 0,
             cycles: 0,
@@ -363,7 +385,7 @@ impl Accumulator {
             return;
         }
         for i in 0..LOOP_HISTOGRAMS {
-            add_saturating(&mut self.since[i], &set.hist[i]);
+            add_loop(&mut self.since[i], &set.hist[i]);
         }
         let span = Span {
             start_ns: set.start_ns,
@@ -373,16 +395,9 @@ impl Accumulator {
             misses: set.deadline_misses,
         };
         // The interval's histograms: the loop's four and the plant reports since the last one.
-        let e2e = &self.e2e_pending;
-        let hist: [&Hist; HISTOGRAMS] = std::array::from_fn(|i| {
-            if i < LOOP_HISTOGRAMS {
-                &set.hist[i]
-            } else {
-                e2e
-            }
-        });
-        self.last = Self::scope(hist, &span);
-        let lines = self.lines(hist, &span);
+        let loop_hist = set.hist.each_ref();
+        self.last = Self::scope(loop_hist, &self.e2e_pending, &span);
+        let lines = self.lines(loop_hist, &self.e2e_pending, &span);
         self.e2e_pending.reset();
         let s = &mut self.since_span;
         if s.start_ns == 0 {
@@ -433,20 +448,31 @@ impl Accumulator {
         self.dropped = 0;
     }
 
-    fn scope(hist: [&Hist; HISTOGRAMS], s: &Span) -> ReportScope {
+    fn scope<C: Counter>(
+        loop_hist: [&Histogram<C>; LOOP_HISTOGRAMS],
+        e2e: &Hist,
+        s: &Span,
+    ) -> ReportScope {
         ReportScope {
             start_time_ns: s.start_ns,
             end_time_ns: s.end_ns,
             cycles: s.cycles,
             frame_cycles: s.frame_cycles,
             deadline_misses: s.misses,
-            histograms: std::array::from_fn(|i| summarize(hist[i])),
+            histograms: std::array::from_fn(|i| {
+                if i < LOOP_HISTOGRAMS {
+                    summarize(loop_hist[i])
+                } else {
+                    summarize(e2e)
+                }
+            }),
         }
     }
 
     /// Since start (or the last reset).
     pub fn since_start(&self) -> ReportScope {
-        Self::scope(self.since.each_ref(), &self.since_span)
+        let (loop_hist, e2e) = self.since_parts();
+        Self::scope(loop_hist, e2e, &self.since_span)
     }
 
     /// The last complete interval.
@@ -459,12 +485,26 @@ impl Accumulator {
         &self.since[which]
     }
 
+    /// The since-start histograms split as [`Accumulator::scope`] and [`Accumulator::lines`]
+    /// take them.
+    fn since_parts(&self) -> ([&Hist; LOOP_HISTOGRAMS], &Hist) {
+        (
+            std::array::from_fn(|i| &self.since[i]),
+            &self.since[histogram::END_TO_END],
+        )
+    }
+
     fn offset(&self, t_ns: u64) -> Duration {
         secs(t_ns.saturating_sub(self.mono0_ns))
     }
 
     /// The interval-log lines (no header) of the histograms `hist` over `span`.
-    fn lines(&self, hist: [&Hist; HISTOGRAMS], span: &Span) -> Vec<u8> {
+    fn lines<C: Counter>(
+        &self,
+        loop_hist: [&Histogram<C>; LOOP_HISTOGRAMS],
+        e2e: &Hist,
+        span: &Span,
+    ) -> Vec<u8> {
         let mut buf = Vec::new();
         let mut ser = V2DeflateSerializer::new();
         {
@@ -472,16 +512,15 @@ impl Accumulator {
                 .with_max_value_divisor(1e6)
                 .begin_log_with(&mut buf, &mut ser)
                 .expect("writing into a Vec cannot fail");
-            for (i, h) in hist.iter().enumerate() {
-                let tag = Tag::new(histogram::NAMES[i]);
-                w.write_histogram(
-                    h,
-                    self.offset(span.start_ns),
-                    secs(span.end_ns.saturating_sub(span.start_ns)),
-                    tag,
-                )
-                .expect("writing into a Vec cannot fail");
+            let start = self.offset(span.start_ns);
+            let length = secs(span.end_ns.saturating_sub(span.start_ns));
+            for (i, h) in loop_hist.iter().enumerate() {
+                w.write_histogram(h, start, length, Tag::new(histogram::NAMES[i]))
+                    .expect("writing into a Vec cannot fail");
             }
+            let tag = Tag::new(histogram::NAMES[histogram::END_TO_END]);
+            w.write_histogram(e2e, start, length, tag)
+                .expect("writing into a Vec cannot fail");
         }
         // The builder repeats its max-value-divisor comment; the header carries it once.
         match buf.iter().position(|&b| b == b'\n') {
@@ -539,7 +578,8 @@ impl Accumulator {
     /// since start (or reset).
     pub fn totals_log(&self) -> Vec<u8> {
         let mut out = self.header("since start");
-        out.extend_from_slice(&self.lines(self.since.each_ref(), &self.since_span));
+        let (loop_hist, e2e) = self.since_parts();
+        out.extend_from_slice(&self.lines(loop_hist, e2e, &self.since_span));
         out
     }
 }

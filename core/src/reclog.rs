@@ -968,11 +968,32 @@ impl LogReader {
             let k = u32::get(e);
             let size = u32::get(&e[4..]);
             let name_bytes = &e[8..8 + TYPE_NAME_LEN];
-            let name_end = name_bytes
-                .iter()
-                .position(|&c| c == 0)
-                .unwrap_or(TYPE_NAME_LEN);
-            let type_name = String::from_utf8_lossy(&name_bytes[..name_end]).into_owned();
+            // The writer stores at most TYPE_NAME_LEN - 1 bytes of UTF-8 and a NUL after them.
+            let Some(name_end) = name_bytes.iter().position(|&c| c == 0) else {
+                return Err(corrupt(
+                    off,
+                    format!("record kind {k}: the type name has no terminating NUL"),
+                ));
+            };
+            let Ok(type_name) = std::str::from_utf8(&name_bytes[..name_end]).map(str::to_owned)
+            else {
+                return Err(corrupt(
+                    off,
+                    format!("record kind {k}: the type name is not UTF-8"),
+                ));
+            };
+            if let Some(ours) = known_kinds().into_iter().find(|x| x.kind == k) {
+                if ours.type_name != type_name {
+                    return Err(corrupt(
+                        off,
+                        format!(
+                            "record kind {k} declared as {type_name:?}; this build's kind {k} is \
+                             {:?}",
+                            ours.type_name
+                        ),
+                    ));
+                }
+            }
             if let Some(ours) = payload_size(k) {
                 if size as usize != ours {
                     return Err(corrupt(
@@ -1372,6 +1393,17 @@ mod tests {
         v[12] = 2;
         let e = err(&v);
         assert!(e.contains("contract version 2"), "{e}");
+        // The kind table (found by the fuzz target `recording`: a name filling all 40 bytes was
+        // read without its NUL and written back shorter): no NUL, and a known kind renamed.
+        let first_name = HEADER_FIXED + 8;
+        let mut v = full.clone();
+        v[first_name..first_name + TYPE_NAME_LEN].fill(b'a');
+        let e = err(&v);
+        assert!(e.contains("no terminating NUL"), "{e}");
+        let mut v = full.clone();
+        v[first_name + 9] = b'B';
+        let e = err(&v);
+        assert!(e.contains("declared as \"handeye::BeatureSample\""), "{e}");
         // A flipped bit in the second record's payload.
         let h = Header::new("it/", 0).len();
         let second = h + RECORD_HEADER + size_of::<FeatureSample>();

@@ -286,7 +286,7 @@ fn main() {
             capture_time_ns: t0,
             feature: [0.0, 0.0, 0.1],
             valid: validity::VALID,
-            reserved: 0,
+            ..Default::default()
         };
         let _ = publisher.send_copy(f);
         if o.mode_event {

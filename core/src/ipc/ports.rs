@@ -139,6 +139,8 @@ pub mod qos {
     pub const MAX_CLIENTS: usize = 16;
     /// Maximum concurrent clients on the report service (its responses are large).
     pub const MAX_REPORT_CLIENTS: usize = 4;
+    /// Maximum subscribers on the sample stream (one collector and one being restarted).
+    pub const MAX_SAMPLE_SUBSCRIBERS: usize = 2;
     /// Subscriber buffer for the plant-latency stream (one sample per plant interval).
     pub const LATENCY_BUFFER: usize = 2;
     /// Maximum subscribers on the plant-latency stream (its samples are large).
@@ -199,6 +201,38 @@ pub fn open_control(
         .open_or_create()
         .map_err(|e| IpcError::Service {
             service: settings.service_name(service::CONTROL),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// Opens (or creates) the training-sample stream ([`service::SAMPLES`]): the QoS of
+/// [`open_stream`] with a [`qos::SAMPLE_BUFFER`]-deep buffer but only
+/// [`qos::MAX_SAMPLE_SUBSCRIBERS`] subscribers (one collector, plus one restarted while the
+/// dead one is cleaned up), since the publisher's segment, locked in the daemon's memory, grows
+/// with subscribers × buffer.
+pub fn open_sample_stream(
+    node: &Node<ipc::Service>,
+    settings: &IpcSettings,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        TrainingSample,
+        (),
+    >,
+    IpcError,
+> {
+    let name = settings.iox_service_name(service::SAMPLES)?;
+    node.service_builder(&name)
+        .publish_subscribe::<TrainingSample>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(qos::SAMPLE_BUFFER)
+        .history_size(0)
+        .max_subscribers(qos::MAX_SAMPLE_SUBSCRIBERS)
+        .max_publishers(qos::MAX_PUBLISHERS)
+        .max_nodes(qos::MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: settings.service_name(service::SAMPLES),
             reason: format!("{e:?}"),
         })
 }
