@@ -243,7 +243,7 @@ fn render(all: &[(PathBuf, Vec<Outcome>)], out: &Path, table: &Path, lockstep: b
             let _ = writeln!(s, "- **{p}** (network): {}.", parts.join("; "));
         }
     }
-    let _ = writeln!(s, "\n{END}");
+    let _ = write!(s, "\n{END}");
     s
 }
 
