@@ -131,8 +131,14 @@ echo "handeyed deadline_misses counter over the run: ${misses} (status), cycles 
 if [ "$ct_over" -gt 0 ]; then echo "note: ${ct_over} cyclictest samples beyond 100 ms, counted at its max latency"; fi
 echo "cyclictest latency: avg ${ct_avg} us, max ${ct_max} us"
 echo "loop stalls (no cycle in a 1 s sample): ${stalls}"
-if [ "$stalls" -eq 0 ] && python3 -c "import sys; sys.exit(0 if $d_late/max(1,$d_n) <= $ct_late/max(1,$ct_total) else 1)"; then
-    echo "result: the loop had no more late wake-ups (per wake-up) than cyclictest"
+# A stall is a failure (exit 1). The comparison with cyclictest is a measurement on a noisy
+# machine (docs/performance.md), reported, not judged by the exit code.
+if [ "$stalls" -ne 0 ]; then
+    echo "result: FAIL: the loop stalled in ${stalls} one-second samples"
+    exit 1
+fi
+if python3 -c "import sys; sys.exit(0 if $d_late/max(1,$d_n) <= $ct_late/max(1,$ct_total) else 1)"; then
+    echo "result: no stall; the loop had no more late wake-ups (per wake-up) than cyclictest"
 else
-    echo "result: the loop had MORE late wake-ups (per wake-up) than cyclictest, or stalled"
+    echo "result: no stall; the loop had MORE late wake-ups (per wake-up) than cyclictest"
 fi
