@@ -168,8 +168,7 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
         .publisher_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("status publisher: {e:?}"))?;
-    let sample_svc =
-        ipc::open_sample_stream(&node, &cfg.ipc)?;
+    let sample_svc = ipc::open_sample_stream(&node, &cfg.ipc)?;
     let sample_pub = sample_svc
         .publisher_builder()
         .create()
