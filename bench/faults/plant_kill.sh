@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Bounded fault loops (issue 5): the plant SIGKILLed N times while tracking, the daemon SIGKILLed
 # N times, and a client SIGKILLed mid-request N times, each against real processes over real
-# iceoryx2 (tests/tests/it/faults_loop.rs). Default N = 50; the default test run does 5.
+# iceoryx2 (tests/tests/it/faults_loop/). Default N = 50; the default test run does 5.
 #
 #   bench/faults/plant_kill.sh [N]
 #
@@ -16,7 +16,7 @@ cargo build --release --workspace --quiet
 start=$(date +%s)
 HANDEYE_FAULT_LOOPS="$n" timeout 3600 cargo test --release --quiet -p handeye-tests --test it -- \
     --include-ignored --exact --test-threads=1 --nocapture \
-    faults_loop::plant_killed_fifty_times \
-    faults_loop::daemon_killed_fifty_times \
-    faults_loop::client_killed_mid_request_leaves_the_daemon_unaffected
+    faults_loop::kills::plant_killed_fifty_times \
+    faults_loop::kills::daemon_killed_fifty_times \
+    faults_loop::kills::client_killed_mid_request_leaves_the_daemon_unaffected
 echo "fault loops: $n plant kills, $n daemon kills, $n client kills passed in $(($(date +%s) - start)) s"
