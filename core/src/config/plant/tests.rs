@@ -1,0 +1,230 @@
+//! Unit tests of the plant configuration: defaults, parsing, validation, round trips.
+
+use super::*;
+
+fn load(text: &str) -> Result<PlantConfig, ConfigError> {
+    PlantConfig::from_toml_str(text, "p.toml", &IpcOverrides::default())
+}
+
+fn close(a: V3, b: V3) -> bool {
+    (0..3).all(|i| (a[i] - b[i]).abs() < 1e-12)
+}
+
+#[test]
+fn defaults_load_and_object_is_centred() {
+    let c = PlantConfig::from_file(None, &IpcOverrides::default()).unwrap();
+    assert_eq!(c.source, "<defaults>");
+    assert_eq!(c.physics.rate_hz, 1000.0);
+    assert_eq!(c.physics.period_ns(), 1_000_000);
+    assert_eq!(c.camera.rate_hz, 100.0);
+    assert_eq!(c.arm.command_timeout_ns(), 50_000_000);
+    assert_eq!(c.object.motion, Motion::Static);
+    let v = c
+        .camera
+        .view(c.arm.start, c.object.start_position(), &c.object);
+    assert!(v.x.abs() < 1e-12 && v.y.abs() < 1e-12, "{v:?}");
+    assert!((v.depth - 1.0).abs() < 1e-12);
+    assert!((v.z - 0.1).abs() < 1e-12, "{v:?}");
+    assert!((vec3::norm(c.object.stick_direction) - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn default_home_is_rotated_optical_axis() {
+    let h = default_home();
+    let (s30, c30) = 30f64.to_radians().sin_cos();
+    let (s20, c20) = 20f64.to_radians().sin_cos();
+    assert!(close(h, [c30 * s20, -s30, c30 * c20]), "{h:?}");
+}
+
+#[test]
+fn default_toml_round_trips() {
+    let text = default_toml();
+    let raw: RawPlantConfig = parse_toml(&text, "rt").unwrap();
+    assert_eq!(raw, RawPlantConfig::default());
+    let c = load(&text).unwrap();
+    assert_eq!(c.to_raw(), RawPlantConfig::default());
+    // A non-default config also round-trips through to_toml.
+    let c2 = load(
+        "[camera]\nlatency_ms = 12.5\nnoise_std = 0.001\nnoise_seed = 42\n\
+         [object]\nmotion = \"sinusoidal\"\n[ipc]\niceoryx2_root = \"/tmp/a b\"\n",
+    )
+    .unwrap();
+    let c3 = load(&c2.to_toml()).unwrap();
+    assert_eq!(c2.to_raw(), c3.to_raw());
+    assert_eq!(c3.object.motion, Motion::Sinusoidal);
+}
+
+#[test]
+fn motion_names_parse() {
+    for (name, m) in [
+        ("static", Motion::Static),
+        ("constant-velocity", Motion::ConstantVelocity),
+        ("sinusoidal", Motion::Sinusoidal),
+        ("leave-training-space", Motion::LeaveTrainingSpace),
+        ("waypoints", Motion::Waypoints),
+    ] {
+        let c = load(&format!(
+            "[object]\nmotion = \"{name}\"\nwaypoints = [[1.0, 0.0, 0.01, 0.0]]\n"
+        ))
+        .unwrap();
+        assert_eq!(c.object.motion, m);
+        assert_eq!(m.name(), name);
+    }
+    let e = load("[object]\nmotion = \"zigzag\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("p.toml") && e.contains("zigzag"), "{e}");
+}
+
+#[test]
+fn waypoints_are_validated_and_round_trip() {
+    let text = "[object]\nmotion = \"waypoints\"\n\
+                waypoints = [[1.0, 0.01, 0.0, 0.0], [2.5, 0.01, -0.02, 0.005]]\n";
+    let c = load(text).unwrap();
+    assert_eq!(
+        c.object.waypoints,
+        vec![[1.0, 0.01, 0.0, 0.0], [2.5, 0.01, -0.02, 0.005]]
+    );
+    let again = PlantConfig::from_toml_str(&c.to_toml(), "again", &Default::default()).unwrap();
+    assert_eq!(again.object, c.object, "to_toml writes the waypoints back");
+    for (bad, key, why) in [
+        (
+            "motion = \"waypoints\"\n",
+            "object.waypoints",
+            "at least one",
+        ),
+        (
+            "waypoints = [[1.0, 0.0, 0.0, 0.0], [1.0, 0.1, 0.0, 0.0]]\n",
+            "object.waypoints[1]",
+            "strictly increasing",
+        ),
+        (
+            "waypoints = [[0.0, 0.0, 0.0, 0.0]]\n",
+            "object.waypoints[0]",
+            "above 0",
+        ),
+        (
+            "waypoints = [[1.0, 2000.0, 0.0, 0.0]]\n",
+            "object.waypoints[0]",
+            "1000",
+        ),
+        ("waypoints = [[1.0, 0.0, 0.0]]\n", "waypoints", "4"),
+    ] {
+        let e = load(&format!("[object]\n{bad}")).unwrap_err().to_string();
+        assert!(e.contains(key) && e.contains(why), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn unknown_keys_and_types_are_refused() {
+    let e = load("[arm]\nmax_acel = 1.0\n").unwrap_err().to_string();
+    assert!(e.contains("p.toml") && e.contains("max_acel"), "{e}");
+    let e = load("[lights]\non = true\n").unwrap_err().to_string();
+    assert!(e.contains("lights"), "{e}");
+    let e = load("[camera]\nrate_hz = \"fast\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("rate_hz"), "{e}");
+}
+
+#[test]
+fn out_of_range_values_are_refused() {
+    for (text, key) in [
+        ("[physics]\nrate_hz = 5.0\n", "physics.rate_hz"),
+        ("[physics]\nrate_hz = 30000.0\n", "physics.rate_hz"),
+        ("[physics]\nrate_hz = nan\n", "physics.rate_hz"),
+        ("[arm]\nmax_accel = 0.0\n", "arm.max_accel"),
+        ("[arm]\nmax_speed = -1.0\n", "arm.max_speed"),
+        (
+            "[arm]\ncommand_timeout_ms = 0.0\n",
+            "arm.command_timeout_ms",
+        ),
+        (
+            "[arm]\nworkspace_min = [1.0, -1.0, -1.0]\n",
+            "arm.workspace_max[0]",
+        ),
+        ("[arm]\nstart = [0.0, 2.0, 0.0]\n", "arm.start[1]"),
+        ("[arm]\nstart = [0.0, inf, 0.0]\n", "arm.start[1]"),
+        ("[camera]\nrate_hz = 2000.0\n", "camera.rate_hz"),
+        ("[camera]\nrate_hz = 0.5\n", "camera.rate_hz"),
+        ("[camera]\nlatency_ms = 1000.0\n", "camera.latency_ms"),
+        ("[camera]\nlatency_ms = -1.0\n", "camera.latency_ms"),
+        ("[camera]\nnoise_std = -0.1\n", "camera.noise_std"),
+        ("[camera]\nfov_half_width = 0.0\n", "camera.fov_half_width"),
+        ("[camera]\nmin_depth = 0.0\n", "camera.min_depth"),
+        ("[camera]\nroll_deg = 400.0\n", "camera.roll_deg"),
+        ("[camera]\noffset = [0.0, 0.0, 11.0]\n", "camera.offset[2]"),
+        ("[object]\nstick_length = 0.0\n", "object.stick_length"),
+        (
+            "[object]\nstick_direction = [0.0, 0.0, 0.0]\n",
+            "object.stick_direction",
+        ),
+        ("[object]\nstart_delay_s = -1.0\n", "object.start_delay_s"),
+        ("[object]\nfrequency_hz = -0.1\n", "object.frequency_hz"),
+        (
+            "[object]\nvelocity = [0.0, 20.0, 0.0]\n",
+            "object.velocity[1]",
+        ),
+    ] {
+        let e = load(text).unwrap_err().to_string();
+        assert!(e.contains("p.toml") && e.contains(key), "{text}: {e}");
+    }
+}
+
+#[test]
+fn object_out_of_view_is_refused() {
+    // Behind the camera.
+    let e = load("[object]\nhome = [0.0, 0.0, -1.0]\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("object.home") && e.contains("not in the camera's view"),
+        "{e}"
+    );
+    // Far off to the side.
+    let e = load("[object]\ninitial_offset = [3.0, 0.0, 0.0]\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("object.home"), "{e}");
+    // The object does not follow the mount: a camera turned away from it is refused.
+    let e = load("[camera]\npitch_deg = 200.0\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("object.home"), "{e}");
+}
+
+#[test]
+fn mount_change_keeps_object_in_base_frame() {
+    // The paper's Fig. 5(c) mount (roll 0°, pitch −20°): the default object stays where it
+    // is, so it is seen off-centre, and that is accepted while it remains in view.
+    let c = load("[camera]\nroll_deg = 0.0\npitch_deg = -20.0\n").unwrap();
+    assert!(close(c.object.home, default_home()));
+    let v = c
+        .camera
+        .view(c.arm.start, c.object.start_position(), &c.object);
+    assert!(v.is_valid(c.camera.min_depth, c.camera.fov_half_width));
+    assert!(v.x.abs() > 0.1, "{v:?}");
+}
+
+#[test]
+fn stick_direction_is_normalised() {
+    let c = load("[object]\nstick_direction = [0.0, 0.0, 0.0]\n");
+    assert!(c.is_err());
+    let c = load(
+        "[object]\nstick_direction = [0.0, 3.0, 4.0]\nhome = [0.0, 0.0, 1.0]\n\
+                  [camera]\nroll_deg = 0.0\npitch_deg = 0.0\n",
+    )
+    .unwrap();
+    assert!(close(c.object.stick_direction, [0.0, 0.6, 0.8]));
+}
+
+#[test]
+fn overrides_apply() {
+    let ov = IpcOverrides {
+        service_prefix: Some("t1/".into()),
+        iceoryx2_root: Some("/tmp/x".into()),
+    };
+    let c = PlantConfig::from_file(None, &ov).unwrap();
+    assert_eq!(c.ipc.service_prefix, "t1/");
+    assert_eq!(c.ipc.iceoryx2_root, "/tmp/x");
+}

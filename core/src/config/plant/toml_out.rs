@@ -1,0 +1,139 @@
+//! The plant configuration written back as a commented TOML file (`sim-plant --print-config`,
+//! `config/sim-plant.toml`, the files `handeyectl scenario run` generates).
+
+use super::*;
+
+impl RawPlantConfig {
+    /// Renders this document as a commented TOML file that parses back to the same document.
+    pub fn to_toml(&self) -> String {
+        fn f(x: f64) -> String {
+            toml::Value::Float(x).to_string()
+        }
+        fn v(a: [f64; 3]) -> String {
+            format!("[{}, {}, {}]", f(a[0]), f(a[1]), f(a[2]))
+        }
+        fn s(x: &str) -> String {
+            toml::Value::String(x.to_string()).to_string()
+        }
+        let (i, p, a, k, o) = (
+            &self.ipc,
+            &self.physics,
+            &self.arm,
+            &self.camera,
+            &self.object,
+        );
+        let waypoints = format!(
+            "[{}]",
+            o.waypoints
+                .iter()
+                .map(|r| format!("[{}, {}, {}, {}]", f(r[0]), f(r[1]), f(r[2]), f(r[3])))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        format!(
+            "\
+# sim-plant configuration. Every key is optional; omitted keys take the values shown here.
+# Units: metres, seconds, degrees; image features in normalised units (focal length 1).
+
+[ipc]
+# Prefix of every service name.
+service_prefix = {service_prefix}
+# iceoryx2 resource-name prefix (global.prefix).
+iceoryx2_prefix = {iceoryx2_prefix}
+# iceoryx2 root directory; empty = iceoryx2's default.
+iceoryx2_root = {iceoryx2_root}
+
+[physics]
+# Physics step rate, Hz (10 ..= 20000).
+rate_hz = {physics_rate}
+
+[arm]
+# Hand start position, m, base frame (inside the workspace).
+start = {start}
+# Norm limit on the hand acceleration, m/s²; also the braking rate when resting.
+max_accel = {max_accel}
+# Norm limit on the hand speed, m/s.
+max_speed = {max_speed}
+# Workspace box, m, base frame (min < max on every axis); the hand is clamped into it.
+workspace_min = {workspace_min}
+workspace_max = {workspace_max}
+# Command watchdog, ms: an older command is not applied and the arm brakes to rest.
+command_timeout_ms = {command_timeout_ms}
+
+[camera]
+# Frame rate, Hz (1 ..= physics.rate_hz).
+rate_hz = {camera_rate}
+# Mount attitude, degrees: R = Rz(yaw)·Ry(pitch)·Rx(roll) maps camera vectors to the hand frame.
+roll_deg = {roll_deg}
+pitch_deg = {pitch_deg}
+yaw_deg = {yaw_deg}
+# Camera centre relative to the hand, m, hand frame (= base orientation).
+offset = {offset}
+# Capture-to-publish delay, ms (0 <= latency < 1000).
+latency_ms = {latency_ms}
+# Gaussian noise on x, y, z, normalised units (0 = none), and its seed.
+noise_std = {noise_std}
+noise_seed = {noise_seed}
+# |x| or |y| of the feature point above this flags the frame INVALID.
+fov_half_width = {fov_half_width}
+# Either stick end nearer than this (m) or behind the camera flags the frame INVALID.
+min_depth = {min_depth}
+# Simulated camera failure: no frames after this simulation time, s (0 = never).
+stop_after_s = {stop_after_s}
+
+[object]
+# Stick length, m.
+stick_length = {stick_length}
+# Home of the feature point, m, base frame (default: 1 m along the default mount's optical axis).
+home = {home}
+# Direction from the feature point to the stick's other end, base frame (normalised on load).
+stick_direction = {stick_direction}
+# Offset added to home from t = 0, m.
+initial_offset = {initial_offset}
+# \"static\" | \"constant-velocity\" | \"sinusoidal\" | \"leave-training-space\" | \"waypoints\".
+motion = {motion}
+# Time before the motion starts, s.
+start_delay_s = {start_delay_s}
+# Velocity of the constant-velocity motions, m/s.
+velocity = {velocity}
+# Sinusoidal motion: offset = amplitude ⊙ sin(2π·frequency_hz·(t − start_delay_s)).
+amplitude = {amplitude}
+frequency_hz = {frequency_hz}
+# Waypoints motion: rows [t, dx, dy, dz] (s from the motion's start; offset from the start, m),
+# linear in time between rows, holding the last.
+waypoints = {waypoints}
+",
+            service_prefix = s(&i.service_prefix),
+            iceoryx2_prefix = s(&i.iceoryx2_prefix),
+            iceoryx2_root = s(&i.iceoryx2_root),
+            physics_rate = f(p.rate_hz),
+            start = v(a.start),
+            max_accel = f(a.max_accel),
+            max_speed = f(a.max_speed),
+            workspace_min = v(a.workspace_min),
+            workspace_max = v(a.workspace_max),
+            command_timeout_ms = f(a.command_timeout_ms),
+            camera_rate = f(k.rate_hz),
+            roll_deg = f(k.roll_deg),
+            pitch_deg = f(k.pitch_deg),
+            yaw_deg = f(k.yaw_deg),
+            offset = v(k.offset),
+            latency_ms = f(k.latency_ms),
+            noise_std = f(k.noise_std),
+            noise_seed = k.noise_seed,
+            fov_half_width = f(k.fov_half_width),
+            min_depth = f(k.min_depth),
+            stop_after_s = f(k.stop_after_s),
+            stick_length = f(o.stick_length),
+            home = v(o.home),
+            stick_direction = v(o.stick_direction),
+            initial_offset = v(o.initial_offset),
+            motion = s(o.motion.name()),
+            start_delay_s = f(o.start_delay_s),
+            velocity = v(o.velocity),
+            amplitude = v(o.amplitude),
+            frequency_hz = f(o.frequency_hz),
+            waypoints = waypoints,
+        )
+    }
+}

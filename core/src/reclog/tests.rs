@@ -1,0 +1,281 @@
+//! Unit tests of the recording log: round trips, torn tails, and bad files.
+
+use super::*;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("reclog-test-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn items() -> Vec<Item> {
+    let f = FeatureSample {
+        seq: 7,
+        capture_time_ns: 123_456_789,
+        feature: [0.1, -0.2, 0.30000000000000004],
+        valid: 1,
+        reserved: 0,
+    };
+    let c = Command {
+        seq: 1,
+        feature_seq: 6,
+        feature_capture_time_ns: 99,
+        send_time_ns: 1000,
+        accel: [1e-300, -0.0, f64::MIN_POSITIVE],
+        mode: 1,
+        regime: 3,
+        input_seq: 7,
+        target: [0.0, 0.01, 0.1],
+        target_set: 1,
+        reserved: 0,
+    };
+    let s = Status {
+        contract_version: CONTRACT_VERSION,
+        mode: 1,
+        rest_reason: 2,
+        target_set: 1,
+        target: [1.0, 2.0, 3.0],
+        feature: [4.0, 5.0, 6.0],
+        error: 7.0,
+        regime: 3,
+        plant_connected: 1,
+        feature_age_us: u64::MAX,
+        cycles: 10,
+        deadline_misses: 11,
+        rejected_features: 12,
+        faults: 13,
+        last_accel: [14.0, 15.0, 16.0],
+        hand_vel_estimate: [17.0, 18.0, 19.0],
+        collected: 20,
+        collect_target: 21,
+        time_ns: 22,
+        rt_flags: 23,
+        rt_priority: 24,
+        rt_cpu: -1,
+        trigger: 3,
+        dropped: 27,
+    };
+    let g = GroundTruth {
+        step: 1,
+        time_ns: 2,
+        hand_pos: [3.0, 4.0, 5.0],
+        hand_vel: [6.0, 7.0, 8.0],
+        object_pos: [9.0, 10.0, 11.0],
+        last_command_seq: 12,
+        resting: 1,
+        reserved: 0,
+    };
+    vec![
+        Item::Features(f),
+        Item::Command(c),
+        Item::Status(s),
+        Item::GroundTruth(g),
+        Item::Tick(Tick {
+            step: 5,
+            time_ns: 6,
+        }),
+    ]
+}
+
+#[test]
+fn kind_sizes_are_those_of_docs_ipc_md_section_8() {
+    let sizes: Vec<(u32, u32)> = known_kinds().iter().map(|k| (k.kind, k.size)).collect();
+    assert_eq!(
+        sizes,
+        vec![(1, 48), (2, 104), (3, 216), (4, 104), (5, 16), (6, 32)]
+    );
+    assert_eq!(Header::new("abc/", 0).len(), 48 + 6 * 48 + 8);
+}
+
+#[test]
+fn crc32_matches_the_standard_check_value() {
+    assert_eq!(crc32(0, b"123456789"), 0xCBF4_3926);
+    assert_eq!(crc32(crc32(0, b"1234"), b"56789"), 0xCBF4_3926);
+}
+
+#[test]
+fn payloads_are_the_wire_layout_and_round_trip_bit_exact() {
+    for item in items() {
+        let mut b = Vec::new();
+        item.encode(&mut b);
+        assert_eq!(b.len(), payload_size(item.kind()).unwrap());
+        let back = Item::decode(item.kind(), &b).unwrap();
+        // Bitwise: -0.0 and subnormals survive.
+        assert_eq!(format!("{back:?}"), format!("{item:?}"));
+        if let (Item::Command(a), Item::Command(c)) = (back, item) {
+            assert_eq!(a.accel[1].to_bits(), c.accel[1].to_bits());
+        }
+    }
+    // A command's bytes are its documented offsets.
+    let mut b = Vec::new();
+    items()[1].encode(&mut b);
+    assert_eq!(u64::get(&b[24..]), 1000, "send_time_ns at 24");
+    assert_eq!(u32::get(&b[60..]), 3, "regime at 60");
+    assert_eq!(u64::get(&b[64..]), 7, "input_seq at 64");
+    assert_eq!(f64::get(&b[80..]), 0.01, "target[1] at 80");
+}
+
+fn write_sample(path: &Path, clean: bool) -> Vec<Record> {
+    let mut w = LogWriter::create(path, &Header::new("it/", 1000)).unwrap();
+    let recs: Vec<Record> = items()
+        .into_iter()
+        .enumerate()
+        .map(|(i, item)| Record {
+            recv_time_ns: 2000 + i as u64,
+            item,
+        })
+        .collect();
+    for r in &recs {
+        w.push(r);
+    }
+    w.flush().unwrap();
+    if clean {
+        w.finish(5000, 3).unwrap();
+    }
+    recs
+}
+
+#[test]
+fn writes_and_reads_back_with_a_clean_end() {
+    let p = tmp("clean.hel");
+    let recs = write_sample(&p, true);
+    let all = read_all(&p).unwrap();
+    assert_eq!(all.header.service_prefix, "it/");
+    assert_eq!(all.header.start_time_ns, 1000);
+    assert_eq!(all.header.contract_version, CONTRACT_VERSION);
+    assert_eq!(all.records.len(), recs.len() + 1);
+    assert_eq!(&all.records[..recs.len()], &recs[..]);
+    match all.ending {
+        Ending::Clean(e) => {
+            assert_eq!((e.records, e.dropped, e.end_time_ns), (5, 3, 5000));
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn a_file_without_end_mark_reads_and_says_so() {
+    let p = tmp("noend.hel");
+    let recs = write_sample(&p, false);
+    let all = read_all(&p).unwrap();
+    assert_eq!(all.records, recs);
+    assert_eq!(all.ending, Ending::NoEndMark);
+}
+
+#[test]
+fn every_truncation_inside_the_records_is_a_torn_tail_never_an_error() {
+    let p = tmp("full.hel");
+    write_sample(&p, true);
+    let full = std::fs::read(&p).unwrap();
+    let header_len = Header::new("it/", 0).len();
+    let q = tmp("cut.hel");
+    for cut in header_len..full.len() {
+        std::fs::write(&q, &full[..cut]).unwrap();
+        let all = read_all(&q).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
+        match all.ending {
+            Ending::NoEndMark => {}
+            Ending::TornTail { offset, bytes } => {
+                assert_eq!(offset + bytes, cut as u64);
+            }
+            other => panic!("cut at {cut}: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn bad_files_give_errors_naming_file_offset_and_reason() {
+    let p = tmp("bad-src.hel");
+    write_sample(&p, true);
+    let full = std::fs::read(&p).unwrap();
+    let q = tmp("bad.hel");
+    let err = |bytes: &[u8]| -> String {
+        std::fs::write(&q, bytes).unwrap();
+        let e = read_all(&q).unwrap_err().to_string();
+        assert!(e.contains(&q.display().to_string()), "{e}");
+        e
+    };
+    let e = err(b"time,x,y,z\n1,2,3,4\n");
+    assert!(
+        e.contains("offset 0") && e.contains("not a handeye recording"),
+        "{e}"
+    );
+    let e = err(&full[..20]);
+    assert!(e.contains("offset 20") && e.contains("truncated"), "{e}");
+    let e = err(&full[..60]);
+    assert!(e.contains("truncated") && e.contains("header"), "{e}");
+    let mut v = full.clone();
+    v[8] = 9;
+    let e = err(&v);
+    assert!(e.contains("format version 9"), "{e}");
+    let mut v = full.clone();
+    v[12] = 2;
+    let e = err(&v);
+    assert!(e.contains("contract version 2"), "{e}");
+    // The kind table (found by the fuzz target `recording`: a name filling all 40 bytes was
+    // read without its NUL and written back shorter): no NUL, and a known kind renamed.
+    let first_name = HEADER_FIXED + 8;
+    let mut v = full.clone();
+    v[first_name..first_name + TYPE_NAME_LEN].fill(b'a');
+    let e = err(&v);
+    assert!(e.contains("no terminating NUL"), "{e}");
+    let mut v = full.clone();
+    v[first_name + 9] = b'B';
+    let e = err(&v);
+    assert!(e.contains("declared as \"handeye::BeatureSample\""), "{e}");
+    // A flipped bit in the second record's payload.
+    let h = Header::new("it/", 0).len();
+    let second = h + RECORD_HEADER + size_of::<FeatureSample>();
+    let mut v = full.clone();
+    v[second + RECORD_HEADER + 3] ^= 0x10;
+    let e = err(&v);
+    assert!(
+        e.contains(&format!("offset {second}")) && e.contains("checksum mismatch"),
+        "{e}"
+    );
+    // An undeclared kind.
+    let mut v = full.clone();
+    v[second] = 99;
+    let e = err(&v);
+    assert!(e.contains("kind 99"), "{e}");
+    // Data after the end mark.
+    let mut v = full.clone();
+    v.extend_from_slice(&[0; 16]);
+    let e = err(&v);
+    assert!(e.contains("after the end record"), "{e}");
+    // Missing file.
+    let e = read_all(Path::new("/nonexistent/x.hel"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("/nonexistent/x.hel") && e.contains("cannot open"),
+        "{e}"
+    );
+}
+
+#[test]
+fn background_writer_flushes_periodically_and_finishes_cleanly() {
+    let p = tmp("bg.hel");
+    let w = LogWriter::create(&p, &Header::new("bg/", 0)).unwrap();
+    let mut s = spawn_writer(w, 4, Duration::from_millis(20)).unwrap();
+    for (i, item) in items().into_iter().enumerate() {
+        assert!(s.offer(Record {
+            recv_time_ns: i as u64,
+            item
+        }));
+    }
+    // Flushed within a few intervals without finish().
+    let mut seen = 0;
+    for _ in 0..100 {
+        std::thread::sleep(Duration::from_millis(10));
+        seen = read_all(&p).unwrap().records.len();
+        if seen >= 4 {
+            break;
+        }
+    }
+    assert!(seen >= 4, "records flushed: {seen}");
+    let st = s.finish().unwrap();
+    assert!(st.clean);
+    assert_eq!(st.records + st.dropped, 5);
+    let all = read_all(&p).unwrap();
+    assert!(all.ending.is_clean());
+}
