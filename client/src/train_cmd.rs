@@ -34,6 +34,10 @@ pub struct TrainArgs {
     /// Fraction of the samples held out for validation, in (0, 0.9).
     #[arg(long, default_value_t = 0.15)]
     pub validation_fraction: f64,
+    /// L2 weight decay λ in [0, 1]: the fit minimises the training MSE plus (λ/2)·Σw² over the
+    /// weights (normalised units); 0 is the paper's unregularised fit. See docs/method.md.
+    #[arg(long, default_value_t = train::DEFAULT_WEIGHT_DECAY)]
+    pub weight_decay: f64,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -49,6 +53,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         iterations: args.iterations,
         seed: args.seed,
         validation_fraction: args.validation_fraction,
+        weight_decay: args.weight_decay,
     };
 
     let mut bar = ProgressBar::new(!args.quiet);
@@ -99,8 +104,8 @@ fn print_summary(args: &TrainArgs, total: usize, r: &TrainReport, secs: f64) {
         ""
     };
     println!(
-        "iterations:     {} of {}{early}, {}, H = {}, {secs:.1} s",
-        r.iterations_run, args.iterations, r.optimizer, args.hidden
+        "iterations:     {} of {}{early}, {}, H = {}, weight decay {}, {secs:.1} s",
+        r.iterations_run, args.iterations, r.optimizer, args.hidden, args.weight_decay
     );
     println!(
         "final MSE:      train {:.4e}, validation {:.4e} (normalised units)",

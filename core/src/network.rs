@@ -51,6 +51,10 @@ pub enum WeightsError {
     },
 }
 
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 /// Provenance recorded with the weights (not used for inference).
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -63,6 +67,10 @@ pub struct TrainingInfo {
     pub seed: u64,
     /// Optimizer name.
     pub optimizer: String,
+    /// L2 weight decay λ of the fit (`handeyectl train --weight-decay`). Absent in the file when
+    /// 0, and so in files written before the option existed.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub weight_decay: f64,
     /// Final training MSE in normalised output units.
     pub train_mse: f64,
     /// Final validation MSE in normalised output units.

@@ -41,6 +41,15 @@ use rand_chacha::ChaCha8Rng;
 pub const MIN_SAMPLES: usize = 10;
 /// Exclusive upper bound of [`TrainOptions::validation_fraction`].
 pub const MAX_VALIDATION_FRACTION: f64 = 0.9;
+/// Default [`TrainOptions::weight_decay`]. The paper fits without regularisation. With a few
+/// hundred samples and 16 hidden units, fits made without it (λ = 0) diverged in closed loop on
+/// 3 of 4 sample sets collected from the Python plant (spurious dependence of the output on the
+/// feature and its velocity); with 1e-3 all four converged, and on the paper-scale default set
+/// (3061 samples, H = 40) the Fig. 5 RMS errors moved by 2-7 %. docs/method.md §Training.
+pub const DEFAULT_WEIGHT_DECAY: f64 = 1e-3;
+/// Largest [`TrainOptions::weight_decay`] accepted (beyond it the penalty, not the data,
+/// shapes the network).
+pub const MAX_WEIGHT_DECAY: f64 = 1.0;
 /// Number of (s, y) pairs kept by L-BFGS.
 pub const LBFGS_HISTORY: usize = 10;
 /// Training stops when the gradient norm (normalised loss) falls below this.
@@ -77,16 +86,22 @@ pub struct TrainOptions {
     pub seed: u64,
     /// Fraction of the samples held out for validation, in the open interval (0, 0.9).
     pub validation_fraction: f64,
+    /// L2 weight decay λ ≥ 0: the optimised objective is the training MSE plus
+    /// (λ/2)·Σw² over the weights (not the biases) of both layers, in normalised units.
+    /// 0 fits the data alone.
+    pub weight_decay: f64,
 }
 
 impl Default for TrainOptions {
-    /// H = 40, 20000 iterations, seed 1, 15 % validation (the paper's set-up).
+    /// H = 40, 20000 iterations, seed 1, 15 % validation (the paper's set-up), and weight decay
+    /// [`DEFAULT_WEIGHT_DECAY`] (not in the paper; see its doc).
     fn default() -> Self {
         Self {
             hidden: 40,
             iterations: 20000,
             seed: 1,
             validation_fraction: 0.15,
+            weight_decay: DEFAULT_WEIGHT_DECAY,
         }
     }
 }
@@ -165,6 +180,14 @@ pub enum TrainError {
         /// Exclusive upper bound.
         max: f64,
     },
+    /// [`TrainOptions::weight_decay`] is not in [0, [`MAX_WEIGHT_DECAY`]].
+    #[error("weight decay must be in [0, {max}], found {found}")]
+    BadWeightDecay {
+        /// Requested weight decay.
+        found: f64,
+        /// Largest accepted value.
+        max: f64,
+    },
     /// A sample contains NaN or infinity.
     #[error("sample {index} (0-based) has a non-finite {part} value")]
     NonFiniteSample {
@@ -238,6 +261,7 @@ pub fn train(
         iterations: iterations_run,
         seed: opts.seed,
         optimizer: OPTIMIZER_NAME.into(),
+        weight_decay: opts.weight_decay,
         train_mse,
         validation_mse,
         validation_rms,
@@ -271,6 +295,13 @@ fn check(samples: &[Sample], opts: &TrainOptions) -> Result<usize, TrainError> {
         return Err(TrainError::BadValidationFraction {
             found: f,
             max: MAX_VALIDATION_FRACTION,
+        });
+    }
+    let wd = opts.weight_decay;
+    if !(0.0..=MAX_WEIGHT_DECAY).contains(&wd) {
+        return Err(TrainError::BadWeightDecay {
+            found: wd,
+            max: MAX_WEIGHT_DECAY,
         });
     }
     if samples.len() < MIN_SAMPLES {
@@ -396,6 +427,35 @@ fn layers(theta: &[f64], h: usize) -> (DMatrixView<'_, f64>, DMatrixView<'_, f64
         DMatrixView::from_slice(p1, h, INPUTS + 1),
         DMatrixView::from_slice(p2, h + 1, OUTPUTS),
     )
+}
+
+/// Indices of the weights (not the biases) in a parameter vector: layer 1 is H × (9 + 1)
+/// column-major with the biases last; layer 2 is (H + 1) × 3 column-major with the biases in
+/// the last row.
+fn weight_indices(h: usize) -> impl Iterator<Item = usize> {
+    let l1 = layer1_len(h);
+    (0..h * INPUTS).chain((0..OUTPUTS).flat_map(move |k| (0..h).map(move |i| l1 + k * (h + 1) + i)))
+}
+
+/// The L2 weight-decay term of [`TrainOptions::weight_decay`], (λ/2)·Σw² over the weights.
+fn weight_penalty(theta: &[f64], h: usize, lambda: f64) -> f64 {
+    if lambda == 0.0 {
+        return 0.0;
+    }
+    0.5 * lambda * weight_indices(h).map(|i| theta[i] * theta[i]).sum::<f64>()
+}
+
+/// The optimised objective at `theta`: the training MSE plus [`weight_penalty`], with its
+/// gradient in `grad`. λ = 0 is the MSE alone, bit for bit.
+fn objective(batch: &mut Batch, theta: &[f64], grad: &mut [f64], lambda: f64) -> f64 {
+    let f = batch.value_grad(theta, grad);
+    if lambda == 0.0 || !f.is_finite() {
+        return f;
+    }
+    for i in weight_indices(batch.hidden) {
+        grad[i] += lambda * theta[i];
+    }
+    f + weight_penalty(theta, batch.hidden, lambda)
 }
 
 /// Nguyen–Widrow hidden layer, Xavier/Glorot uniform output layer, zero output bias.
@@ -693,6 +753,8 @@ struct LineSearch<'a> {
     d: &'a DVector<f64>,
     trial: &'a mut DVector<f64>,
     grad: &'a mut DVector<f64>,
+    /// [`TrainOptions::weight_decay`].
+    lambda: f64,
     f0: f64,
     dphi0: f64,
     evals: usize,
@@ -704,9 +766,12 @@ impl LineSearch<'_> {
     fn eval(&mut self, alpha: f64) -> Point {
         self.trial.copy_from(self.theta);
         self.trial.axpy(alpha, self.d, 1.0);
-        let f = self
-            .batch
-            .value_grad(self.trial.as_slice(), self.grad.as_mut_slice());
+        let f = objective(
+            self.batch,
+            self.trial.as_slice(),
+            self.grad.as_mut_slice(),
+            self.lambda,
+        );
         self.evals += 1;
         self.last = alpha;
         let dphi = if f.is_finite() {
@@ -841,15 +906,19 @@ fn minimise(
     let mut trial_g = DVector::zeros(p);
     let mut history = Lbfgs::new(p, LBFGS_HISTORY);
 
-    let mut f = train.value_grad(theta.as_slice(), g.as_mut_slice());
+    let lambda = opts.weight_decay;
+    let h = train.hidden;
+    // `f` is the objective (MSE + weight penalty); the training MSE is f minus the penalty.
+    let mut f = objective(train, theta.as_slice(), g.as_mut_slice(), lambda);
     if !f.is_finite() {
         return Err(TrainError::NonFiniteLoss { iteration: 0 });
     }
+    let mse = |f: f64, theta: &DVector<f64>| f - weight_penalty(theta.as_slice(), h, lambda);
     let mut report = |it: usize, f: f64, theta: &DVector<f64>, validation: &mut Batch| {
         progress(Progress {
             iteration: it,
             total,
-            train_mse: f,
+            train_mse: mse(f, theta),
             validation_mse: validation.forward(theta.as_slice()),
         });
     };
@@ -882,6 +951,7 @@ fn minimise(
                 d: &d,
                 trial: &mut trial,
                 grad: &mut trial_g,
+                lambda,
                 f0: f,
                 dphi0,
                 evals: 0,
@@ -919,7 +989,7 @@ fn minimise(
     if last_report != Some(run) {
         report(run, f, theta, validation);
     }
-    Ok((run, f))
+    Ok((run, mse(f, theta)))
 }
 
 #[cfg(test)]

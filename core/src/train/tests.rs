@@ -70,6 +70,10 @@ fn no_progress() -> impl FnMut(Progress) {
 }
 
 fn check_gradient(h: usize, n: usize) {
+    check_objective_gradient(h, n, 0.0);
+}
+
+fn check_objective_gradient(h: usize, n: usize, lambda: f64) {
     let samples = random_samples(n, 3, wiggly);
     let refs: Vec<&Sample> = samples.iter().collect();
     let norm = Normalisation::of(&refs);
@@ -79,21 +83,21 @@ fn check_gradient(h: usize, n: usize) {
         .map(|_| uniform_pm1(&mut rng))
         .collect();
     let mut grad = vec![0.0; theta.len()];
-    batch.value_grad(&theta, &mut grad);
+    objective(&mut batch, &theta, &mut grad, lambda);
     let mut scratch = vec![0.0; theta.len()];
     let eps = 1e-6;
     for i in 0..theta.len() {
         let mut tp = theta.clone();
         tp[i] += eps;
-        let fp = batch.value_grad(&tp, &mut scratch);
+        let fp = objective(&mut batch, &tp, &mut scratch, lambda);
         let mut tm = theta.clone();
         tm[i] -= eps;
-        let fm = batch.value_grad(&tm, &mut scratch);
+        let fm = objective(&mut batch, &tm, &mut scratch, lambda);
         let fd = (fp - fm) / (2.0 * eps);
         let err = (fd - grad[i]).abs();
         assert!(
             err <= 1e-7 * grad[i].abs().max(1e-2),
-            "H={h} param {i}: analytic {} vs finite difference {fd}",
+            "H={h} λ={lambda} param {i}: analytic {} vs finite difference {fd}",
             grad[i]
         );
     }
@@ -107,6 +111,80 @@ fn gradient_matches_finite_differences() {
 }
 
 #[test]
+fn weight_decay_gradient_matches_finite_differences() {
+    check_objective_gradient(3, 12, 0.3);
+    check_objective_gradient(7, 20, 1e-3);
+}
+
+#[test]
+fn weight_decay_penalises_the_weights_and_not_the_biases() {
+    let h = 5;
+    let mut theta = vec![0.0; parameter_count(h)];
+    // Every bias 10, every weight 1: the penalty counts the 9·H + 3·H = 12·H weights; the
+    // H + 3 biases are free.
+    for (i, t) in theta.iter_mut().enumerate() {
+        *t = 10.0;
+        if weight_indices(h).any(|w| w == i) {
+            *t = 1.0;
+        }
+    }
+    assert_eq!(weight_indices(h).count(), 12 * h);
+    assert_eq!(weight_penalty(&theta, h, 0.5), 0.5 * 0.5 * (12 * h) as f64);
+    assert_eq!(weight_penalty(&theta, h, 0.0), 0.0);
+    let (w1a, w2at) = layers(&theta, h);
+    assert!(
+        w1a.column(INPUTS).iter().all(|&b| b == 10.0),
+        "layer-1 biases"
+    );
+    assert!(w2at.row(h).iter().all(|&b| b == 10.0), "layer-2 biases");
+    assert!(w1a.columns(0, INPUTS).iter().all(|&w| w == 1.0));
+    assert!(w2at.rows(0, h).iter().all(|&w| w == 1.0));
+}
+
+/// A few hundred samples of a smooth map and 9-16-3 (the Python plant test's recipe): the
+/// unregularised fit follows the noise (validation MSE well above training MSE); weight decay
+/// shrinks the weights and narrows that gap.
+#[test]
+fn weight_decay_shrinks_the_weights_and_the_overfit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut samples = random_samples(150, 4, smooth);
+    for s in &mut samples {
+        for y in &mut s.output {
+            *y += 0.3 * uniform_pm1(&mut rng);
+        }
+    }
+    let fit = |weight_decay: f64| {
+        let opts = TrainOptions {
+            hidden: 16,
+            iterations: 2000,
+            seed: 1,
+            validation_fraction: 0.2,
+            weight_decay,
+        };
+        let (mlp, rep) = train(&samples, &opts, &mut no_progress()).unwrap();
+        let norm2 = mlp.w1.norm_squared() + mlp.w2.norm_squared();
+        (rep, norm2, mlp)
+    };
+    let (plain, plain_norm, _) = fit(0.0);
+    let (decayed, decayed_norm, mlp) = fit(1e-2);
+    eprintln!("none: {plain:?} Σw² {plain_norm}\ndecay: {decayed:?} Σw² {decayed_norm}");
+    assert_eq!(mlp.training.weight_decay, 1e-2);
+    assert!(
+        decayed_norm < 0.5 * plain_norm,
+        "Σw² {decayed_norm} with decay vs {plain_norm} without"
+    );
+    let gap = |r: &TrainReport| r.validation_mse / r.train_mse;
+    assert!(
+        gap(&plain) > 2.0,
+        "the unregularised fit overfits: {plain:?}"
+    );
+    assert!(
+        gap(&decayed) < gap(&plain) && decayed.validation_mse < plain.validation_mse,
+        "decay {decayed:?} vs none {plain:?}"
+    );
+}
+
+#[test]
 fn fits_a_smooth_function() {
     let samples = random_samples(500, 5, smooth);
     let opts = TrainOptions {
@@ -114,6 +192,7 @@ fn fits_a_smooth_function() {
         iterations: 400,
         seed: 2,
         validation_fraction: 0.2,
+        weight_decay: 0.0,
     };
     let mut reports = Vec::new();
     let (mut mlp, rep) = train(&samples, &opts, &mut |p| reports.push(p)).unwrap();
@@ -165,6 +244,7 @@ fn seeded_and_reproducible() {
         iterations: 60,
         seed: 7,
         validation_fraction: 0.15,
+        weight_decay: 0.0,
     };
     let (a, ra) = train(&samples, &opts, &mut no_progress()).unwrap();
     let (b, rb) = train(&samples, &opts, &mut no_progress()).unwrap();
@@ -250,6 +330,15 @@ fn rejects_bad_options_and_samples() {
         let (e, msg) = err(&samples, o, &mut p).unwrap();
         assert!(matches!(e, TrainError::BadValidationFraction { .. }), "{f}");
         assert!(msg.contains("(0, 0.9)"), "{msg}");
+    }
+    for wd in [-1e-3, 1.5, f64::NAN, f64::INFINITY] {
+        let o = TrainOptions {
+            weight_decay: wd,
+            ..ok.clone()
+        };
+        let (e, msg) = err(&samples, o, &mut p).unwrap();
+        assert!(matches!(e, TrainError::BadWeightDecay { .. }), "{wd}");
+        assert!(msg.contains("weight decay must be in [0, 1]"), "{msg}");
     }
     let (e, msg) = err(&samples[..9], ok.clone(), &mut p).unwrap();
     assert_eq!(

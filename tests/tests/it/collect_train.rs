@@ -149,6 +149,10 @@ fn retraining_on_the_committed_samples_reaches_the_committed_validation_error() 
         "20000",
         "--seed",
         &info.seed.to_string(),
+        // The committed network is the paper's unregularised fit (no `weight_decay` recorded
+        // = 0), not the trainer's default.
+        "--weight-decay",
+        &info.weight_decay.to_string(),
         "--quiet",
     ]);
     assert!(

@@ -14,13 +14,15 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-/// Feature-error bound, normalised image units. Measured on the development VM over a dozen
-/// runs with the network trained below (600 samples, 9-16-3, 2000 iterations; the samples, and
-/// so the network, differ from run to run with the timing): the error fell below 1e-6 2.3 to
-/// 13 s (typically 3 s) after tracking began, the largest error seen 1 to 3 s later was 1e-10
-/// to 5e-7, and the error settles at 1e-16 (rounding) within about 6 s, static and at constant
-/// velocity alike. The PI regime starts at d2 = 1e-3, so 1e-6 fails any loop that does not
-/// converge. The whole test takes 15 to 35 s.
+/// Feature-error bound, normalised image units. The network is trained below from 600 samples
+/// (9-16-3, 2000 iterations, the trainer's default weight decay); the samples, and so the
+/// network, differ from run to run with the timing. Without weight decay 3 of 4 such networks
+/// never converged (docs/method.md §6, "Weight decay"; the CI failure of 2026-12-14 was one,
+/// stuck at an error of 2.6e-2). With it, measured on the development VM in six runs: the
+/// error fell below 1e-6 2.1 to 2.9 s after the target was set (static object) and 1.8 to
+/// 2.0 s after the new plant was seen (constant velocity); the largest error 1 s later was
+/// 3e-10 to 2.6e-9. The PI regime starts at d2 = 1e-3, so 1e-6 fails any loop that does not
+/// converge. The whole test took 16 to 17 s.
 const BOUND: f64 = 1e-6;
 
 /// Collection attempts (see `longest_stall_ms`).
@@ -306,8 +308,16 @@ fn python_plant_collects_trains_and_tracks() {
     assert!(g.last_command_seq > 0);
 
     // 4. A new Python plant with a moving object: the daemon drops the old stream once it is
-    // stale, picks up the new one (seq from 1 again) and tracks it.
+    // stale, picks up the new one (seq from 1 again) and tracks it. Until the old stream is
+    // `servo.max_feature_age_ms` old the status still shows it connected and converged, so the
+    // test waits for the daemon to declare it stale before starting the new plant (without
+    // this wait, a status taken within 50 ms of the old plant's exit passed `converge`'s first
+    // check with the old error, and the hold then failed on the new stream's regime 2).
     stop(&mut inst, plant, "the Python plant");
+    let s = inst.wait_status("the old stream seen stale", Duration::from_secs(10), |s| {
+        s["plant_connected"] == false && s["rest_reason"] == "feature-stale"
+    });
+    assert_eq!(s["regime"], 0, "resting: {s}");
     let plant = start_python_plant(
         &mut inst,
         &python,
