@@ -38,6 +38,9 @@ pub struct TrainArgs {
     /// weights (normalised units); 0 is the paper's unregularised fit. See docs/method.md.
     #[arg(long, default_value_t = train::DEFAULT_WEIGHT_DECAY)]
     pub weight_decay: f64,
+    /// Threads (0: one per core, at most 4). The weights are the same for every value.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -54,6 +57,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         validation_fraction: args.validation_fraction,
         weight_decay: args.weight_decay,
+        threads: args.threads,
     };
 
     let mut bar = ProgressBar::new(!args.quiet);

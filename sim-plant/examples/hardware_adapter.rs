@@ -342,6 +342,7 @@ fn real_main(args: Args) -> Result<()> {
         // A real rig does not catch up missed cycles: it applies the newest command once.
         max_catch_up: 0,
         duration_ns: None,
+        answer_probe_ns: None,
     };
     let stats = run_rig(
         &mut rig,

@@ -10,10 +10,12 @@
 //! - [`sim`]: one physics step of the whole plant;
 //! - [`hardware`]: the camera-side and arm-side traits, the boundary a real driver implements;
 //! - [`latency`]: end-to-end latency histograms, recorded in the loop and published;
+//! - [`answer_probe`]: benchmarks only, publication → answer latency polled at the plant;
 //! - [`run`]: the real-time loop (generic over the hardware traits) and its iceoryx2 ports;
 //! - [`lockstep`]: the simulation stepped by the daemon's commands on a simulated clock;
 //! - [`replay`]: a recorded feature stream played back into a daemon.
 
+pub mod answer_probe;
 pub mod arm;
 pub mod camera;
 pub mod geometry;

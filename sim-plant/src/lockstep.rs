@@ -182,5 +182,6 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
         late_steps: 0,
         rejected_commands: plant.watchdog.rejected(),
         dropped_frames: plant.camera.queue().dropped(),
+        answer_probe: None,
     })
 }

@@ -47,6 +47,11 @@ struct Args {
     /// Lockstep without a driver: every step is permitted, as fast as the daemon answers.
     #[arg(long, requires = "lockstep")]
     free: bool,
+    /// Benchmarks only (bench/frame_e2e.sh): after publishing each frame, spin for the command
+    /// answering it (at most one camera period) and print the publication -> command latency
+    /// at exit. Holds the loop while it waits; never for a real run.
+    #[arg(long, conflicts_with = "lockstep")]
+    answer_probe: bool,
     /// Print the validated configuration (the defaults unless --config is given) as TOML and
     /// exit.
     #[arg(long)]
@@ -124,7 +129,10 @@ fn real_main(args: Args) -> Result<()> {
         };
         sim_plant::lockstep::run(&cfg, &STOP, opts)?
     } else {
-        run::run(&cfg, &STOP, args.duration.map(|d| (d * 1e9) as u64))?
+        let probe = args
+            .answer_probe
+            .then(|| (1e9 / cfg.camera.rate_hz).round() as u64);
+        run::run(&cfg, &STOP, args.duration.map(|d| (d * 1e9) as u64), probe)?
     };
     eprintln!(
         "sim-plant: stopped after {} steps ({:.3} s simulated), {} frames, {} late steps caught up, \
@@ -137,6 +145,9 @@ fn real_main(args: Args) -> Result<()> {
         stats.rejected_commands,
         stats.dropped_frames
     );
+    if let Some(p) = stats.answer_probe {
+        eprintln!("sim-plant: {}", p.line());
+    }
     Ok(())
 }
 

@@ -21,6 +21,7 @@
 //! loop itself ([`serve`]) is generic over its ports ([`Wire`]) and its time ([`Timer`]) too, so
 //! that its logic is unit-tested with a mock rig and a mock clock.
 
+use crate::answer_probe::{AnswerProbe, ProbeSummary};
 use crate::hardware::{ArmSide, CameraSide};
 use crate::latency::E2e;
 use crate::sim::Plant;
@@ -52,6 +53,8 @@ pub struct RunStats {
     /// Frames lost before publication (the simulation: from a full latency ring, always 0
     /// unless the ring is mis-sized).
     pub dropped_frames: u64,
+    /// The publication → answer probe's percentiles, when [`LoopParams::answer_probe_ns`] is set.
+    pub answer_probe: Option<ProbeSummary>,
 }
 
 /// The schedule of a run.
@@ -65,6 +68,9 @@ pub struct LoopParams {
     pub max_catch_up: u64,
     /// Stop after this much wall-clock time, ns (None: until `stop`).
     pub duration_ns: Option<u64>,
+    /// Benchmarks only: after publishing each frame, spin up to this long for the command
+    /// answering it ([`crate::answer_probe`]). None for every real run.
+    pub answer_probe_ns: Option<u64>,
 }
 
 /// Where the loop meets the outside world: the iceoryx2 ports in [`run_rig`], a recorder in the
@@ -231,16 +237,25 @@ struct Ports {
     command_sub: iceoryx2::port::subscriber::Subscriber<IoxService, Command, ()>,
     frame_notifier: iceoryx2::port::notifier::Notifier<IoxService>,
     e2e: E2e,
+    /// `--answer-probe` only.
+    probe: Option<AnswerProbe>,
+    /// A command the probe received, for the next physics step.
+    pending: Option<Command>,
 }
 
 impl Wire for Ports {
     #[inline]
     fn newest_command(&mut self) -> Option<Command> {
         // Each command received is checked for end-to-end latency.
-        let mut command = None;
+        let mut command = self.pending.take();
         let receipt = monotonic_ns();
         while let Ok(Some(c)) = self.command_sub.receive() {
             self.e2e.on_command(&c, receipt);
+            if c.feature_seq != 0 {
+                if let Some(p) = self.probe.as_mut() {
+                    p.arm();
+                }
+            }
             command = Some(*c);
         }
         command
@@ -256,11 +271,31 @@ impl Wire for Ports {
 
     #[inline]
     fn feature(&mut self, f: &FeatureSample) -> Result<()> {
+        let published = monotonic_ns();
         self.feature_pub
             .send_copy(*f)
             .map_err(|e| anyhow!("cannot publish a feature sample: {e:?}"))?;
         // A daemon that waits for frames wakes now; without listeners this is a no-op.
         let _ = self.frame_notifier.notify();
+        if let Some(probe) = self.probe.as_mut().filter(|p| p.armed()) {
+            let (sub, e2e, pending) = (&self.command_sub, &mut self.e2e, &mut self.pending);
+            probe.await_answer(
+                published,
+                || {
+                    let mut answer = None;
+                    while let Ok(Some(c)) = sub.receive() {
+                        let receipt = monotonic_ns();
+                        e2e.on_command(&c, receipt);
+                        if c.feature_seq == f.seq && answer.is_none() {
+                            answer = Some(receipt);
+                        }
+                        *pending = Some(*c);
+                    }
+                    answer
+                },
+                monotonic_ns,
+            );
+        }
         Ok(())
     }
 
@@ -271,12 +306,20 @@ impl Wire for Ports {
 }
 
 /// Runs the simulated plant until `stop` is set or `duration_ns` (wall clock) has passed.
-pub fn run(cfg: &PlantConfig, stop: &AtomicBool, duration_ns: Option<u64>) -> Result<RunStats> {
+///
+/// `answer_probe_ns`: benchmarks only, see [`LoopParams::answer_probe_ns`].
+pub fn run(
+    cfg: &PlantConfig,
+    stop: &AtomicBool,
+    duration_ns: Option<u64>,
+    answer_probe_ns: Option<u64>,
+) -> Result<RunStats> {
     let mut plant = Plant::new(cfg);
     let params = LoopParams {
         period_ns: cfg.physics.period_ns(),
         max_catch_up: MAX_CATCH_UP,
         duration_ns,
+        answer_probe_ns,
     };
     run_rig(&mut plant, &cfg.ipc, "sim-plant", &params, stop, || {
         eprintln!(
@@ -338,6 +381,8 @@ where
         command_sub,
         frame_notifier,
         e2e,
+        probe: params.answer_probe_ns.map(AnswerProbe::new),
+        pending: None,
     };
 
     on_ready();
@@ -357,6 +402,7 @@ where
         late_steps: counts.late_cycles,
         rejected_commands: hw.watchdog().rejected(),
         dropped_frames: hw.frames_dropped(),
+        answer_probe: ports.probe.as_ref().map(AnswerProbe::summary),
     })
 }
 

@@ -1,6 +1,7 @@
 //! Unit tests of the trainer.
 
 use super::*;
+use crate::network::fast_tanh as tanh;
 
 fn random_samples(n: usize, seed: u64, f: impl Fn(&[f64; 9]) -> [f64; 3]) -> Vec<Sample> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -77,7 +78,8 @@ fn check_objective_gradient(h: usize, n: usize, lambda: f64) {
     let samples = random_samples(n, 3, wiggly);
     let refs: Vec<&Sample> = samples.iter().collect();
     let norm = Normalisation::of(&refs);
-    let mut batch = Batch::new(&refs, &norm, h);
+    // Three shards on two threads: the gradient of the combined shards is checked too.
+    let mut batch = Sharded::new(&refs, &norm, h, 3, 2);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let theta: Vec<f64> = (0..parameter_count(h))
         .map(|_| uniform_pm1(&mut rng))
@@ -160,6 +162,7 @@ fn weight_decay_shrinks_the_weights_and_the_overfit() {
             seed: 1,
             validation_fraction: 0.2,
             weight_decay,
+            threads: 0,
         };
         let (mlp, rep) = train(&samples, &opts, &mut no_progress()).unwrap();
         let norm2 = mlp.w1.norm_squared() + mlp.w2.norm_squared();
@@ -193,6 +196,7 @@ fn fits_a_smooth_function() {
         seed: 2,
         validation_fraction: 0.2,
         weight_decay: 0.0,
+        threads: 1,
     };
     let mut reports = Vec::new();
     let (mut mlp, rep) = train(&samples, &opts, &mut |p| reports.push(p)).unwrap();
@@ -245,11 +249,26 @@ fn seeded_and_reproducible() {
         seed: 7,
         validation_fraction: 0.15,
         weight_decay: 0.0,
+        threads: 1,
     };
     let (a, ra) = train(&samples, &opts, &mut no_progress()).unwrap();
     let (b, rb) = train(&samples, &opts, &mut no_progress()).unwrap();
     assert_eq!(a.to_document(), b.to_document());
     assert_eq!(ra, rb);
+    // The thread count does not change a bit (the shard count fixes the sums' order).
+    for threads in [2, 3, 0] {
+        let (t, rt) = train(
+            &samples,
+            &TrainOptions {
+                threads,
+                ..opts.clone()
+            },
+            &mut no_progress(),
+        )
+        .unwrap();
+        assert_eq!(a.to_document(), t.to_document(), "{threads} threads");
+        assert_eq!(ra, rt);
+    }
     let other = TrainOptions { seed: 8, ..opts };
     let (c, _) = train(&samples, &other, &mut no_progress()).unwrap();
     assert_ne!(a.w1, c.w1);

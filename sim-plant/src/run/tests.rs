@@ -167,6 +167,7 @@ fn params(max_catch_up: u64, duration_ms: u64) -> LoopParams {
         period_ns: MS,
         max_catch_up,
         duration_ns: Some(duration_ms * MS),
+        answer_probe_ns: None,
     }
 }
 
@@ -332,6 +333,7 @@ fn a_stop_request_ends_the_loop_at_the_next_wake_up() {
         &timer,
         &LoopParams {
             duration_ns: None,
+            answer_probe_ns: None,
             ..params(200, 0)
         },
         &stop,
