@@ -5,9 +5,11 @@
 #
 #   bench/overload.sh [--duration S] [--priority P] [--cpu N]
 #
-# Defaults: 60 s; P = 0 (SCHED_OTHER); no --cpu: the daemon's own `rt.cpu` default and an
-# unpinned cyclictest. With --cpu N both the servo thread (`[rt] cpu`) and cyclictest (-a N)
-# are pinned to CPU N, to compare like with like.
+# Defaults: 60 s; P = 80 and N = 1, the daemon's own `[rt]` defaults: both the servo thread
+# (`[rt] priority`, `cpu`) and cyclictest (-p P -a N) run at SCHED_FIFO P on CPU N, like with
+# like. P = 0 runs both at SCHED_OTHER (the daemon with `rt.priority = 0`). (Until 2026-12-14
+# the defaults were P = 0 and no pinning, which ran cyclictest at SCHED_OTHER unpinned beside a
+# daemon at its default SCHED_FIFO 80 on CPU 1: not a like-for-like comparison.)
 #
 # Misses are counted the same way for both, from full wake-up latency histograms (handeyed: the
 # `wakeup` histogram of its interval log; cyclictest: -h, 1 us buckets up to 100 ms):
@@ -24,8 +26,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration=60
-prio=0
-cpu=""
+prio=80
+cpu=1
 while [ $# -gt 0 ]; do
     case "$1" in
     --duration) duration="$2"; shift 2 ;;
@@ -48,8 +50,8 @@ prefix="overload-$$/"
 root="$work/iox"
 mkdir -p "$root"
 {
-    if [ "$prio" -gt 0 ] || [ -n "$cpu" ]; then echo "[rt]"; fi
-    if [ "$prio" -gt 0 ]; then echo "priority = $prio"; fi
+    echo "[rt]"
+    echo "priority = $prio"
     if [ -n "$cpu" ]; then echo "cpu = $cpu"; fi
 } >"$work/handeyed.toml"
 printf '[object]\nmotion = "sinusoidal"\namplitude = [0.03, 0.02, 0.01]\nfrequency_hz = 0.2\n' >"$work/plant.toml"
@@ -98,6 +100,8 @@ m1=$(echo "$st1" | field deadline_misses)
 cycles=$((c1 - c0))
 misses=$((m1 - m0))
 ctl report --hdr-log "$work/lat.hdr" >/dev/null
+# The daemon's own count of late wake-ups (report since the reset; contract 4).
+d_counted=$(ctl report --json | python3 -c "import json,sys; print(json.load(sys.stdin)['since_start']['late_wakeups'])")
 read -r d_n d_late d_skip < <("$bin/examples/hdr_stats" "$work/lat.hdr" --tag wakeup --period-ns 1000000 |
     python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["count"], d["above_period"], d["periods_skipped"])')
 read -r ct_total ct_late ct_skip ct_over < <(python3 - "$work/cyclictest.txt" <<'EOF'
@@ -128,6 +132,7 @@ printf '%-12s %10d %8d %9.4f%% %8d %9.4f%%\n' handeyed "$d_n" "$d_late" \
 printf '%-12s %10d %8d %9.4f%% %8d %9.4f%%\n' cyclictest "$ct_total" "$ct_late" \
     "$(python3 -c "print(100*$ct_late/max(1,$ct_total))")" "$ct_skip" "$(python3 -c "print(100*$ct_skip/max(1,$ct_total+$ct_skip))")"
 echo "handeyed deadline_misses counter over the run: ${misses} (status), cycles ${cycles}"
+echo "handeyed late_wakeups counter (report, complete intervals): ${d_counted}; from its histogram: ${d_late}"
 if [ "$ct_over" -gt 0 ]; then echo "note: ${ct_over} cyclictest samples beyond 100 ms, counted at its max latency"; fi
 echo "cyclictest latency: avg ${ct_avg} us, max ${ct_max} us"
 echo "loop stalls (no cycle in a 1 s sample): ${stalls}"

@@ -137,8 +137,9 @@ fn us(ns: u64) -> String {
 pub fn scope_text(title: &str, s: &ReportScope) -> String {
     let dur = s.end_time_ns.saturating_sub(s.start_time_ns) as f64 * 1e-9;
     let mut out = format!(
-        "{title}: {dur:.1} s, {} cycles ({} started by a frame), {} deadline misses\n",
-        s.cycles, s.frame_cycles, s.deadline_misses
+        "{title}: {dur:.1} s, {} cycles ({} started by a frame), {} deadline misses in {} late \
+         wake-ups\n",
+        s.cycles, s.frame_cycles, s.deadline_misses, s.late_wakeups
     );
     out += &format!(
         "  {:<12} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}   [us]\n",

@@ -134,6 +134,9 @@ pub struct LoopSet {
     pub frame_cycles: u64,
     /// Deadlines missed in the interval.
     pub deadline_misses: u64,
+    /// Wake-ups more than one period late in the interval (what cyclictest would count as an
+    /// overrun at a threshold of one period; each may skip several deadlines).
+    pub late_wakeups: u64,
     /// Recorded before a reset: the reporting side drops it.
     pub discard: bool,
 }
@@ -148,6 +151,7 @@ impl LoopSet {
             cycles: 0,
             frame_cycles: 0,
             deadline_misses: 0,
+            late_wakeups: 0,
             discard: false,
         }
     }
@@ -168,6 +172,7 @@ impl LoopSet {
         self.cycles = 0;
         self.frame_cycles = 0;
         self.deadline_misses = 0;
+        self.late_wakeups = 0;
         self.discard = false;
     }
 }
@@ -339,6 +344,7 @@ struct Span {
     cycles: u64,
     frame_cycles: u64,
     misses: u64,
+    late: u64,
 }
 
 /// The reporting side: since start (or reset), last interval, and a bounded log of intervals.
@@ -393,6 +399,7 @@ impl Accumulator {
             cycles: set.cycles,
             frame_cycles: set.frame_cycles,
             misses: set.deadline_misses,
+            late: set.late_wakeups,
         };
         // The interval's histograms: the loop's four and the plant reports since the last one.
         let loop_hist = set.hist.each_ref();
@@ -407,6 +414,7 @@ impl Accumulator {
         s.cycles += set.cycles;
         s.frame_cycles += set.frame_cycles;
         s.misses += set.deadline_misses;
+        s.late += set.late_wakeups;
         self.log_interval(lines);
         set.clear();
     }
@@ -459,6 +467,7 @@ impl Accumulator {
             cycles: s.cycles,
             frame_cycles: s.frame_cycles,
             deadline_misses: s.misses,
+            late_wakeups: s.late,
             histograms: std::array::from_fn(|i| {
                 if i < LOOP_HISTOGRAMS {
                     summarize(loop_hist[i])
@@ -646,6 +655,7 @@ pub fn scope_json(s: &ReportScope) -> serde_json::Value {
         "cycles": s.cycles,
         "frame_cycles": s.frame_cycles,
         "deadline_misses": s.deadline_misses,
+        "late_wakeups": s.late_wakeups,
         "histograms": serde_json::Value::Object(hist),
     })
 }

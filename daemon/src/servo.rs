@@ -291,6 +291,7 @@ pub fn run(
                 let late = (woke - next) / period;
                 misses += late;
                 set.deadline_misses += late;
+                set.late_wakeups += 1;
                 next += late * period;
             }
         }

@@ -25,8 +25,9 @@ ICEORYX2_VERSION = "0.10"
 #: ``Status.contract_version`` of the contract this module implements. (Version 2 added the
 #: daemon's real-time status fields and the frame_event, plant_latency and report services;
 #: version 3 added the cycle's inputs (regime, input_seq, target) to Command, the lockstep
-#: services, and a 64-sample subscriber buffer on every latest-value stream.)
-CONTRACT_VERSION = 3
+#: services, and a 64-sample subscriber buffer on every latest-value stream; version 4 added
+#: ``late_wakeups`` to the daemon's latency reports, a service this plant does not use.)
+CONTRACT_VERSION = 4
 
 
 # --- payloads (docs/ipc.md section 3) ---------------------------------------------------------

@@ -15,7 +15,7 @@ pub use ports::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 3;
+pub const CONTRACT_VERSION: u32 = 4;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -582,6 +582,9 @@ pub struct ReportScope {
     pub frame_cycles: u64,
     /// Deadlines missed in the span (skip policy).
     pub deadline_misses: u64,
+    /// Wake-ups more than one period late in the span, each skipping one or more deadlines
+    /// (contract version 4): the count cyclictest's overrun statistics compare with.
+    pub late_wakeups: u64,
     /// One summary per histogram, indexed by [`histogram`].
     pub histograms: [LatencySummary; HISTOGRAMS],
 }
@@ -659,13 +662,14 @@ mod layout_tests {
         assert_eq!(offset_of!(PlantLatency, data), 40);
         assert_eq!(size_of::<ReportRequest>(), 24);
         assert_eq!(size_of::<LatencySummary>(), 72);
-        assert_eq!(size_of::<ReportScope>(), 400);
-        assert_eq!(offset_of!(ReportScope, histograms), 40);
+        assert_eq!(size_of::<ReportScope>(), 408);
+        assert_eq!(offset_of!(ReportScope, late_wakeups), 40);
+        assert_eq!(offset_of!(ReportScope, histograms), 48);
         assert_eq!(offset_of!(ReportResponse, since_start), 8);
-        assert_eq!(offset_of!(ReportResponse, last_interval), 408);
-        assert_eq!(offset_of!(ReportResponse, snapshot), 808);
-        assert_eq!(offset_of!(ReportResponse, chunk), 840);
-        assert_eq!(size_of::<ReportResponse>(), 840 + BLOB_CAPACITY);
+        assert_eq!(offset_of!(ReportResponse, last_interval), 416);
+        assert_eq!(offset_of!(ReportResponse, snapshot), 824);
+        assert_eq!(offset_of!(ReportResponse, chunk), 856);
+        assert_eq!(size_of::<ReportResponse>(), 856 + BLOB_CAPACITY);
         for a in [
             align_of::<Status>(),
             align_of::<PlantLatency>(),

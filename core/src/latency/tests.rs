@@ -54,6 +54,8 @@ fn recorder_rotates_by_time_and_on_reset() {
     let (mut rec, peer) = LoopRecorder::new(1_000, 10_000);
     rec.set().record(histogram::WAKEUP, 5);
     rec.set().cycles += 1;
+    rec.set().deadline_misses += 3;
+    rec.set().late_wakeups += 1;
     rec.end_cycle(10_500);
     assert!(peer.rotor.full.try_recv().is_err(), "interval not over");
     rec.end_cycle(11_000);
@@ -69,6 +71,15 @@ fn recorder_rotates_by_time_and_on_reset() {
     peer.rotor.spare.try_send(full).unwrap();
     assert_eq!(acc.since_start().histograms[histogram::WAKEUP].count, 1);
     assert_eq!(acc.last_interval().cycles, 1);
+    // One wake-up 3.x periods late: three skipped deadlines, one late wake-up.
+    for scope in [acc.since_start(), acc.last_interval()] {
+        assert_eq!((scope.deadline_misses, scope.late_wakeups), (3, 1));
+    }
+    let j = scope_json(&acc.since_start());
+    assert_eq!(
+        (j["deadline_misses"].as_u64(), j["late_wakeups"].as_u64()),
+        (Some(3), Some(1))
+    );
     // A reset: the partial interval is handed over early and dropped.
     rec.set().record(histogram::WAKEUP, 7);
     acc.reset();

@@ -22,6 +22,11 @@
 //! ([`spawn_writer`]) so that the thread receiving from iceoryx2 never waits on the disk.
 
 use crate::ipc::{Command, FeatureSample, GroundTruth, Status, Tick, CONTRACT_VERSION};
+
+/// Wire contract versions whose recorded payloads (`FeatureSample`, `Command`, `Status`,
+/// `GroundTruth`, `Tick`) have this build's layouts, and which the reader therefore accepts:
+/// version 4 changed only the latency reports, which are not recorded.
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4];
 use crossbeam_channel::{bounded, RecvTimeoutError, Sender, TrySendError};
 use std::fs::File;
 use std::io::{BufReader, Read, Write};

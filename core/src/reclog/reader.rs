@@ -108,7 +108,7 @@ impl LogReader {
             });
         }
         let contract_version = u32::get(&fixed[12..]);
-        if contract_version != CONTRACT_VERSION {
+        if !READABLE_CONTRACTS.contains(&contract_version) {
             return Err(LogError::ContractMismatch {
                 file: p(),
                 found: contract_version,

@@ -211,6 +211,16 @@ fn bad_files_give_errors_naming_file_offset_and_reason() {
     v[12] = 2;
     let e = err(&v);
     assert!(e.contains("contract version 2"), "{e}");
+    let mut v = full.clone();
+    v[12] = 5;
+    assert!(err(&v).contains("contract version 5"));
+    // Version 3 recorded the same payload layouts (4 changed only the latency reports).
+    let mut v = full.clone();
+    v[12] = 3;
+    let path = tmp("v3.hel");
+    std::fs::write(&path, &v).unwrap();
+    let back = read_all(&path).expect("a version-3 recording reads");
+    assert_eq!(back.header.contract_version, 3);
     // The kind table (found by the fuzz target `recording`: a name filling all 40 bytes was
     // read without its NUL and written back shorter): no NUL, and a known kind renamed.
     let first_name = HEADER_FIXED + 8;

@@ -224,3 +224,31 @@ fn frame_trigger_watchdog_rests_the_arm_without_frames() {
     assert_eq!(r["since_start"]["frame_cycles"], 0);
     assert!(count(&r, "since_start", "wakeup") > 0);
 }
+
+/// A stall of the whole daemon (SIGSTOP for 300 ms at 1 kHz) is one late wake-up that skips
+/// about 300 deadlines: the report counts both, the way cyclictest would count the one overrun.
+#[test]
+fn a_stall_is_one_late_wake_up_skipping_many_deadlines() {
+    let mut inst = Instance::new("latewake");
+    let d = inst.start_daemon("[report]\ninterval_ms = 200.0\n", &[]);
+    let scope = |r: &serde_json::Value, k: &str| r["since_start"][k].as_u64().unwrap();
+    let before = inst.wait_report("a first interval", Duration::from_secs(30), |r| {
+        r["since_start"]["cycles"].as_u64().unwrap_or(0) > 0
+    });
+    inst.signal(d, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(300));
+    inst.signal(d, libc::SIGCONT);
+    let after = inst.wait_report("the stall reported", Duration::from_secs(30), |r| {
+        scope(r, "deadline_misses") >= scope(&before, "deadline_misses") + 250
+    });
+    let misses = scope(&after, "deadline_misses") - scope(&before, "deadline_misses");
+    let late = scope(&after, "late_wakeups") - scope(&before, "late_wakeups");
+    // The stall itself is one; a loaded VM adds a few late wake-ups of its own, each skipping
+    // at least one deadline.
+    assert!(late >= 1, "late wake-ups {late}, skipped {misses}: {after}");
+    assert!(
+        late * 10 < misses,
+        "late wake-ups {late}, skipped {misses}: {after}"
+    );
+    assert!(late <= scope(&after, "deadline_misses"));
+}
