@@ -52,10 +52,11 @@ pub const MIN_SAMPLES: usize = 10;
 /// Exclusive upper bound of [`TrainOptions::validation_fraction`].
 pub const MAX_VALIDATION_FRACTION: f64 = 0.9;
 /// Default [`TrainOptions::weight_decay`]. The paper fits without regularisation. With a few
-/// hundred samples and 16 hidden units, fits made without it (λ = 0) diverged in closed loop on
-/// 3 of 4 sample sets collected from the Python plant (spurious dependence of the output on the
-/// feature and its velocity); with 1e-3 all four converged, and on the paper-scale default set
-/// (3061 samples, H = 40) the Fig. 5 RMS errors moved by 2-7 %. docs/method.md §Training.
+/// hundred samples and 16 hidden units, fits made without it (λ = 0) never converged in closed
+/// loop for 2 (2000 iterations) to 3 (as first made) of 4 sample sets collected from the Python
+/// plant (a spurious dependence of the output on the feature and its velocity); with 1e-3 all
+/// four converged, and on the paper-scale default set (3061 samples, H = 40) the lockstep RMS
+/// errors of Fig. 5 moved by +2 to +8 %. docs/method.md §6, "Weight decay".
 pub const DEFAULT_WEIGHT_DECAY: f64 = 1e-3;
 /// Largest [`TrainOptions::weight_decay`] accepted (beyond it the penalty, not the data,
 /// shapes the network).
