@@ -38,7 +38,8 @@ pub struct TrainArgs {
     /// weights (normalised units); 0 is the paper's unregularised fit. See docs/method.md.
     #[arg(long, default_value_t = train::DEFAULT_WEIGHT_DECAY)]
     pub weight_decay: f64,
-    /// Threads (0: one per core, at most 4). The weights are the same for every value.
+    /// Threads (0: one per core; at most 16, the shard count). The weights are the same for
+    /// every value.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// No progress bar.
