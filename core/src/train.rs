@@ -40,8 +40,6 @@
 use crate::network::{Mlp, TrainingInfo, INPUTS, MAX_HIDDEN, OUTPUTS};
 use crate::samples::{Sample, HEADER};
 use batch::{layer1_len, layers, parameter_count, Batch, Sharded};
-#[cfg(test)]
-use batch::{objective, weight_indices, weight_penalty};
 use lbfgs::minimise;
 use nalgebra::{DMatrixViewMut, DVector};
 use rand::{Rng, SeedableRng};
@@ -53,10 +51,10 @@ pub const MIN_SAMPLES: usize = 10;
 pub const MAX_VALIDATION_FRACTION: f64 = 0.9;
 /// Default [`TrainOptions::weight_decay`]. The paper fits without regularisation. With a few
 /// hundred samples and 16 hidden units, fits made without it (λ = 0) never converged in closed
-/// loop for 2 (2000 iterations) to 3 (as first made) of 4 sample sets collected from the Python
-/// plant (a spurious dependence of the output on the feature and its velocity); with 1e-3 all
-/// four converged, and on the paper-scale default set (3061 samples, H = 40) the lockstep RMS
-/// errors of Fig. 5 moved by +2 to +8 %. docs/method.md §6, "Weight decay".
+/// loop for 2 of 4 sample sets collected from the Python plant and overshot by 41-71 % on the
+/// other two; with 1e-3 all four converged, and on the paper-scale default set (3061 samples,
+/// H = 40) the lockstep RMS errors of Fig. 5 moved by −5 to +10 % (`bench/weight_decay.sh`;
+/// docs/method.md §6, "Weight decay").
 pub const DEFAULT_WEIGHT_DECAY: f64 = 1e-3;
 /// Largest [`TrainOptions::weight_decay`] accepted (beyond it the penalty, not the data,
 /// shapes the network).

@@ -1,5 +1,6 @@
 //! Unit tests of the trainer.
 
+use super::batch::{objective, weight_indices, weight_penalty};
 use super::*;
 use crate::network::fast_tanh as tanh;
 

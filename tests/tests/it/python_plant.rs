@@ -16,9 +16,9 @@ use std::time::{Duration, Instant};
 
 /// Feature-error bound, normalised image units. The network is trained below from 600 samples
 /// (9-16-3, 2000 iterations, the trainer's default weight decay); the samples, and so the
-/// network, differ from run to run with the timing. Without weight decay 3 of 4 such networks
-/// never converged (docs/method.md §6, "Weight decay"; the CI failure of 2026-12-14 was one,
-/// stuck at an error of 2.6e-2). With it, measured on the development VM in six runs: the
+/// network, differ from run to run with the timing. Without weight decay 2 of 4 such networks
+/// never converged (docs/method.md §6, "Weight decay", `bench/weight_decay.sh`; the CI failure
+/// of 2026-12-14 was one, stuck at an error of 2.6e-2). With it, measured on the development VM in six runs: the
 /// error fell below 1e-6 2.1 to 2.9 s after the target was set (static object) and 1.8 to
 /// 2.0 s after the new plant was seen (constant velocity); the largest error 1 s later was
 /// 3e-10 to 2.6e-9. The PI regime starts at d2 = 1e-3, so 1e-6 fails any loop that does not
