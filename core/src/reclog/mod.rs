@@ -173,23 +173,86 @@ impl Le for [f64; 3] {
     }
 }
 
-/// Writes the listed fields of `$v` (of type `$t`) at their wire offsets into `$b`.
-macro_rules! put_fields {
-    ($b:expr, $t:ty, $v:expr, $($f:ident),+ $(,)?) => {
-        {
-            $( Le::put(&$v.$f, &mut $b[offset_of!($t, $f)..]); )+
+/// Implements [`Le`] for a wire struct from one list of its fields: each is written and read at
+/// its wire offset (`offset_of!`), padding stays zero. Every field must be listed (the struct
+/// literal of `get` does not compile otherwise), so a new wire field cannot be forgotten, and
+/// the one list serves both directions.
+macro_rules! le_struct {
+    ($t:ident { $($f:ident),+ $(,)? }) => {
+        impl Le for $t {
+            fn put(&self, b: &mut [u8]) {
+                $( Le::put(&self.$f, &mut b[offset_of!($t, $f)..]); )+
+            }
+            fn get(b: &[u8]) -> Self {
+                $t { $( $f: Le::get(&b[offset_of!($t, $f)..]), )+ }
+            }
         }
     };
 }
 
-/// Builds a `$t` from its fields read at their wire offsets in `$b`. Every field must be
-/// listed (the struct literal does not compile otherwise), so a new wire field cannot be
-/// forgotten here.
-macro_rules! get_fields {
-    ($b:expr, $t:ident, $($f:ident),+ $(,)?) => {
-        $t { $( $f: Le::get(&$b[offset_of!($t, $f)..]), )+ }
-    };
-}
+le_struct!(FeatureSample {
+    seq,
+    capture_time_ns,
+    feature,
+    valid,
+    reserved
+});
+le_struct!(Command {
+    seq,
+    feature_seq,
+    feature_capture_time_ns,
+    send_time_ns,
+    accel,
+    mode,
+    regime,
+    input_seq,
+    target,
+    target_set,
+    reserved,
+});
+le_struct!(Status {
+    contract_version,
+    mode,
+    rest_reason,
+    target_set,
+    target,
+    feature,
+    error,
+    regime,
+    plant_connected,
+    feature_age_us,
+    cycles,
+    deadline_misses,
+    rejected_features,
+    faults,
+    last_accel,
+    hand_vel_estimate,
+    collected,
+    collect_target,
+    time_ns,
+    rt_flags,
+    rt_priority,
+    rt_cpu,
+    trigger,
+    dropped,
+});
+le_struct!(GroundTruth {
+    step,
+    time_ns,
+    hand_pos,
+    hand_vel,
+    object_pos,
+    last_command_seq,
+    resting,
+    reserved,
+});
+le_struct!(Tick { step, time_ns });
+le_struct!(EndMark {
+    end_time_ns,
+    records,
+    dropped,
+    reserved
+});
 
 /// A known record kind: its number, payload size (= the wire struct's size) and type name.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -259,155 +322,24 @@ impl Item {
         out.resize(start + size, 0);
         let b = &mut out[start..];
         match self {
-            Item::Features(v) => put_fields!(
-                b,
-                FeatureSample,
-                v,
-                seq,
-                capture_time_ns,
-                feature,
-                valid,
-                reserved
-            ),
-            Item::Command(v) => put_fields!(
-                b,
-                Command,
-                v,
-                seq,
-                feature_seq,
-                feature_capture_time_ns,
-                send_time_ns,
-                accel,
-                mode,
-                regime,
-                input_seq,
-                target,
-                target_set,
-                reserved
-            ),
-            Item::Status(v) => put_fields!(
-                b,
-                Status,
-                v,
-                contract_version,
-                mode,
-                rest_reason,
-                target_set,
-                target,
-                feature,
-                error,
-                regime,
-                plant_connected,
-                feature_age_us,
-                cycles,
-                deadline_misses,
-                rejected_features,
-                faults,
-                last_accel,
-                hand_vel_estimate,
-                collected,
-                collect_target,
-                time_ns,
-                rt_flags,
-                rt_priority,
-                rt_cpu,
-                trigger,
-                dropped
-            ),
-            Item::GroundTruth(v) => put_fields!(
-                b,
-                GroundTruth,
-                v,
-                step,
-                time_ns,
-                hand_pos,
-                hand_vel,
-                object_pos,
-                last_command_seq,
-                resting,
-                reserved
-            ),
-            Item::Tick(v) => put_fields!(b, Tick, v, step, time_ns),
-            Item::End(v) => put_fields!(b, EndMark, v, end_time_ns, records, dropped, reserved),
+            Item::Features(v) => v.put(b),
+            Item::Command(v) => v.put(b),
+            Item::Status(v) => v.put(b),
+            Item::GroundTruth(v) => v.put(b),
+            Item::Tick(v) => v.put(b),
+            Item::End(v) => v.put(b),
         }
     }
 
     /// Decodes a payload of kind `k`; `b` holds exactly its bytes.
     fn decode(k: u32, b: &[u8]) -> Option<Self> {
         Some(match k {
-            kind::FEATURES => Item::Features(get_fields!(
-                b,
-                FeatureSample,
-                seq,
-                capture_time_ns,
-                feature,
-                valid,
-                reserved
-            )),
-            kind::COMMAND => Item::Command(get_fields!(
-                b,
-                Command,
-                seq,
-                feature_seq,
-                feature_capture_time_ns,
-                send_time_ns,
-                accel,
-                mode,
-                regime,
-                input_seq,
-                target,
-                target_set,
-                reserved
-            )),
-            kind::STATUS => Item::Status(get_fields!(
-                b,
-                Status,
-                contract_version,
-                mode,
-                rest_reason,
-                target_set,
-                target,
-                feature,
-                error,
-                regime,
-                plant_connected,
-                feature_age_us,
-                cycles,
-                deadline_misses,
-                rejected_features,
-                faults,
-                last_accel,
-                hand_vel_estimate,
-                collected,
-                collect_target,
-                time_ns,
-                rt_flags,
-                rt_priority,
-                rt_cpu,
-                trigger,
-                dropped
-            )),
-            kind::GROUND_TRUTH => Item::GroundTruth(get_fields!(
-                b,
-                GroundTruth,
-                step,
-                time_ns,
-                hand_pos,
-                hand_vel,
-                object_pos,
-                last_command_seq,
-                resting,
-                reserved
-            )),
-            kind::TICK => Item::Tick(get_fields!(b, Tick, step, time_ns)),
-            kind::END => Item::End(get_fields!(
-                b,
-                EndMark,
-                end_time_ns,
-                records,
-                dropped,
-                reserved
-            )),
+            kind::FEATURES => Item::Features(Le::get(b)),
+            kind::COMMAND => Item::Command(Le::get(b)),
+            kind::STATUS => Item::Status(Le::get(b)),
+            kind::GROUND_TRUTH => Item::GroundTruth(Le::get(b)),
+            kind::TICK => Item::Tick(Le::get(b)),
+            kind::END => Item::End(Le::get(b)),
             _ => return None,
         })
     }
