@@ -6,8 +6,8 @@
 
 use crate::conn::{result_message, Conn, ConnArgs};
 use anyhow::{anyhow, bail, Context};
-use handeye_core::ipc::{self, qos, result, Request, RequestKind};
-use handeye_core::samples::SampleWriter;
+use handeye_contract::ipc::{self, qos, result, Request, RequestKind};
+use handeye_train::samples::SampleWriter;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -33,7 +33,7 @@ pub fn run(conn_args: &ConnArgs, args: &CollectArgs) -> anyhow::Result<()> {
     if args.samples == 0 {
         bail!("--samples must be at least 1");
     }
-    handeye_core::shutdown::install().context("installing signal handlers")?;
+    handeye_contract::shutdown::install().context("installing signal handlers")?;
     let conn = Conn::open(conn_args)?;
     let svc = ipc::open_sample_stream(&conn.node, &conn.settings)?;
     let sub = svc
@@ -76,7 +76,7 @@ pub fn run(conn_args: &ConnArgs, args: &CollectArgs) -> anyhow::Result<()> {
         if got {
             last_sample = Instant::now();
         }
-        if handeye_core::shutdown::requested() {
+        if handeye_contract::shutdown::requested() {
             let _ = writer.sync();
             return Err(stop(&format!(
                 "interrupted: {} complete rows kept in {}",
@@ -88,7 +88,7 @@ pub fn run(conn_args: &ConnArgs, args: &CollectArgs) -> anyhow::Result<()> {
             let _ = writer.sync();
             let st = conn.request(Request::default()).ok();
             let why = st
-                .map(|r| handeye_core::ipc::rest_reason::name(r.status.rest_reason))
+                .map(|r| handeye_contract::ipc::rest_reason::name(r.status.rest_reason))
                 .unwrap_or("daemon not answering");
             return Err(stop(&format!(
                 "no sample for {:.1} s (daemon reports: {why}); {} complete rows kept in {}",

@@ -3,8 +3,8 @@
 //! plainly within the timeout instead of hanging.
 
 use anyhow::{anyhow, bail};
-use handeye_core::config::IpcOverrides;
-use handeye_core::ipc::{service, IpcSettings, Request, Response};
+use handeye_config::IpcOverrides;
+use handeye_contract::ipc::{service, IpcSettings, Request, Response};
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -30,13 +30,13 @@ pub struct ConnArgs {
 impl ConnArgs {
     /// The IPC settings these options name.
     pub fn settings(&self) -> anyhow::Result<IpcSettings> {
-        let mut raw = handeye_core::config::RawIpc::default();
+        let mut raw = handeye_config::RawIpc::default();
         IpcOverrides {
             service_prefix: Some(self.prefix.clone()),
             iceoryx2_root: Some(self.iox_root.clone()),
         }
         .apply(&mut raw);
-        Ok(raw.validate(&handeye_core::config::Check::new("<command line>"))?)
+        Ok(raw.validate(&handeye_config::Check::new("<command line>"))?)
     }
 }
 
@@ -45,9 +45,14 @@ pub struct Conn {
     /// Settings.
     pub settings: IpcSettings,
     /// The node (kept alive for the ports).
-    pub node: Node<handeye_core::ipc::IoxService>,
-    client:
-        iceoryx2::port::client::Client<handeye_core::ipc::IoxService, Request, (), Response, ()>,
+    pub node: Node<handeye_contract::ipc::IoxService>,
+    client: iceoryx2::port::client::Client<
+        handeye_contract::ipc::IoxService,
+        Request,
+        (),
+        Response,
+        (),
+    >,
     timeout: Duration,
 }
 
@@ -107,7 +112,7 @@ impl Conn {
 
 /// Message for a result code.
 pub fn result_message(code: u32) -> &'static str {
-    use handeye_core::ipc::result::*;
+    use handeye_contract::ipc::result::*;
     match code {
         OK => "ok",
         UNKNOWN_REQUEST => "the daemon does not know this request kind",

@@ -6,10 +6,10 @@
 use crate::conn::{result_message, Conn, ConnArgs};
 use crate::procs::Children;
 use anyhow::{anyhow, bail, Context};
-use handeye_core::ipc::{
+use handeye_contract::ipc::{
     self, qos, result, service, Command, FeatureSample, GroundTruth, Mode, Request, RequestKind,
 };
-use handeye_core::vec3::{norm, sub};
+use handeye_contract::vec3::{norm, sub};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};

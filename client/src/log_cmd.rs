@@ -1,4 +1,4 @@
-//! `handeyectl log`: reads a recording made by `handeyectl record` (`handeye_core::reclog`).
+//! `handeyectl log`: reads a recording made by `handeyectl record` (`handeye_contract::reclog`).
 //! `summary` prints what is in it (counts, rates, lost samples, command modes and regimes,
 //! target changes, peak acceleration, feature-age percentiles, how the file ended), as text or
 //! JSON; `plot` writes SVG curves of the features and target, the feature error and the
@@ -6,9 +6,9 @@
 
 use crate::scenario::svg::{Plot, Series, PALETTE};
 use anyhow::Context;
-use handeye_core::ipc::{validity, CommandMode};
-use handeye_core::reclog::{kind, Ending, Item, LogReader};
-use handeye_core::vec3::{norm, sub};
+use handeye_contract::ipc::{validity, CommandMode};
+use handeye_contract::reclog::{kind, Ending, Item, LogReader};
+use handeye_contract::vec3::{norm, sub};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

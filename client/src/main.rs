@@ -6,6 +6,7 @@ mod collect_cmd;
 mod conn;
 mod demo;
 mod log_cmd;
+mod metrics;
 mod plot;
 mod procs;
 mod record_cmd;
@@ -17,7 +18,7 @@ mod train_cmd;
 use anyhow::bail;
 use clap::{Parser, Subcommand};
 use conn::{result_message, Conn, ConnArgs};
-use handeye_core::ipc::{result, Request, RequestKind};
+use handeye_contract::ipc::{result, Request, RequestKind};
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]

@@ -2,7 +2,7 @@
 //! the x axis is the percentile on a log scale of 1 / (1 − q) (0 %, 90 %, 99 %, 99.9 %, …), the
 //! y axis the value in µs. One panel per histogram.
 
-use handeye_core::latency::LogInterval;
+use handeye_contract::latency::LogInterval;
 use std::fmt::Write as _;
 
 const WIDTH: f64 = 900.0;
@@ -50,10 +50,10 @@ fn percentile_label(decade: u32) -> String {
 
 /// The plot of `intervals` (each a histogram with its tag), summed per tag.
 pub fn percentile_svg(intervals: &[LogInterval], title: &str) -> String {
-    let mut tags: Vec<(String, handeye_core::latency::Hist)> = Vec::new();
+    let mut tags: Vec<(String, handeye_contract::latency::Hist)> = Vec::new();
     for i in intervals {
         match tags.iter_mut().find(|(t, _)| *t == i.tag) {
-            Some((_, h)) => handeye_core::latency::add_saturating(h, &i.hist),
+            Some((_, h)) => handeye_contract::latency::add_saturating(h, &i.hist),
             None => tags.push((i.tag.clone(), i.hist.clone())),
         }
     }
@@ -169,7 +169,7 @@ fn fmt_us(v: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::latency::new_histogram;
+    use handeye_contract::latency::new_histogram;
     use std::time::Duration;
 
     #[test]
@@ -188,7 +188,7 @@ mod tests {
         for v in 1..10_000u64 {
             h.record(v * 100).unwrap();
         }
-        let iv = |tag: &str, h: &handeye_core::latency::Hist| LogInterval {
+        let iv = |tag: &str, h: &handeye_contract::latency::Hist| LogInterval {
             tag: tag.into(),
             start: Duration::ZERO,
             duration: Duration::from_secs(1),

@@ -1,6 +1,6 @@
 //! `handeyectl record`: records the `features`, `commands`, `status`, `ground_truth` and
 //! `lockstep_tick` streams of one prefix, with their receipt times, into a recording log
-//! (`handeye_core::reclog`, format in `docs/ipc.md`).
+//! (`handeye_contract::reclog`, format in `docs/ipc.md`).
 //!
 //! Two threads: this one owns the iceoryx2 ports and polls every subscriber about every
 //! millisecond, stamping each sample with CLOCK_MONOTONIC at receipt; a writer thread takes the
@@ -14,11 +14,11 @@
 //! recorder may start first and catch a daemon session from its first command.
 
 use anyhow::{anyhow, bail, Context};
-use handeye_core::clock::monotonic_ns;
-use handeye_core::ipc::{
+use handeye_contract::clock::monotonic_ns;
+use handeye_contract::ipc::{
     self, qos, service, Command, FeatureSample, GroundTruth, IoxService, Status, Tick,
 };
-use handeye_core::reclog::{self, Header, Item, LogWriter, Record};
+use handeye_contract::reclog::{self, Header, Item, LogWriter, Record};
 use iceoryx2::port::subscriber::Subscriber;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -94,7 +94,7 @@ pub fn run(conn: &ConnArgs, args: &RecordArgs) -> anyhow::Result<()> {
             bail!("--duration must be a positive number of seconds, got {d}");
         }
     }
-    handeye_core::shutdown::install().context("installing signal handlers")?;
+    handeye_contract::shutdown::install().context("installing signal handlers")?;
     let settings = conn.settings()?;
     let node = settings.node(&format!("handeyectl_record_{}", std::process::id()))?;
     let features = subscriber::<FeatureSample>(&node, &settings, service::FEATURES)?;
@@ -117,7 +117,7 @@ pub fn run(conn: &ConnArgs, args: &RecordArgs) -> anyhow::Result<()> {
     let mut counts = [0u64; 5];
     let mut last_report = Instant::now();
     let mut failure = None;
-    while !handeye_core::shutdown::requested() && end.is_none_or(|e| start.elapsed() < e) {
+    while !handeye_contract::shutdown::requested() && end.is_none_or(|e| start.elapsed() < e) {
         let r = drain(&features, Item::Features, &mut out, &mut counts[0])
             .and_then(|_| drain(&commands, Item::Command, &mut out, &mut counts[1]))
             .and_then(|_| drain(&status, Item::Status, &mut out, &mut counts[2]))

@@ -8,11 +8,11 @@
 use crate::conn::ConnArgs;
 use crate::plot;
 use anyhow::{anyhow, bail, Context, Result};
-use handeye_core::ipc::{
+use handeye_contract::ipc::{
     self, histogram, report_kind, report_log, report_result, IoxService, ReportRequest,
     ReportResponse, ReportScope, HISTOGRAMS,
 };
-use handeye_core::latency::{parse_log, report_json};
+use handeye_contract::latency::{parse_log, report_json};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 

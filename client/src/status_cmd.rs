@@ -1,6 +1,6 @@
 //! `handeyectl status`: one status snapshot, as text or JSON.
 
-use handeye_core::ipc::{rest_reason, rt_flags, trigger, Mode, Status};
+use handeye_contract::ipc::{rest_reason, rt_flags, trigger, Mode, Status};
 use serde_json::json;
 
 /// The JSON object for a status snapshot.

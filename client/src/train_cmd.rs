@@ -1,14 +1,14 @@
 //! `handeyectl train`: fits the inverse visual mapping offline and writes the weights file.
 //!
-//! This is the thin command-line shell around [`handeye_core::train::train`]: it reads the
+//! This is the thin command-line shell around [`handeye_train::train`]: it reads the
 //! sample CSV written by `handeyectl collect`, shows progress on stderr, records where the
 //! weights came from, writes them with
-//! [`Mlp::save`](handeye_core::network::Mlp::save) and prints a summary on stdout. All the
+//! [`Mlp::save`](handeye_control::network::Mlp::save) and prints a summary on stdout. All the
 //! numerics live (and are tested) in the core crate.
 
 use anyhow::{bail, Context};
-use handeye_core::samples;
-use handeye_core::train::{self, Progress, TrainOptions, TrainReport};
+use handeye_train::samples;
+use handeye_train::{self as train, Progress, TrainOptions, TrainReport};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;

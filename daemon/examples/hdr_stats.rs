@@ -6,7 +6,7 @@
 //!
 //!   cargo run --release -p handeyed --example hdr_stats -- LOG --tag wakeup --period-ns 1000000
 
-use handeye_core::latency::{add_saturating, new_histogram, parse_log};
+use handeye_contract::latency::{add_saturating, new_histogram, parse_log};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();

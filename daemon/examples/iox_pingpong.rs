@@ -3,7 +3,7 @@
 //!
 //! Two threads, each with its own iceoryx2 node on `ipc::Service` (the same shared-memory
 //! transport as between two processes), on the contract's own services and QoS
-//! (`handeye_core::ipc::open_stream`, `open_frame_event`), so payload sizes and settings track
+//! (`handeye_contract::ipc::open_stream`, `open_frame_event`), so payload sizes and settings track
 //! the contract:
 //!
 //! - **ping** (the plant's role): every `--interval-us` at an absolute CLOCK_MONOTONIC deadline
@@ -21,11 +21,11 @@
 //!
 //!   cargo run --release -p handeyed --example iox_pingpong -- --mode event --samples 20000
 
-use handeye_core::clock::monotonic_ns;
-use handeye_core::ipc::{
+use handeye_contract::clock::monotonic_ns;
+use handeye_contract::ipc::{
     self, qos, service, validity, Command, CommandMode, FeatureSample, IpcSettings,
 };
-use handeye_core::latency::new_histogram;
+use handeye_contract::latency::new_histogram;
 use iceoryx2::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Barrier};

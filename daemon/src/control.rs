@@ -7,13 +7,13 @@
 
 use anyhow::Context;
 use crossbeam::channel::{bounded, Receiver, Sender, TryRecvError};
-use handeye_core::config::daemon::DaemonConfig;
-use handeye_core::ipc::{
+use handeye_config::daemon::DaemonConfig;
+use handeye_contract::ipc::{
     self, qos, result, service, Request, RequestKind, Response, Status, TrainingSample,
     CONTRACT_VERSION,
 };
-use handeye_core::request;
-use handeye_core::shutdown as signals;
+use handeye_contract::request;
+use handeye_contract::shutdown as signals;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -104,7 +104,7 @@ fn validate(
     status: &Status,
 ) -> Result<ServoRequest, u32> {
     // Field-by-field checks live in core (pure, unit-tested and fuzzed); Status never gets here.
-    match request::validate(req, &request::Policy::new(cfg, has_net), status)? {
+    match request::validate(req, &cfg.policy(has_net), status)? {
         request::Valid::SetTarget(t) => Ok(ServoRequest::SetTarget(t)),
         request::Valid::Stop => Ok(ServoRequest::Stop),
         request::Valid::Collect { count, seed } => Ok(ServoRequest::Collect { count, seed }),

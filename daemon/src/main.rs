@@ -12,9 +12,9 @@ mod servo;
 
 use anyhow::Context;
 use clap::Parser;
-use handeye_core::config::daemon::{DaemonConfig, WeightsSource};
-use handeye_core::config::IpcOverrides;
-use handeye_core::mapping::Mapping;
+use handeye_config::daemon::{DaemonConfig, WeightsSource};
+use handeye_config::IpcOverrides;
+use handeye_control::mapping::Mapping;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -47,7 +47,7 @@ struct Args {
 
 /// The configured controller (`mapping.controller`): the network, or a baseline (issue 3).
 fn load_network(cfg: &DaemonConfig) -> anyhow::Result<Option<Mapping>> {
-    Ok(handeye_core::mapping::load(cfg, BUILTIN_WEIGHTS)?)
+    Ok(handeye_config::daemon::load_mapping(cfg, BUILTIN_WEIGHTS)?)
 }
 
 fn main() -> ExitCode {
@@ -106,7 +106,7 @@ fn run(cfg: DaemonConfig, net: Option<Mapping>) -> anyhow::Result<()> {
     if let Some(m) = &net {
         eprintln!("handeyed: controller {}", m.describe());
     }
-    handeye_core::shutdown::install().context("installing signal handlers")?;
+    handeye_contract::shutdown::install().context("installing signal handlers")?;
     let notifier = match notify::Notifier::from_env() {
         None => None,
         Some(Ok(n)) => Some(std::sync::Arc::new(n)),
@@ -124,9 +124,9 @@ fn run(cfg: DaemonConfig, net: Option<Mapping>) -> anyhow::Result<()> {
     let servo_side = links.servo_side();
     let heartbeat = links.heartbeat.clone();
     // The histograms are allocated here, before the loop.
-    let (recorder, report_peer) = handeye_core::latency::LoopRecorder::new(
+    let (recorder, report_peer) = handeye_contract::latency::LoopRecorder::new(
         cfg.report.interval_ns,
-        handeye_core::clock::monotonic_ns(),
+        handeye_contract::clock::monotonic_ns(),
     );
     let report_ready = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let cfg_report = cfg.clone();
@@ -155,7 +155,7 @@ fn run(cfg: DaemonConfig, net: Option<Mapping>) -> anyhow::Result<()> {
                     .stack_size(rt::SUPERVISOR_STACK)
                     .spawn(move || {
                         notify::supervise(&n, wd, &heartbeat, || {
-                            handeye_core::shutdown::requested()
+                            handeye_contract::shutdown::requested()
                                 || finished.load(std::sync::atomic::Ordering::SeqCst)
                         })
                     })

@@ -12,12 +12,12 @@
 //! with that id (`docs/ipc.md` §5.4).
 
 use anyhow::Context;
-use handeye_core::clock::monotonic_ns;
-use handeye_core::config::daemon::DaemonConfig;
-use handeye_core::ipc::{
+use handeye_config::daemon::DaemonConfig;
+use handeye_contract::clock::monotonic_ns;
+use handeye_contract::ipc::{
     self, report_kind, report_log, report_result, ReportRequest, ReportResponse, BLOB_CAPACITY,
 };
-use handeye_core::latency::{report_json, Accumulator, LoopPeer};
+use handeye_contract::latency::{report_json, Accumulator, LoopPeer};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -166,8 +166,8 @@ pub fn run(cfg: &DaemonConfig, peer: LoopPeer, ready: Arc<AtomicBool>) -> anyhow
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::ipc::histogram;
-    use handeye_core::latency::LoopRecorder;
+    use handeye_contract::ipc::histogram;
+    use handeye_contract::latency::LoopRecorder;
 
     #[test]
     fn pages_through_a_snapshot_and_detects_a_stale_one() {

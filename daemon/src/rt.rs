@@ -6,8 +6,8 @@
 //! with one warning on stderr and runs without it; what is in force is reported in
 //! `Status::rt_flags`, `rt_priority` and `rt_cpu`.
 
-use handeye_core::config::daemon::RtParams;
-use handeye_core::ipc::rt_flags;
+use handeye_config::daemon::RtParams;
+use handeye_contract::ipc::rt_flags;
 use std::fs::File;
 use std::io::Write;
 

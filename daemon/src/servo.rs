@@ -18,21 +18,21 @@
 //! - **lockstep**: a [`Tick`] from a lockstep plant (`sim-plant --lockstep`). The cycle's clock
 //!   is the tick's simulated time, the command answers it (`send_time_ns = tick.time_ns`), and a
 //!   repeated tick makes the loop resend its last command. Deterministic, for scenario runs and
-//!   replays (`handeye_core::lockstep`); wake-up, period and deadline figures do not apply.
+//!   replays (`handeye_contract::lockstep`); wake-up, period and deadline figures do not apply.
 
 use crate::control::{ServoRequest, ServoSide};
 use crate::rt;
 use anyhow::Context;
-use handeye_core::clock::monotonic_ns;
-use handeye_core::config::daemon::{DaemonConfig, FrameWait, Trigger};
-use handeye_core::controller::{Controller, ControllerParams};
-use handeye_core::ipc::{
+use handeye_config::daemon::{DaemonConfig, FrameWait, Trigger};
+use handeye_contract::clock::monotonic_ns;
+use handeye_contract::ipc::{
     self, histogram, qos, rest_reason, service, Command, CommandMode, FeatureSample, Tick,
 };
-use handeye_core::latency::LoopRecorder;
-use handeye_core::lockstep::Backoff;
-use handeye_core::mapping::Mapping;
-use handeye_core::shutdown as signals;
+use handeye_contract::latency::LoopRecorder;
+use handeye_contract::lockstep::Backoff;
+use handeye_contract::shutdown as signals;
+use handeye_control::controller::{Controller, ControllerParams};
+use handeye_control::mapping::Mapping;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -147,7 +147,7 @@ fn wait_tick(
     last_step: Option<u64>,
     last_cmd: &Command,
     side: &ServoSide,
-    pending: &mut Option<handeye_core::ipc::Status>,
+    pending: &mut Option<handeye_contract::ipc::Status>,
 ) -> Option<Tick> {
     let mut backoff = Backoff::new();
     loop {

@@ -4,8 +4,8 @@
 
 #![no_main]
 
-use handeye_core::config::daemon::{DaemonConfig, RawDaemonConfig};
-use handeye_core::config::{parse_toml, IpcOverrides};
+use handeye_config::daemon::{DaemonConfig, RawDaemonConfig};
+use handeye_config::{parse_toml, IpcOverrides};
 use libfuzzer_sys::fuzz_target;
 
 const FILE: &str = "fuzz.toml";

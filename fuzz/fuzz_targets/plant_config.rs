@@ -4,8 +4,8 @@
 
 #![no_main]
 
-use handeye_core::config::plant::PlantConfig;
-use handeye_core::config::IpcOverrides;
+use handeye_config::plant::PlantConfig;
+use handeye_config::IpcOverrides;
 use libfuzzer_sys::fuzz_target;
 
 const FILE: &str = "fuzz.toml";

@@ -4,7 +4,7 @@
 
 #![no_main]
 
-use handeye_core::reclog::{self, Item, LogWriter};
+use handeye_contract::reclog::{self, Item, LogWriter};
 use libfuzzer_sys::fuzz_target;
 use std::path::PathBuf;
 

@@ -1,14 +1,14 @@
-//! Client request decoding and validation (`handeye_core::request`): any 48 bytes a client can
+//! Client request decoding and validation (`handeye_contract::request`): any 48 bytes a client can
 //! write into the control service decode to a request, encode back to the same bytes, and get an
 //! answer; an accepted request has every field it uses within the configured range.
 
 #![no_main]
 
-use handeye_core::config::daemon::DaemonConfig;
-use handeye_core::config::IpcOverrides;
-use handeye_core::ipc::{result, Mode, Status};
-use handeye_core::request::{decode, encode, validate, Policy, Valid, REQUEST_SIZE};
-use handeye_core::vec3::is_finite;
+use handeye_config::daemon::DaemonConfig;
+use handeye_config::IpcOverrides;
+use handeye_contract::ipc::{result, Mode, Status};
+use handeye_contract::request::{decode, encode, validate, Policy, Valid, REQUEST_SIZE};
+use handeye_contract::vec3::is_finite;
 use libfuzzer_sys::fuzz_target;
 use std::sync::OnceLock;
 

@@ -4,8 +4,8 @@
 
 #![no_main]
 
-use handeye_core::ipc::TrainingSample;
-use handeye_core::samples::{self, format_row, SampleError, HEADER};
+use handeye_contract::ipc::TrainingSample;
+use handeye_train::samples::{self, format_row, SampleError, HEADER};
 use libfuzzer_sys::fuzz_target;
 
 const FILE: &str = "fuzz.csv";

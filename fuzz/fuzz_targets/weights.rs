@@ -4,7 +4,7 @@
 
 #![no_main]
 
-use handeye_core::network::Mlp;
+use handeye_control::network::Mlp;
 use libfuzzer_sys::fuzz_target;
 
 const FILE: &str = "fuzz.json";

@@ -28,9 +28,9 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use handeye_core::config::{Check, RawIpc};
-use handeye_core::ipc::{FeatureSample, GroundTruth};
-use handeye_core::vec3::V3;
+use handeye_config::{Check, RawIpc};
+use handeye_contract::ipc::{FeatureSample, GroundTruth};
+use handeye_contract::vec3::V3;
 use sim_plant::arm::{Arm, ArmLimits};
 use sim_plant::hardware::{feature_sample, ArmSide, CameraSide, HardwareError, Rig};
 use sim_plant::run::{run_rig, LoopParams};
@@ -378,7 +378,7 @@ fn main() -> ExitCode {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::ipc::{validity, Command, CommandMode};
+    use handeye_contract::ipc::{validity, Command, CommandMode};
 
     const NOMINAL: Nominal = Nominal {
         f_px: 500.0,

@@ -20,7 +20,7 @@
 //! ping-pong, which sends its next ping only after the answer, sees one long round trip per
 //! stall: report both numbers.) Only for benchmarks: a real rig never waits for its controller.
 
-use handeye_core::latency::{new_histogram, Hist};
+use handeye_contract::latency::{new_histogram, Hist};
 
 /// Percentiles of the probe, ns, as printed at exit.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -6,8 +6,8 @@
 //! and without a usable command it brakes to rest at its maximum deceleration instead of
 //! coasting on.
 
-use handeye_core::config::plant::ArmConfig;
-use handeye_core::vec3::{self, V3};
+use handeye_config::plant::ArmConfig;
+use handeye_contract::vec3::{self, V3};
 
 /// Speeds below this (m/s) count as zero when braking, so that rounding cannot leave a
 /// residual velocity that takes one more step to remove.

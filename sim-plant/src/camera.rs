@@ -9,8 +9,8 @@
 //! at start-up so that nothing allocates in the loop.
 
 use crate::hardware::feature_sample;
-use handeye_core::config::plant::{CameraConfig, PhysicsConfig};
-use handeye_core::ipc::FeatureSample;
+use handeye_config::plant::{CameraConfig, PhysicsConfig};
+use handeye_contract::ipc::FeatureSample;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -236,8 +236,8 @@ pub fn latency_steps(latency_s: f64, physics_rate_hz: f64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::config::plant::PlantConfig;
-    use handeye_core::ipc::validity;
+    use handeye_config::plant::PlantConfig;
+    use handeye_contract::ipc::validity;
 
     fn frame_steps(physics: f64, camera: f64, steps: u64) -> Vec<u64> {
         let mut c = FrameClock::new(physics, camera);

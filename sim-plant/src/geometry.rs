@@ -6,7 +6,7 @@
 //! and object positions into that feature vector, or into "invalid" when the camera cannot see
 //! the object.
 //!
-//! The rotation convention and the projection themselves live in [`handeye_core::geometry`]
+//! The rotation convention and the projection themselves live in [`handeye_control::geometry`]
 //! (the config validator needs them to refuse an object that starts out of view), so this
 //! module only binds them to a validated configuration:
 //!
@@ -19,9 +19,9 @@
 //! Sign conventions: positive roll tilts the optical axis (camera +z) from base +z toward base −y;
 //! positive pitch tilts it toward base +x; positive yaw turns the camera x axis toward base +y.
 
-use handeye_core::config::plant::{CameraConfig, ObjectConfig};
-use handeye_core::geometry::{Mat3, StickView};
-use handeye_core::vec3::{self, V3};
+use handeye_config::plant::{CameraConfig, ObjectConfig};
+use handeye_contract::vec3::{self, V3};
+use handeye_control::geometry::{Mat3, StickView};
 
 /// The true state the camera looks at.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -85,7 +85,7 @@ impl Geometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::geometry::{mount_rotation, rotate};
+    use handeye_control::geometry::{mount_rotation, rotate};
 
     fn identity_geometry(stick_direction: V3, stick_length: f64) -> Geometry {
         Geometry {
@@ -159,7 +159,7 @@ mod tests {
         );
     }
 
-    // The rotation convention itself is tested in `handeye_core::geometry`.
+    // The rotation convention itself is tested in `handeye_control::geometry`.
 
     #[test]
     fn a_rotated_camera_sees_its_own_axis_at_the_centre() {

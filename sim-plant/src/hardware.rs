@@ -22,8 +22,8 @@
 //! [`ArmSide::rest`] once, then returns (the error, if any).
 
 use crate::watchdog::Watchdog;
-use handeye_core::ipc::{validity, Command, FeatureSample, GroundTruth};
-use handeye_core::vec3::V3;
+use handeye_contract::ipc::{validity, Command, FeatureSample, GroundTruth};
+use handeye_contract::vec3::V3;
 
 /// A failure at the hardware boundary. The loop stops on any of them and brings the arm to rest.
 #[derive(Debug, thiserror::Error)]
@@ -188,7 +188,7 @@ pub fn feature_sample(seq: u64, capture_time_ns: u64, feature: Option<V3>) -> Fe
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::ipc::CommandMode;
+    use handeye_contract::ipc::CommandMode;
 
     const MS: u64 = 1_000_000;
 

@@ -6,8 +6,8 @@
 //! `plant_latency`, where `handeyed` adds it to its reports (`docs/ipc.md` §3.9).
 
 use anyhow::{anyhow, Result};
-use handeye_core::ipc::{self, Command, IpcSettings, PlantLatency, BLOB_CAPACITY};
-use handeye_core::latency::{encode, new_histogram, rotor, Hist, Rotor, RotorPeer};
+use handeye_contract::ipc::{self, Command, IpcSettings, PlantLatency, BLOB_CAPACITY};
+use handeye_contract::latency::{encode, new_histogram, rotor, Hist, Rotor, RotorPeer};
 use iceoryx2::port::update_connections::UpdateConnections;
 use std::time::Duration;
 
@@ -156,7 +156,7 @@ pub fn spawn_reporter(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::latency::decode;
+    use handeye_contract::latency::decode;
 
     #[test]
     fn records_once_per_answered_frame_and_encodes() {

@@ -1,7 +1,7 @@
 //! Lockstep mode (`sim-plant --lockstep`): the plant advances one physics step only when the
 //! daemon's command for that step has arrived, on a simulated clock, as fast as the two
 //! processes can exchange messages. Same plant code as the real-time loop ([`crate::sim::Plant`]),
-//! same daemon code; only the clock differs. The protocol is in [`handeye_core::lockstep`] and
+//! same daemon code; only the clock differs. The protocol is in [`handeye_contract::lockstep`] and
 //! docs/ipc.md §6.
 //!
 //! Per step `k` (simulated time `EPOCH + k·dt`):
@@ -17,10 +17,12 @@
 use crate::run::RunStats;
 use crate::sim::Plant;
 use anyhow::{anyhow, Result};
-use handeye_core::clock::{monotonic_ns, Clock};
-use handeye_core::config::plant::PlantConfig;
-use handeye_core::ipc::{self, qos, service, Command, FeatureSample, GroundTruth, Permit, Tick};
-use handeye_core::lockstep::{step_time_ns, Backoff, RESEND_NS};
+use handeye_config::plant::PlantConfig;
+use handeye_contract::clock::{monotonic_ns, Clock};
+use handeye_contract::ipc::{
+    self, qos, service, Command, FeatureSample, GroundTruth, Permit, Tick,
+};
+use handeye_contract::lockstep::{step_time_ns, Backoff, RESEND_NS};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// How the lockstep plant is paced.

@@ -8,8 +8,8 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use handeye_core::config::plant::PlantConfig;
-use handeye_core::config::{ConfigError, IpcOverrides};
+use handeye_config::plant::PlantConfig;
+use handeye_config::{ConfigError, IpcOverrides};
 use sim_plant::run;
 use std::path::PathBuf;
 use std::process::ExitCode;

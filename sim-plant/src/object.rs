@@ -4,8 +4,8 @@
 //! velocity, variable velocity and an object that leaves the training space (Fig. 5). The
 //! trajectory is a pure function of simulation time, so runs are reproducible.
 
-use handeye_core::config::plant::{Motion, ObjectConfig};
-use handeye_core::vec3::{self, V3};
+use handeye_config::plant::{Motion, ObjectConfig};
+use handeye_contract::vec3::{self, V3};
 
 /// The object's trajectory.
 #[derive(Debug, Clone, PartialEq)]
@@ -204,7 +204,7 @@ mod tests {
 
     #[test]
     fn initial_offset_applies_from_time_zero() {
-        let cfg = handeye_core::config::plant::PlantConfig::from_toml_str(
+        let cfg = handeye_config::plant::PlantConfig::from_toml_str(
             "[object]\ninitial_offset = [0.01, 0.0, 0.0]\nmotion = \"constant-velocity\"\n",
             "t",
             &Default::default(),

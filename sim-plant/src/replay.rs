@@ -1,5 +1,5 @@
 //! The replay plant (`sim-plant replay FILE [--lockstep]`): plays a recording made by
-//! `handeyectl record` (`handeye_core::reclog`) back into a daemon instead of simulating.
+//! `handeyectl record` (`handeye_contract::reclog`) back into a daemon instead of simulating.
 //!
 //! - **Real time** ([`run_realtime`]): publishes the recorded feature samples (and ground truth)
 //!   at their original relative times, their time stamps shifted to now, and notifies
@@ -19,13 +19,13 @@
 //! the commands. The daemon must run the recorded session's configuration and network.
 
 use anyhow::{anyhow, bail, Result};
-use handeye_core::clock::monotonic_ns;
-use handeye_core::ipc::{
+use handeye_contract::clock::monotonic_ns;
+use handeye_contract::ipc::{
     self, qos, result, service, Command, CommandMode, FeatureSample, GroundTruth, IpcSettings,
     Request, RequestKind, Response, Tick, CONTRACT_VERSION,
 };
-use handeye_core::lockstep::{Backoff, RESEND_NS};
-use handeye_core::reclog::{self, Item, Recording};
+use handeye_contract::lockstep::{Backoff, RESEND_NS};
+use handeye_contract::reclog::{self, Item, Recording};
 use iceoryx2::prelude::*;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -547,7 +547,7 @@ pub fn run_realtime(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::reclog::{Ending, Header, Record};
+    use handeye_contract::reclog::{Ending, Header, Record};
 
     fn cmd(seq: u64, input_seq: u64, send: u64) -> Command {
         Command {

@@ -26,9 +26,9 @@ use crate::hardware::{ArmSide, CameraSide};
 use crate::latency::E2e;
 use crate::sim::Plant;
 use anyhow::{anyhow, Context, Result};
-use handeye_core::clock::monotonic_ns;
-use handeye_core::config::plant::PlantConfig;
-use handeye_core::ipc::{
+use handeye_config::plant::PlantConfig;
+use handeye_contract::clock::monotonic_ns;
+use handeye_contract::ipc::{
     self, qos, service, Command, FeatureSample, GroundTruth, IoxService, IpcSettings,
 };
 use std::sync::atomic::{AtomicBool, Ordering};

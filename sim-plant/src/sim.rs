@@ -20,10 +20,10 @@ use crate::camera::Camera;
 use crate::geometry::{Geometry, Scene};
 use crate::hardware::{ArmSide, CameraSide, HardwareError};
 use crate::object::Trajectory;
-use handeye_core::clock::Clock;
-use handeye_core::config::plant::PlantConfig;
-use handeye_core::ipc::{Command, FeatureSample, GroundTruth};
-use handeye_core::vec3::V3;
+use handeye_config::plant::PlantConfig;
+use handeye_contract::clock::Clock;
+use handeye_contract::ipc::{Command, FeatureSample, GroundTruth};
+use handeye_contract::vec3::V3;
 
 /// The command watchdog (it lives in [`crate::watchdog`], shared with hardware drivers).
 pub use crate::watchdog::Watchdog;
@@ -176,9 +176,9 @@ impl CameraSide for Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use handeye_core::clock::MockClock;
-    use handeye_core::config::plant::PlantConfig;
-    use handeye_core::ipc::{validity, CommandMode};
+    use handeye_config::plant::PlantConfig;
+    use handeye_contract::clock::MockClock;
+    use handeye_contract::ipc::{validity, CommandMode};
 
     const MS: u64 = 1_000_000;
 

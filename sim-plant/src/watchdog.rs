@@ -7,8 +7,8 @@
 //! Everything else (no command yet, a stale one, a Rest command, an unknown mode, a non-finite
 //! acceleration) means: brake to rest. Pure logic, no I/O, no allocation.
 
-use handeye_core::ipc::{Command, CommandMode};
-use handeye_core::vec3::{self, V3};
+use handeye_contract::ipc::{Command, CommandMode};
+use handeye_contract::vec3::{self, V3};
 
 /// The newest command received, as judged on receipt.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -15,9 +15,9 @@ fn printed_config_round_trips() {
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("printed.toml");
     std::fs::write(&p, &out.stdout).unwrap();
-    let back = handeye_core::config::plant::PlantConfig::from_file(
+    let back = handeye_config::plant::PlantConfig::from_file(
         Some(&p),
-        &handeye_core::config::IpcOverrides::default(),
+        &handeye_config::IpcOverrides::default(),
     );
     assert!(back.is_ok(), "{back:?}");
     let _ = std::fs::remove_dir_all(&dir);
@@ -26,8 +26,8 @@ fn printed_config_round_trips() {
 #[test]
 fn shipped_config_file_is_the_defaults() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/sim-plant.toml");
-    let ov = handeye_core::config::IpcOverrides::default();
-    let from_file = handeye_core::config::plant::PlantConfig::from_file(Some(&path), &ov).unwrap();
-    let defaults = handeye_core::config::plant::PlantConfig::from_file(None, &ov).unwrap();
+    let ov = handeye_config::IpcOverrides::default();
+    let from_file = handeye_config::plant::PlantConfig::from_file(Some(&path), &ov).unwrap();
+    let defaults = handeye_config::plant::PlantConfig::from_file(None, &ov).unwrap();
     assert_eq!(from_file.to_toml(), defaults.to_toml());
 }

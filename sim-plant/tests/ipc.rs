@@ -2,7 +2,7 @@
 //! truth, obeys fresh Track commands, brakes to rest when they stop, and exits 0 on SIGTERM.
 //! Each run uses its own service prefix and iceoryx2 root so that it cannot disturb others.
 
-use handeye_core::ipc::{
+use handeye_contract::ipc::{
     self, qos, service, validity, Command, CommandMode, FeatureSample, GroundTruth, IpcSettings,
 };
 use std::process::{Child, Command as Process, Stdio};
@@ -98,7 +98,7 @@ fn serves_features_obeys_commands_and_stops_on_sigterm() {
                 seq,
                 accel: [0.5, 0.0, 0.0],
                 mode: CommandMode::Track as u32,
-                send_time_ns: handeye_core::clock::monotonic_ns(),
+                send_time_ns: handeye_contract::clock::monotonic_ns(),
                 ..Default::default()
             })
             .unwrap();

@@ -331,17 +331,17 @@ impl Drop for Instance {
 
 /// Reads ground truth straight from the plant over iceoryx2.
 pub struct Observer {
-    _node: iceoryx2::prelude::Node<handeye_core::ipc::IoxService>,
+    _node: iceoryx2::prelude::Node<handeye_contract::ipc::IoxService>,
     sub: iceoryx2::port::subscriber::Subscriber<
-        handeye_core::ipc::IoxService,
-        handeye_core::ipc::GroundTruth,
+        handeye_contract::ipc::IoxService,
+        handeye_contract::ipc::GroundTruth,
         (),
     >,
 }
 
 impl Observer {
     fn new(inst: &Instance) -> Self {
-        let settings = handeye_core::ipc::IpcSettings {
+        let settings = handeye_contract::ipc::IpcSettings {
             service_prefix: inst.prefix.clone(),
             iceoryx2_root: inst.iox_root.display().to_string(),
             ..Default::default()
@@ -349,26 +349,26 @@ impl Observer {
         let node = settings
             .node(&format!("it_observer_{}", std::process::id()))
             .expect("observer node");
-        let svc = handeye_core::ipc::open_stream::<handeye_core::ipc::GroundTruth>(
+        let svc = handeye_contract::ipc::open_stream::<handeye_contract::ipc::GroundTruth>(
             &node,
             &settings,
-            handeye_core::ipc::service::GROUND_TRUTH,
-            handeye_core::ipc::qos::LATEST_BUFFER,
+            handeye_contract::ipc::service::GROUND_TRUTH,
+            handeye_contract::ipc::qos::LATEST_BUFFER,
         )
         .expect("ground truth service");
         let sub = svc
             .subscriber_builder()
-            .buffer_size(handeye_core::ipc::qos::LATEST_BUFFER)
+            .buffer_size(handeye_contract::ipc::qos::LATEST_BUFFER)
             .create()
             .expect("ground truth subscriber");
         Self { _node: node, sub }
     }
 
     /// Newest ground truth within `guard`.
-    pub fn newest(&self, guard: Duration) -> handeye_core::ipc::GroundTruth {
+    pub fn newest(&self, guard: Duration) -> handeye_contract::ipc::GroundTruth {
         let start = Instant::now();
         loop {
-            if let Some(g) = handeye_core::ipc::take_newest(&self.sub) {
+            if let Some(g) = handeye_contract::ipc::take_newest(&self.sub) {
                 return g;
             }
             assert!(

@@ -6,7 +6,7 @@ use super::file::Scenario;
 use super::run::{self, error_plot, Outcome};
 use crate::conn::ConnArgs;
 use anyhow::{bail, Context};
-use handeye_core::mapping::ControllerKind;
+use handeye_control::mapping::ControllerKind;
 use std::fmt::Write;
 use std::path::{Component, Path, PathBuf};
 

@@ -4,11 +4,11 @@
 //! reason. The `[plant]` and `[daemon]` sections are complete `sim-plant` and `handeyed`
 //! configurations, validated by their own validators.
 
-use handeye_core::config::daemon::{DaemonConfig, RawDaemonConfig, WeightsSource};
-use handeye_core::config::plant::{PlantConfig, RawPlantConfig};
-use handeye_core::config::{parse_toml, Check, ConfigError};
-use handeye_core::mapping::ControllerKind;
-use handeye_core::metrics::MetricParams;
+use crate::metrics::MetricParams;
+use handeye_config::daemon::{DaemonConfig, RawDaemonConfig, WeightsSource};
+use handeye_config::plant::{PlantConfig, RawPlantConfig};
+use handeye_config::{parse_toml, Check, ConfigError};
+use handeye_control::mapping::ControllerKind;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 

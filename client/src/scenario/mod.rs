@@ -9,7 +9,7 @@ pub mod run;
 pub mod svg;
 
 use crate::conn::ConnArgs;
-use handeye_core::mapping::ControllerKind;
+use handeye_control::mapping::ControllerKind;
 use std::path::{Path, PathBuf};
 
 /// `scenario` subcommands.

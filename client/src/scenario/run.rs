@@ -4,7 +4,7 @@
 //! with the features, commands and regime, and writes `trace.csv`, `metrics.json` and the plots.
 //!
 //! In real time the plant runs against CLOCK_MONOTONIC and this process observes it. With
-//! `lockstep` (`handeye_core::lockstep`) this process is the driver: it permits the plant one
+//! `lockstep` (`handeye_contract::lockstep`) this process is the driver: it permits the plant one
 //! camera frame's worth of steps at a time, waits until they are done, reads everything they
 //! produced (no buffer can overflow), and sets each target exactly at its step, between two
 //! chunks; the run is then deterministic and faster than real time.
@@ -12,16 +12,16 @@
 use super::file::Scenario;
 use super::svg::{Plot, Series, PALETTE};
 use crate::conn::{Conn, ConnArgs};
+use crate::metrics::{self, Metrics, Row};
 use crate::procs::Children;
 use anyhow::{anyhow, bail, Context};
-use handeye_core::ipc::{
+use handeye_contract::ipc::{
     self, qos, result, service, validity, Command, CommandMode, FeatureSample, GroundTruth, Permit,
     Request, RequestKind,
 };
-use handeye_core::lockstep::{Backoff, RESEND_NS};
-use handeye_core::mapping::ControllerKind;
-use handeye_core::metrics::{self, Metrics, Row};
-use handeye_core::vec3::{norm, sub, V3};
+use handeye_contract::lockstep::{Backoff, RESEND_NS};
+use handeye_contract::vec3::{norm, sub, V3};
+use handeye_control::mapping::ControllerKind;
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -3,8 +3,8 @@
 use super::*;
 use crate::hardware::{feature_sample, HardwareError};
 use crate::watchdog::Watchdog;
-use handeye_core::ipc::CommandMode;
-use handeye_core::vec3::V3;
+use handeye_contract::ipc::CommandMode;
+use handeye_contract::vec3::V3;
 use std::cell::Cell;
 
 const MS: u64 = 1_000_000;

@@ -33,11 +33,11 @@ fn collect_then_train_then_load() {
     );
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some(handeye_core::samples::HEADER));
+    assert_eq!(lines.next(), Some(handeye_train::samples::HEADER));
     assert_eq!(lines.count(), 150);
-    let rows = handeye_core::samples::load(&csv).expect("parses");
+    let rows = handeye_train::samples::load(&csv).expect("parses");
     // The arm really moved: commanded accelerations and feature velocities vary.
-    let spread = |f: &dyn Fn(&handeye_core::samples::Sample) -> f64| {
+    let spread = |f: &dyn Fn(&handeye_train::samples::Sample) -> f64| {
         let v: Vec<f64> = rows.iter().map(f).collect();
         v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
     };
@@ -118,7 +118,7 @@ fn collect_interrupted_keeps_whole_rows() {
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
     child.wait().unwrap();
-    let rows = handeye_core::samples::load(&csv).expect("whole rows only");
+    let rows = handeye_train::samples::load(&csv).expect("whole rows only");
     assert!(!rows.is_empty());
     let _ = inst.ctl(&["stop"]);
 }
@@ -127,7 +127,7 @@ fn collect_interrupted_keeps_whole_rows() {
 fn retraining_on_the_committed_samples_reaches_the_committed_validation_error() {
     let inst = Instance::new("retrain");
     let root = handeye_tests::repo_root();
-    let committed = handeye_core::network::Mlp::load(&root.join("config/weights/default.json"))
+    let committed = handeye_control::network::Mlp::load(&root.join("config/weights/default.json"))
         .expect("committed weights");
     let info = committed.training.clone();
     assert_eq!(
@@ -160,7 +160,7 @@ fn retraining_on_the_committed_samples_reaches_the_committed_validation_error() 
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let again = handeye_core::network::Mlp::load(&out_path)
+    let again = handeye_control::network::Mlp::load(&out_path)
         .unwrap()
         .training;
     // Same data, sizes and seed: the validation error is the committed one (to 25 %; it is

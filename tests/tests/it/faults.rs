@@ -49,7 +49,7 @@ fn arm_comes_to_rest_when_the_feature_stream_stops() {
     let mut moving = false;
     for _ in 0..200 {
         let g = obs.newest(Duration::from_secs(5));
-        if handeye_core::vec3::norm(g.hand_vel) > 0.01 {
+        if handeye_contract::vec3::norm(g.hand_vel) > 0.01 {
             moving = true;
             break;
         }
@@ -66,7 +66,7 @@ fn arm_comes_to_rest_when_the_feature_stream_stops() {
     let start = std::time::Instant::now();
     loop {
         let g = obs.newest(Duration::from_secs(5));
-        if handeye_core::vec3::norm(g.hand_vel) == 0.0 {
+        if handeye_contract::vec3::norm(g.hand_vel) == 0.0 {
             break;
         }
         assert!(
@@ -91,7 +91,7 @@ fn daemon_killed_plant_watchdog_brings_arm_to_rest() {
     let start = std::time::Instant::now();
     loop {
         let g = obs.newest(Duration::from_secs(5));
-        if handeye_core::vec3::norm(g.hand_vel) > 0.02 {
+        if handeye_contract::vec3::norm(g.hand_vel) > 0.02 {
             break;
         }
         assert!(
@@ -105,7 +105,7 @@ fn daemon_killed_plant_watchdog_brings_arm_to_rest() {
     let start = std::time::Instant::now();
     loop {
         let g = obs.newest(Duration::from_secs(5));
-        if g.resting == 1 && handeye_core::vec3::norm(g.hand_vel) == 0.0 {
+        if g.resting == 1 && handeye_contract::vec3::norm(g.hand_vel) == 0.0 {
             break;
         }
         assert!(

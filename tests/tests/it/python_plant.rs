@@ -8,7 +8,7 @@
 //! use creates, from PyPI) the venv `target/py`. If that fails the test fails and says how to
 //! make the venv: it never skips.
 
-use handeye_core::vec3;
+use handeye_contract::vec3;
 use handeye_tests::{num, repo_root, Instance, Pid};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -211,7 +211,7 @@ fn converge(inst: &Instance, hold: Duration) -> (f64, f64) {
 fn python_plant_collects_trains_and_tracks() {
     let python = python();
     let mut inst = Instance::new("pyplant");
-    let home = handeye_core::config::plant::PlantConfig::from_file(None, &Default::default())
+    let home = handeye_config::plant::PlantConfig::from_file(None, &Default::default())
         .expect("default plant config")
         .object
         .home;
@@ -239,7 +239,7 @@ fn python_plant_collects_trains_and_tracks() {
                 "3",
             ],
         );
-        let rows = handeye_core::samples::load(&csv).expect("sample file");
+        let rows = handeye_train::samples::load(&csv).expect("sample file");
         assert_eq!(rows.len(), 600);
         let spread = |i: usize| {
             let v = rows.iter().map(|r| r.output[i]);

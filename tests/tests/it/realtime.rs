@@ -2,7 +2,7 @@
 //! asserts a duration: the tests hold whether or not the system permits SCHED_FIFO, pinning,
 //! memory locking and /dev/cpu_dma_latency (root or not), and on a loaded machine.
 
-use handeye_core::latency::parse_log;
+use handeye_contract::latency::parse_log;
 use handeye_tests::{num, Instance};
 use std::time::Duration;
 

@@ -4,11 +4,11 @@
 //! garbage features cannot make the daemon command anything but rest or limited motion.
 
 use crate::faults_loop::{Rig, MOVING};
-use handeye_core::ipc::{
+use handeye_contract::ipc::{
     self, qos, result, service, validity, Command, CommandMode, FeatureSample, Mode, Request,
     RequestKind,
 };
-use handeye_core::vec3::{is_finite, norm};
+use handeye_contract::vec3::{is_finite, norm};
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::time::{Duration, Instant};
 
@@ -67,11 +67,9 @@ fn every_request_field_is_validated_over_the_wire() {
     let mut rig = Rig::new("reqfields");
     rig.daemon("[collect]\nmax_samples = 1000\n");
     let before = rig.wait("daemon up", Duration::from_secs(30), |_| true);
-    let cfg = handeye_core::config::daemon::DaemonConfig::load(
-        None,
-        &handeye_core::config::IpcOverrides::default(),
-    )
-    .unwrap();
+    let cfg =
+        handeye_config::daemon::DaemonConfig::load(None, &handeye_config::IpcOverrides::default())
+            .unwrap();
     let target = |t: [f64; 3]| Request {
         kind: RequestKind::SetTarget as u32,
         target: t,
@@ -168,7 +166,7 @@ fn a_malicious_plant_cannot_make_the_daemon_command_motion() {
             .buffer_size(qos::LATEST_BUFFER)
             .create()
             .expect("subscriber");
-    let now = handeye_core::clock::monotonic_ns;
+    let now = handeye_contract::clock::monotonic_ns;
     let garbage = |k: u64| -> FeatureSample {
         let mut f = FeatureSample {
             seq: 1_000 + k,

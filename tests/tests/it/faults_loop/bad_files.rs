@@ -172,7 +172,7 @@ fn malformed_weights_and_sample_files_are_refused_naming_file_and_reason() {
             "expected {needle:?}: {err}"
         );
     }
-    let header = handeye_core::samples::HEADER;
+    let header = handeye_train::samples::HEADER;
     let row = "1,2,3,4,5,6,7,8,9,10,11,12";
     let sample_cases: Vec<(String, &str)> = vec![
         ("x,y,z\n".into(), "s.csv:1:"),

@@ -66,7 +66,7 @@ fn signals_during_collect_keep_whole_rows() {
         };
         let text = std::fs::read_to_string(&csv).unwrap();
         assert!(text.ends_with('\n'), "{victim}/{sig}: torn last row");
-        let rows = handeye_core::samples::load(&csv)
+        let rows = handeye_train::samples::load(&csv)
             .unwrap_or_else(|e| panic!("{victim}/{sig}: whole rows only: {e}"));
         assert!(rows.len() > 20, "{victim}/{sig}: {} rows kept", rows.len());
         assert_eq!(rows.len(), text.lines().count() - 1);

@@ -157,7 +157,7 @@ fn daemon_kill_loop(n: usize) {
         loop {
             let g = rig.truth();
             if g.last()
-                .is_some_and(|g| g.resting == 1 && handeye_core::vec3::norm(g.hand_vel) == 0.0)
+                .is_some_and(|g| g.resting == 1 && handeye_contract::vec3::norm(g.hand_vel) == 0.0)
             {
                 break;
             }

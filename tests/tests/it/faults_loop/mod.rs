@@ -19,7 +19,7 @@ mod bad_files;
 mod collect_signals;
 mod kills;
 
-use handeye_core::ipc::{
+use handeye_contract::ipc::{
     self, qos, result, service, GroundTruth, IoxService, IpcSettings, Request, RequestKind,
     Response, Status,
 };

@@ -1,0 +1,435 @@
+//! `handeyed` configuration: raw TOML sections and the validated [`DaemonConfig`].
+//!
+//! Defaults are the paper's where the paper gives a value (c1 = 40, c2 = 0.5, d1 = 0.003,
+//! d2 = 0.001, H = 40) and otherwise what `docs/method.md` argues for. Every key is documented in
+//! `config/README.md`.
+
+mod mapping;
+mod raw;
+pub use mapping::{load_mapping, validate_mapping, MappingError};
+pub use raw::*;
+
+use super::{parse_toml, read_toml, Check, ConfigError, IpcOverrides, RawIpc};
+use handeye_contract::ipc::IpcSettings;
+use handeye_control::controller::ControllerParams;
+use handeye_control::generator::GeneratorParams;
+use std::path::{Path, PathBuf};
+
+/// How a new frame is noticed in [`Trigger::Frame`] mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameWait {
+    /// Sleep on the plant's `frame_event` notification (iceoryx2 event).
+    Event,
+    /// Busy-poll the feature subscriber.
+    Poll,
+}
+
+/// What starts a servo cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Trigger {
+    /// Absolute deadlines every period.
+    FixedRate,
+    /// A new feature sample; the period is a watchdog.
+    Frame(FrameWait),
+    /// A [`handeye_contract::ipc::Tick`] from a lockstep plant: one cycle per tick, on the plant's
+    /// simulated clock (scenario runs and replays, never a real arm).
+    Lockstep,
+}
+
+impl Trigger {
+    /// The wire value ([`handeye_contract::ipc::trigger`]).
+    pub fn code(self) -> u32 {
+        match self {
+            Self::FixedRate => handeye_contract::ipc::trigger::FIXED_RATE,
+            Self::Frame(FrameWait::Event) => handeye_contract::ipc::trigger::FRAME_EVENT,
+            Self::Frame(FrameWait::Poll) => handeye_contract::ipc::trigger::FRAME_POLL,
+            Self::Lockstep => handeye_contract::ipc::trigger::LOCKSTEP,
+        }
+    }
+}
+
+/// Validated `[rt]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RtParams {
+    /// SCHED_FIFO priority; 0 = SCHED_OTHER.
+    pub priority: u32,
+    /// CPU index, or None = no pinning.
+    pub cpu: Option<usize>,
+    /// Lock memory.
+    pub lock_memory: bool,
+    /// Stack prefault, bytes.
+    pub prefault_stack_bytes: usize,
+    /// Hold /dev/cpu_dma_latency at 0.
+    pub cpu_dma_latency: bool,
+}
+
+/// Validated `[report]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportParams {
+    /// Interval, ns.
+    pub interval_ns: u64,
+    /// Intervals kept for the log.
+    pub log_intervals: usize,
+    /// Final report path (None: none written).
+    pub final_path: Option<PathBuf>,
+}
+
+/// Number of CPUs configured on this machine (the valid `rt.cpu` indices are below it).
+pub fn cpu_count() -> usize {
+    // SAFETY: sysconf has no memory-safety preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) };
+    if n < 1 {
+        1
+    } else {
+        n as usize
+    }
+}
+
+pub use handeye_control::exploration::CollectParams;
+
+/// Where the network comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum WeightsSource {
+    /// The default network compiled into the binary.
+    Builtin,
+    /// No network: tracking is refused, collecting works.
+    None,
+    /// A weights file.
+    File(PathBuf),
+}
+
+/// The validated daemon configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaemonConfig {
+    /// The file it came from (or `<defaults>`).
+    pub source: String,
+    /// IPC instance.
+    pub ipc: IpcSettings,
+    /// Loop period, ns.
+    pub period_ns: u64,
+    /// Max feature age, ns.
+    pub max_feature_age_ns: u64,
+    /// Status topic period, ns.
+    pub status_period_ns: u64,
+    /// Generator parameters.
+    pub generator: GeneratorParams,
+    /// m/s².
+    pub max_accel: f64,
+    /// m/s.
+    pub max_speed: f64,
+    /// Network source.
+    pub weights: WeightsSource,
+    /// Bias cancellation on.
+    pub cancel_bias: bool,
+    /// The controller and its parameters (`[mapping]` controller keys).
+    pub mapping: handeye_control::mapping::MappingSettings,
+    /// Target range, lower corner.
+    pub target_min: [f64; 3],
+    /// Target range, upper corner.
+    pub target_max: [f64; 3],
+    /// Corrupt-feature bound on |x|, |y|.
+    pub max_abs_xy: f64,
+    /// Corrupt-feature bound on z.
+    pub max_z: f64,
+    /// Exploration.
+    pub collect: CollectParams,
+    /// What starts a servo cycle.
+    pub trigger: Trigger,
+    /// Real-time measures.
+    pub rt: RtParams,
+    /// Latency reports.
+    pub report: ReportParams,
+}
+
+/// Highest loop rate accepted (the loop cannot reliably do more on a general-purpose kernel).
+pub const MAX_RATE_HZ: f64 = 10_000.0;
+
+impl RawDaemonConfig {
+    /// Validates into a [`DaemonConfig`]; `file` names the source in errors.
+    pub fn validate(&self, file: &str) -> Result<DaemonConfig, ConfigError> {
+        let c = Check::new(file);
+        let ipc = self.ipc.validate(&c)?;
+        let rate = c.range("servo.rate_hz", self.servo.rate_hz, 1.0, MAX_RATE_HZ)?;
+        let period_ns = (1e9 / rate).round() as u64;
+        let age = c.positive(
+            "servo.max_feature_age_ms",
+            self.servo.max_feature_age_ms,
+            10_000.0,
+        )?;
+        if (age * 1e6).round() < period_ns as f64 {
+            return Err(c.err(
+                "servo.max_feature_age_ms",
+                format!(
+                    "{age} ms is shorter than one servo period ({} ms at {rate} Hz): every \
+                     feature would be stale by the next cycle",
+                    period_ns as f64 / 1e6
+                ),
+            ));
+        }
+        let status = c.range(
+            "servo.status_rate_hz",
+            self.servo.status_rate_hz,
+            0.1,
+            1000.0,
+        )?;
+        let g = &self.generator;
+        let c1 = c.positive("generator.c1", g.c1, 1e6)?;
+        let c2 = c.range("generator.c2", g.c2, 0.0, 1.0)?;
+        let d1 = c.positive("generator.d1", g.d1, 10.0)?;
+        let d2 = c.positive("generator.d2", g.d2, 10.0)?;
+        if d2 >= d1 {
+            return Err(c.err(
+                "generator.d2",
+                format!("d2 = {d2} must be smaller than d1 = {d1}"),
+            ));
+        }
+        let pi_step_s = c.positive("generator.pi_step_s", g.pi_step_s, 100.0)?;
+        if pi_step_s * 1e9 < period_ns as f64 {
+            return Err(c.err(
+                "generator.pi_step_s",
+                format!("{pi_step_s} s is shorter than the servo period"),
+            ));
+        }
+        let generator = GeneratorParams {
+            c1,
+            c2,
+            d1,
+            d2,
+            pi_step_s,
+            approach_gain: c.positive("generator.approach_gain", g.approach_gain, 1e4)?,
+            speed_ramp: c.positive("generator.speed_ramp", g.speed_ramp, 1e6)?,
+            max_feature_speed: c.positive(
+                "generator.max_feature_speed",
+                g.max_feature_speed,
+                1e3,
+            )?,
+            low_hand_speed: c.positive("generator.low_hand_speed", g.low_hand_speed, 100.0)?,
+            max_hand_speed: 0.0,
+        };
+        let max_accel = c.positive("limits.max_accel", self.limits.max_accel, 1000.0)?;
+        let max_speed = c.positive("limits.max_speed", self.limits.max_speed, 100.0)?;
+        let mut generator = generator;
+        generator.max_hand_speed = max_speed;
+        if generator.low_hand_speed >= max_speed {
+            return Err(c.err(
+                "generator.low_hand_speed",
+                format!(
+                    "{} m/s must be below limits.max_speed = {max_speed}",
+                    generator.low_hand_speed
+                ),
+            ));
+        }
+        let weights = match self.mapping.weights.as_str() {
+            "builtin" => WeightsSource::Builtin,
+            "none" => WeightsSource::None,
+            "" => {
+                return Err(c.err(
+                    "mapping.weights",
+                    "empty; use \"builtin\", \"none\" or a path",
+                ))
+            }
+            p => WeightsSource::File(PathBuf::from(p)),
+        };
+        let mapping = mapping::validate_mapping(&self.mapping, &c, max_accel)?;
+        let f = &self.features;
+        let target_min = c.vec3("features.target_min", f.target_min, -100.0, 100.0)?;
+        let target_max = c.vec3("features.target_max", f.target_max, -100.0, 100.0)?;
+        for i in 0..3 {
+            if target_min[i] >= target_max[i] {
+                return Err(c.err(
+                    &format!("features.target_max[{i}]"),
+                    format!(
+                        "{} must exceed target_min[{i}] = {}",
+                        target_max[i], target_min[i]
+                    ),
+                ));
+            }
+        }
+        if target_min[2] <= 0.0 {
+            return Err(c.err(
+                "features.target_min[2]",
+                "z (stick length in the image) must be > 0",
+            ));
+        }
+        let max_abs_xy = c.positive("features.max_abs_xy", f.max_abs_xy, 1e6)?;
+        let max_z = c.positive("features.max_z", f.max_z, 1e6)?;
+        let k = &self.collect;
+        let collect = CollectParams {
+            half_extent: c.positive("collect.half_extent", k.half_extent, 10.0)?,
+            max_speed: c.positive("collect.max_speed", k.max_speed, 100.0)?,
+            max_accel: c.positive("collect.max_accel", k.max_accel, 1000.0)?,
+            segment_s: c.positive("collect.segment_s", k.segment_s, 1000.0)?,
+            smoothing_s: c.positive("collect.smoothing_s", k.smoothing_s, 100.0)?,
+            sample_interval_s: c.positive(
+                "collect.sample_interval_ms",
+                k.sample_interval_ms,
+                60_000.0,
+            )? / 1000.0,
+            max_samples: if k.max_samples == 0 {
+                return Err(c.err("collect.max_samples", "must be at least 1"));
+            } else {
+                k.max_samples
+            },
+        };
+        let trigger = match self.servo.trigger.as_str() {
+            "fixed-rate" => Trigger::FixedRate,
+            "frame" => Trigger::Frame(match self.servo.frame_wait.as_str() {
+                "event" => FrameWait::Event,
+                "poll" => FrameWait::Poll,
+                other => {
+                    return Err(c.err(
+                        "servo.frame_wait",
+                        format!("{other:?}: use \"event\" or \"poll\""),
+                    ))
+                }
+            }),
+            "lockstep" => Trigger::Lockstep,
+            other => {
+                return Err(c.err(
+                    "servo.trigger",
+                    format!("{other:?}: use \"fixed-rate\", \"frame\" or \"lockstep\""),
+                ))
+            }
+        };
+        if !matches!(self.servo.frame_wait.as_str(), "event" | "poll") {
+            return Err(c.err(
+                "servo.frame_wait",
+                format!("{:?}: use \"event\" or \"poll\"", self.servo.frame_wait),
+            ));
+        }
+        let r = &self.rt;
+        if r.priority > 99 {
+            return Err(c.err(
+                "rt.priority",
+                format!(
+                    "{} is outside [0, 99] (1..=99: SCHED_FIFO, 0: SCHED_OTHER)",
+                    r.priority
+                ),
+            ));
+        }
+        let ncpu = cpu_count();
+        let cpu = match r.cpu {
+            -1 => None,
+            n if n >= 0 && (n as usize) < ncpu => Some(n as usize),
+            n => {
+                return Err(c.err(
+                    "rt.cpu",
+                    format!(
+                        "{n}: this machine has {ncpu} CPUs (0..={}); -1 = no pinning",
+                        ncpu - 1
+                    ),
+                ))
+            }
+        };
+        if r.prefault_stack_kib > 65_536 {
+            return Err(c.err(
+                "rt.prefault_stack_kib",
+                format!("{} is outside [0, 65536]", r.prefault_stack_kib),
+            ));
+        }
+        let rt = RtParams {
+            priority: r.priority,
+            cpu,
+            lock_memory: r.lock_memory,
+            prefault_stack_bytes: r.prefault_stack_kib as usize * 1024,
+            cpu_dma_latency: r.cpu_dma_latency,
+        };
+        let p = &self.report;
+        let interval_ms = c.range("report.interval_ms", p.interval_ms, 10.0, 3_600_000.0)?;
+        if !(1..=100_000).contains(&p.log_intervals) {
+            return Err(c.err(
+                "report.log_intervals",
+                format!("{} is outside [1, 100000]", p.log_intervals),
+            ));
+        }
+        let report = ReportParams {
+            interval_ns: (interval_ms * 1e6) as u64,
+            log_intervals: p.log_intervals as usize,
+            final_path: if p.final_path.is_empty() {
+                None
+            } else {
+                Some(PathBuf::from(&p.final_path))
+            },
+        };
+        Ok(DaemonConfig {
+            source: file.into(),
+            ipc,
+            period_ns,
+            max_feature_age_ns: (age * 1e6) as u64,
+            status_period_ns: (1e9 / status) as u64,
+            generator,
+            max_accel,
+            max_speed,
+            weights,
+            cancel_bias: self.mapping.cancel_bias,
+            mapping,
+            target_min,
+            target_max,
+            max_abs_xy,
+            max_z,
+            collect,
+            trigger,
+            rt,
+            report,
+        })
+    }
+}
+
+impl DaemonConfig {
+    /// Parses and validates TOML text.
+    pub fn from_toml_str(text: &str, file: &str, ov: &IpcOverrides) -> Result<Self, ConfigError> {
+        let mut raw: RawDaemonConfig = parse_toml(text, file)?;
+        ov.apply(&mut raw.ipc);
+        raw.validate(file)
+    }
+
+    /// Loads a file, or the embedded defaults when `path` is None.
+    pub fn load(path: Option<&Path>, ov: &IpcOverrides) -> Result<Self, ConfigError> {
+        let (mut raw, file) = match path {
+            Some(p) => (read_toml::<RawDaemonConfig>(p)?, p.display().to_string()),
+            None => (RawDaemonConfig::default(), "<defaults>".to_string()),
+        };
+        ov.apply(&mut raw.ipc);
+        raw.validate(&file)
+    }
+
+    /// Loop period in seconds.
+    pub fn period_s(&self) -> f64 {
+        self.period_ns as f64 * 1e-9
+    }
+
+    /// The request policy of a daemon running this config, with or without a network.
+    pub fn policy(&self, has_network: bool) -> handeye_contract::request::Policy {
+        handeye_contract::request::Policy {
+            target_min: self.target_min,
+            target_max: self.target_max,
+            max_samples: self.collect.max_samples,
+            has_network,
+        }
+    }
+
+    /// True when `t` lies inside the accepted target range.
+    pub fn target_in_range(&self, t: [f64; 3]) -> bool {
+        (0..3).all(|i| t[i] >= self.target_min[i] && t[i] <= self.target_max[i])
+    }
+}
+
+/// The controller's parameters are a subset of the daemon's config.
+impl From<&DaemonConfig> for ControllerParams {
+    fn from(c: &DaemonConfig) -> Self {
+        Self {
+            generator: c.generator,
+            period_s: c.period_s(),
+            max_accel: c.max_accel,
+            max_speed: c.max_speed,
+            max_feature_age_ns: c.max_feature_age_ns,
+            cancel_bias: c.cancel_bias,
+            max_abs_xy: c.max_abs_xy,
+            max_z: c.max_z,
+            collect: c.collect.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,289 @@
+//! The raw `handeyed` TOML document: one struct per section, exactly as written, with the
+//! defaults of every key (validated into [`super::DaemonConfig`] by
+//! [`RawDaemonConfig::validate`]).
+
+use super::RawIpc;
+use handeye_control::generator::GeneratorParams;
+use serde::{Deserialize, Serialize};
+
+/// The whole raw document.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawDaemonConfig {
+    /// `[ipc]`.
+    pub ipc: RawIpc,
+    /// `[servo]`.
+    pub servo: RawServo,
+    /// `[generator]`.
+    pub generator: RawGenerator,
+    /// `[limits]`.
+    pub limits: RawLimits,
+    /// `[mapping]`.
+    pub mapping: RawMapping,
+    /// `[features]`.
+    pub features: RawFeatures,
+    /// `[collect]`.
+    pub collect: RawCollect,
+    /// `[rt]`.
+    pub rt: RawRt,
+    /// `[report]`.
+    pub report: RawReport,
+}
+
+/// `[servo]`: the fixed-rate loop.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawServo {
+    /// Loop rate, Hz.
+    pub rate_hz: f64,
+    /// Newest feature older than this (ms) → arm to rest, plant reported lost.
+    pub max_feature_age_ms: f64,
+    /// Rate of the status topic, Hz.
+    pub status_rate_hz: f64,
+    /// What starts a cycle: "fixed-rate" or "frame".
+    pub trigger: String,
+    /// In frame mode, how a new frame is noticed: "event" or "poll".
+    pub frame_wait: String,
+}
+
+impl Default for RawServo {
+    fn default() -> Self {
+        Self {
+            rate_hz: 1000.0,
+            max_feature_age_ms: 50.0,
+            status_rate_hz: 20.0,
+            trigger: "fixed-rate".into(),
+            frame_wait: "event".into(),
+        }
+    }
+}
+
+/// `[rt]`: real-time measures for the servo thread.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawRt {
+    /// SCHED_FIFO priority 1..=99; 0 = SCHED_OTHER.
+    pub priority: u32,
+    /// CPU to pin the servo thread to; -1 = no pinning.
+    pub cpu: i64,
+    /// mlockall(MCL_CURRENT | MCL_FUTURE).
+    pub lock_memory: bool,
+    /// Stack touched before the loop, KiB.
+    pub prefault_stack_kib: u64,
+    /// Hold /dev/cpu_dma_latency at 0.
+    pub cpu_dma_latency: bool,
+}
+
+impl Default for RawRt {
+    fn default() -> Self {
+        Self {
+            priority: 80,
+            cpu: 1,
+            lock_memory: true,
+            prefault_stack_kib: 256,
+            cpu_dma_latency: true,
+        }
+    }
+}
+
+/// `[report]`: latency histograms and reports.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawReport {
+    /// Length of one reporting interval, ms.
+    pub interval_ms: f64,
+    /// Intervals kept for the interval log.
+    pub log_intervals: u64,
+    /// Where SIGTERM writes the final JSON report (and the interval log beside it); empty = none.
+    pub final_path: String,
+}
+
+impl Default for RawReport {
+    fn default() -> Self {
+        Self {
+            interval_ms: 1000.0,
+            log_intervals: 600,
+            final_path: String::new(),
+        }
+    }
+}
+
+/// `[generator]`: the feature-space velocity generator (paper §4.1).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawGenerator {
+    /// PI gain c1 of eq. (6), 1/s.
+    pub c1: f64,
+    /// PI gain c2 of eq. (6), dimensionless.
+    pub c2: f64,
+    /// Regime threshold d1 (normalised feature units).
+    pub d1: f64,
+    /// Regime threshold d2 (normalised feature units), 0 < d2 < d1.
+    pub d2: f64,
+    /// The PI step T_pi, s: the horizon over which ΔV' is to be achieved.
+    pub pi_step_s: f64,
+    /// Regimes 1–2: planned speed never exceeds approach_gain · d, 1/s.
+    pub approach_gain: f64,
+    /// Regimes 1–2: rate at which the planned speed may rise or fall, 1/s².
+    pub speed_ramp: f64,
+    /// Regime 1: absolute cap on the planned feature speed, 1/s.
+    pub max_feature_speed: f64,
+    /// Regime 2: the "relatively low" hand speed the slow-down aims for, m/s.
+    pub low_hand_speed: f64,
+}
+
+impl Default for RawGenerator {
+    fn default() -> Self {
+        let p = GeneratorParams::default();
+        Self {
+            c1: p.c1,
+            c2: p.c2,
+            d1: p.d1,
+            d2: p.d2,
+            pi_step_s: p.pi_step_s,
+            approach_gain: p.approach_gain,
+            speed_ramp: p.speed_ramp,
+            max_feature_speed: p.max_feature_speed,
+            low_hand_speed: p.low_hand_speed,
+        }
+    }
+}
+
+/// `[limits]`: what the daemon will ever command.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawLimits {
+    /// Norm limit on the commanded acceleration, m/s².
+    pub max_accel: f64,
+    /// Norm limit on the dead-reckoned hand speed, m/s.
+    pub max_speed: f64,
+}
+
+impl Default for RawLimits {
+    fn default() -> Self {
+        Self {
+            max_accel: 2.0,
+            max_speed: 0.2,
+        }
+    }
+}
+
+/// `[mapping]`: the inverse visual mapping.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawMapping {
+    /// Weights file; "builtin" = the default network compiled into the binary; "none" = no
+    /// network (the daemon can then only collect).
+    pub weights: String,
+    /// Subtract f(s, 0, 0) so that a network bias cannot hold the error off zero.
+    pub cancel_bias: bool,
+    /// "network" | "jacobian-oracle" | "broyden" | "dynamic-broyden" | "p-ibvs".
+    pub controller: String,
+    /// Plant config the calibrated controllers (jacobian-oracle, p-ibvs) read; "" = none.
+    pub oracle_plant: String,
+    /// Broyden step α ∈ (0, 1].
+    pub broyden_step: f64,
+    /// Smallest hand displacement between frames that updates a Broyden estimate, m.
+    pub broyden_min_motion_m: f64,
+    /// Smallest conditioning of an estimated Jacobian accepted after an update, (0, 1].
+    pub broyden_min_conditioning: f64,
+    /// Acceleration of the initial exploratory motion of the Broyden estimators, m/s².
+    pub explore_accel: f64,
+    /// Phase length of the exploratory motion, s.
+    pub explore_step_s: f64,
+    /// Forgetting factor of dynamic Broyden's RLS, per frame, (0, 1].
+    pub rls_forgetting: f64,
+    /// Initial RLS covariance P = p0·I.
+    pub rls_initial_covariance: f64,
+    /// trace(P) above which the RLS covariance is no longer inflated (anti-wind-up).
+    pub rls_max_covariance: f64,
+    /// P-IBVS gain λ, 1/s.
+    pub p_ibvs_gain: f64,
+    /// P-IBVS hand-velocity loop time constant τ, s.
+    pub p_ibvs_velocity_time_s: f64,
+}
+
+impl Default for RawMapping {
+    fn default() -> Self {
+        let b = handeye_control::mapping::broyden::BroydenParams::default();
+        let r = handeye_control::mapping::dynamic_broyden::RlsParams::default();
+        let p = handeye_control::mapping::p_ibvs::PIbvsParams::default();
+        Self {
+            weights: "builtin".into(),
+            cancel_bias: true,
+            controller: handeye_control::mapping::ControllerKind::Network
+                .name()
+                .into(),
+            oracle_plant: String::new(),
+            broyden_step: b.step,
+            broyden_min_motion_m: b.min_motion_m,
+            broyden_min_conditioning: b.min_conditioning,
+            explore_accel: b.explore.accel,
+            explore_step_s: b.explore.step_s,
+            rls_forgetting: r.forgetting,
+            rls_initial_covariance: r.initial_covariance,
+            rls_max_covariance: r.max_covariance,
+            p_ibvs_gain: p.gain,
+            p_ibvs_velocity_time_s: p.velocity_time_s,
+        }
+    }
+}
+
+/// `[features]`: what features and targets are acceptable.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawFeatures {
+    /// Lower corner of the accepted target range [x, y, z].
+    pub target_min: [f64; 3],
+    /// Upper corner of the accepted target range [x, y, z].
+    pub target_max: [f64; 3],
+    /// Incoming features with |x| or |y| above this are rejected as corrupt.
+    pub max_abs_xy: f64,
+    /// Incoming features with z outside (0, max_z] are rejected as corrupt.
+    pub max_z: f64,
+}
+
+impl Default for RawFeatures {
+    fn default() -> Self {
+        Self {
+            target_min: [-0.8, -0.8, 0.02],
+            target_max: [0.8, 0.8, 0.5],
+            max_abs_xy: 10.0,
+            max_z: 10.0,
+        }
+    }
+}
+
+/// `[collect]`: random exploration for training samples.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawCollect {
+    /// Half-width of the dead-reckoned training box around the start pose, m.
+    pub half_extent: f64,
+    /// Hand speed limit while exploring, m/s.
+    pub max_speed: f64,
+    /// Hand acceleration limit while exploring, m/s².
+    pub max_accel: f64,
+    /// Mean duration of one random acceleration segment, s.
+    pub segment_s: f64,
+    /// Time constant smoothing the random acceleration, s.
+    pub smoothing_s: f64,
+    /// Minimum time between two recorded samples, ms.
+    pub sample_interval_ms: f64,
+    /// Largest sample count a client may request.
+    pub max_samples: u64,
+}
+
+impl Default for RawCollect {
+    fn default() -> Self {
+        Self {
+            half_extent: 0.2,
+            max_speed: 0.25,
+            max_accel: 1.5,
+            segment_s: 0.4,
+            smoothing_s: 0.08,
+            sample_interval_ms: 20.0,
+            max_samples: 1_000_000,
+        }
+    }
+}

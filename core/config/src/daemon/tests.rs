@@ -1,0 +1,130 @@
+//! Unit tests of the daemon configuration: parsing, validation, overrides, and the shipped
+//! `config/handeyed.toml`.
+
+use super::*;
+
+fn load(text: &str) -> Result<DaemonConfig, ConfigError> {
+    DaemonConfig::from_toml_str(text, "d.toml", &IpcOverrides::default())
+}
+
+#[test]
+fn defaults_are_the_papers() {
+    let c = DaemonConfig::load(None, &IpcOverrides::default()).unwrap();
+    assert_eq!(c.generator.c1, 40.0);
+    assert_eq!(c.generator.c2, 0.5);
+    assert_eq!(c.generator.d1, 0.003);
+    assert_eq!(c.generator.d2, 0.001);
+    assert_eq!(c.period_ns, 1_000_000);
+    assert_eq!(c.ipc.service_prefix, "handeye/");
+}
+
+#[test]
+fn unknown_key_names_file_and_key() {
+    let e = load("[servo]\nrate_hz = 500.0\nratehz = 3\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("d.toml") && e.contains("ratehz"), "{e}");
+}
+
+#[test]
+fn wrong_type_is_refused() {
+    let e = load("[generator]\nc1 = \"forty\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("d.toml") && e.contains("c1"), "{e}");
+}
+
+#[test]
+fn out_of_range_values_are_refused() {
+    for (text, key) in [
+        ("[servo]\nrate_hz = -5.0\n", "servo.rate_hz"),
+        ("[servo]\nrate_hz = 50000.0\n", "servo.rate_hz"),
+        ("[generator]\nd2 = 0.01\n", "generator.d2"),
+        ("[limits]\nmax_accel = 0.0\n", "limits.max_accel"),
+        ("[limits]\nmax_speed = -1.0\n", "limits.max_speed"),
+        (
+            "[features]\ntarget_min = [0.0, 0.0, -1.0]\n",
+            "features.target_min[2]",
+        ),
+        ("[mapping]\nweights = \"\"\n", "mapping.weights"),
+        ("[servo]\ntrigger = \"sometimes\"\n", "servo.trigger"),
+        // Shorter than one period (1 ms at 1 kHz): every feature stale by the next cycle.
+        (
+            "[servo]\nmax_feature_age_ms = 0.5\n",
+            "servo.max_feature_age_ms",
+        ),
+        (
+            "[servo]\nrate_hz = 10.0\nmax_feature_age_ms = 50.0\n",
+            "servo.max_feature_age_ms",
+        ),
+        (
+            "[servo]\ntrigger = \"frame\"\nframe_wait = \"spin\"\n",
+            "servo.frame_wait",
+        ),
+        ("[servo]\nframe_wait = \"spin\"\n", "servo.frame_wait"),
+        ("[rt]\npriority = 100\n", "rt.priority"),
+        ("[rt]\ncpu = -2\n", "rt.cpu"),
+        ("[rt]\ncpu = 100000\n", "rt.cpu"),
+        (
+            "[rt]\nprefault_stack_kib = 100000\n",
+            "rt.prefault_stack_kib",
+        ),
+        ("[report]\ninterval_ms = 1.0\n", "report.interval_ms"),
+        ("[report]\nlog_intervals = 0\n", "report.log_intervals"),
+    ] {
+        let e = load(text).unwrap_err().to_string();
+        assert!(e.contains("d.toml") && e.contains(key), "{text}: {e}");
+    }
+}
+
+#[test]
+fn rt_trigger_and_report_keys_parse() {
+    let c = load(
+        "[servo]\ntrigger = \"frame\"\nframe_wait = \"poll\"\n[rt]\npriority = 0\ncpu = -1\n\
+         lock_memory = false\nprefault_stack_kib = 0\ncpu_dma_latency = false\n\
+         [report]\ninterval_ms = 250.0\nlog_intervals = 4\nfinal_path = \"/tmp/r.json\"\n",
+    )
+    .unwrap();
+    assert_eq!(c.trigger, Trigger::Frame(FrameWait::Poll));
+    assert_eq!(c.rt.priority, 0);
+    assert_eq!(c.rt.cpu, None);
+    assert!(!c.rt.lock_memory && !c.rt.cpu_dma_latency);
+    assert_eq!(c.report.interval_ns, 250_000_000);
+    assert_eq!(c.report.log_intervals, 4);
+    assert_eq!(c.report.final_path, Some(PathBuf::from("/tmp/r.json")));
+    let d = DaemonConfig::load(None, &IpcOverrides::default()).unwrap();
+    assert_eq!(d.trigger, Trigger::FixedRate);
+    assert_eq!(d.rt.priority, 80);
+    assert_eq!(d.rt.prefault_stack_bytes, 256 * 1024);
+    assert_eq!(d.report.final_path, None);
+    let e = load("[rt]\ncpu = 100000\n").unwrap_err().to_string();
+    assert!(e.contains("CPUs"), "{e}");
+}
+
+#[test]
+fn overrides_apply() {
+    let ov = IpcOverrides {
+        service_prefix: Some("t1/".into()),
+        iceoryx2_root: Some("/tmp/x".into()),
+    };
+    let c = DaemonConfig::load(None, &ov).unwrap();
+    assert_eq!(c.ipc.service_prefix, "t1/");
+    assert_eq!(c.ipc.iceoryx2_root, "/tmp/x");
+}
+
+#[test]
+fn shipped_config_file_is_the_defaults() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/handeyed.toml");
+    let from_file = DaemonConfig::load(Some(&path), &IpcOverrides::default()).unwrap();
+    let defaults = DaemonConfig::load(None, &IpcOverrides::default()).unwrap();
+    assert_eq!(
+        DaemonConfig {
+            source: String::new(),
+            ..from_file
+        },
+        DaemonConfig {
+            source: String::new(),
+            ..defaults
+        }
+    );
+}

@@ -1,0 +1,664 @@
+//! `sim-plant` configuration: raw TOML sections and the validated [`PlantConfig`].
+//!
+//! The simulated plant is the paper's setup (§2, §5): a 3-DOF translating arm carrying a camera
+//! mounted at an unknown attitude (roll 30°, pitch 20° in the paper), looking at a stick-shaped
+//! object that moves in pure translation. The defaults place the object 1 m in front of the camera
+//! on its optical axis, with the stick along the camera's image y axis.
+//!
+//! This module only parses and validates. The mount-rotation convention and the pinhole
+//! projection are in [`handeye_control::geometry`], shared with the simulator, so that the validator (which
+//! refuses an object that starts out of view, through [`CameraConfig::view`]) and the simulator
+//! can never disagree about them.
+
+use super::{parse_toml, read_toml, Check, ConfigError, IpcOverrides, RawIpc};
+use handeye_contract::ipc::IpcSettings;
+use handeye_contract::vec3::{self, V3};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The geometry at its former path (`config::plant::StickView` etc.), so that existing users keep
+/// compiling; new code uses [`handeye_control::geometry`].
+pub use handeye_control::geometry::{mat_mul, mount_rotation, rotate, rotate_t, Mat3, StickView};
+
+/// Highest physics rate accepted, Hz.
+pub const MAX_PHYSICS_RATE_HZ: f64 = 20_000.0;
+/// Lowest physics rate accepted, Hz.
+pub const MIN_PHYSICS_RATE_HZ: f64 = 10.0;
+
+/// Camera roll of the default mount (the paper's), degrees. Also fixes the default object pose.
+pub const DEFAULT_ROLL_DEG: f64 = 30.0;
+/// Camera pitch of the default mount (the paper's), degrees.
+pub const DEFAULT_PITCH_DEG: f64 = 20.0;
+/// Camera yaw of the default mount, degrees.
+pub const DEFAULT_YAW_DEG: f64 = 0.0;
+/// Distance of the default object home from the camera, along the default optical axis, m.
+pub const DEFAULT_STANDOFF_M: f64 = 1.0;
+
+/// Default object home: 1 m along the default mount's optical axis from the default start pose.
+fn default_home() -> V3 {
+    let r = mount_rotation(DEFAULT_ROLL_DEG, DEFAULT_PITCH_DEG, DEFAULT_YAW_DEG);
+    rotate(&r, [0.0, 0.0, DEFAULT_STANDOFF_M])
+}
+
+/// Default stick direction: the default mount's image y axis.
+fn default_stick_direction() -> V3 {
+    let r = mount_rotation(DEFAULT_ROLL_DEG, DEFAULT_PITCH_DEG, DEFAULT_YAW_DEG);
+    rotate(&r, [0.0, 1.0, 0.0])
+}
+
+// ---------------------------------------------------------------------------------------------
+// Raw TOML document.
+// ---------------------------------------------------------------------------------------------
+
+/// The whole raw document.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawPlantConfig {
+    /// `[ipc]`: where the processes meet (shared with the daemon and the client).
+    pub ipc: RawIpc,
+    /// `[physics]`: the simulation step.
+    pub physics: RawPhysics,
+    /// `[arm]`: the translating arm.
+    pub arm: RawArm,
+    /// `[camera]`: the eye-in-hand camera.
+    pub camera: RawCamera,
+    /// `[object]`: the stick being tracked.
+    pub object: RawObject,
+}
+
+/// `[physics]`: the simulation step.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawPhysics {
+    /// Physics step rate, Hz; 10 ..= 20000. Default 1000.0.
+    pub rate_hz: f64,
+}
+
+impl Default for RawPhysics {
+    fn default() -> Self {
+        Self { rate_hz: 1000.0 }
+    }
+}
+
+/// `[arm]`: the 3-DOF translating arm (end-effector = hand).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawArm {
+    /// Hand start position, m, base frame; must lie inside the workspace. Default [0, 0, 0].
+    pub start: [f64; 3],
+    /// Norm limit on the applied hand acceleration, m/s² (also the braking rate when resting);
+    /// > 0, <= 1000. Default 3.0.
+    pub max_accel: f64,
+    /// Norm limit on the hand speed, m/s; > 0, <= 100. Default 0.5.
+    pub max_speed: f64,
+    /// Lower corner of the workspace box, m, base frame; below workspace_max on every axis.
+    /// Default [-1, -1, -1].
+    pub workspace_min: [f64; 3],
+    /// Upper corner of the workspace box, m, base frame. Default [1, 1, 1].
+    pub workspace_max: [f64; 3],
+    /// Command watchdog, ms: a command older than this (by the plant's clock, from its receipt)
+    /// is no longer applied and the arm brakes to rest; > 0, <= 60000. Default 50.0.
+    pub command_timeout_ms: f64,
+}
+
+impl Default for RawArm {
+    fn default() -> Self {
+        Self {
+            start: [0.0; 3],
+            max_accel: 3.0,
+            max_speed: 0.5,
+            workspace_min: [-1.0; 3],
+            workspace_max: [1.0; 3],
+            command_timeout_ms: 50.0,
+        }
+    }
+}
+
+/// `[camera]`: the camera rigidly mounted on the hand.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawCamera {
+    /// Frame rate, Hz; 1 ..= physics.rate_hz. Default 100.0.
+    pub rate_hz: f64,
+    /// Mount roll (about the camera x axis), degrees; -360 ..= 360. Default 30.0.
+    pub roll_deg: f64,
+    /// Mount pitch (about y), degrees; -360 ..= 360. Default 20.0.
+    pub pitch_deg: f64,
+    /// Mount yaw (about z), degrees; -360 ..= 360. Default 0.0.
+    pub yaw_deg: f64,
+    /// Camera centre relative to the hand, m, in the end-effector frame (= base orientation);
+    /// each component -10 ..= 10. Default [0, 0, 0].
+    pub offset: [f64; 3],
+    /// Capture-to-publish delay, ms; >= 0, < 1000. Default 0.0.
+    pub latency_ms: f64,
+    /// Standard deviation of Gaussian noise added to x, y and z, normalised image units;
+    /// 0 ..= 10 (0 = no noise). Default 0.0.
+    pub noise_std: f64,
+    /// Seed of the noise generator (same seed, same noise sequence). Default 1.
+    pub noise_seed: u64,
+    /// Half-width of the field of view, normalised image units: a feature point with |x| or |y|
+    /// above this is flagged INVALID; > 0, <= 1000. Default 1.0.
+    pub fov_half_width: f64,
+    /// Nearest measurable depth, m: either stick end closer than this (or behind the camera)
+    /// flags the frame INVALID; > 0, <= 100. Default 0.05.
+    pub min_depth: f64,
+    /// Simulated camera failure: no frames are published after this simulation time, s
+    /// (the arm and the ground truth go on); 0 = never. 0 ..= 1e6. Default 0.0.
+    pub stop_after_s: f64,
+}
+
+impl Default for RawCamera {
+    fn default() -> Self {
+        Self {
+            rate_hz: 100.0,
+            roll_deg: DEFAULT_ROLL_DEG,
+            pitch_deg: DEFAULT_PITCH_DEG,
+            yaw_deg: DEFAULT_YAW_DEG,
+            offset: [0.0; 3],
+            latency_ms: 0.0,
+            noise_std: 0.0,
+            noise_seed: 1,
+            fov_half_width: 1.0,
+            min_depth: 0.05,
+            stop_after_s: 0.0,
+        }
+    }
+}
+
+/// How the object moves (`object.motion`).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Motion {
+    /// The object stays at `home + initial_offset`.
+    #[default]
+    Static,
+    /// After `start_delay_s`, the object moves at `velocity`.
+    ConstantVelocity,
+    /// After `start_delay_s`, offset = amplitude ⊙ sin(2π·frequency_hz·(t − start_delay_s)).
+    Sinusoidal,
+    /// Constant velocity whose `velocity` is meant to carry the object beyond the training box
+    /// (paper Fig. 5(a)); same motion as `constant-velocity`, kept as its own scenario name.
+    LeaveTrainingSpace,
+    /// After `start_delay_s`, the offset follows `waypoints` ([t, dx, dy, dz] rows, t from the
+    /// motion's start), linearly in time between them (from [0, 0, 0] at t = 0), and holds the
+    /// last one: constant velocity on each leg, a velocity step at each waypoint.
+    Waypoints,
+}
+
+impl Motion {
+    /// The TOML spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Static => "static",
+            Self::ConstantVelocity => "constant-velocity",
+            Self::Sinusoidal => "sinusoidal",
+            Self::LeaveTrainingSpace => "leave-training-space",
+            Self::Waypoints => "waypoints",
+        }
+    }
+}
+
+/// `[object]`: the stick-shaped object (paper §3: z is the stick's length in the image).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawObject {
+    /// Stick length, m; > 0, <= 10. Default 0.1.
+    pub stick_length: f64,
+    /// Home position of the feature point, m, base frame; each component -1000 ..= 1000.
+    /// Default R_default·[0, 0, 1] ≈ [0.2962, -0.5, 0.8138]: 1 m along the optical axis of the
+    /// default mount (roll 30°, pitch 20°, yaw 0°) from the default start. It is a plain base-frame
+    /// point: changing the mount in a file does not move it.
+    pub home: [f64; 3],
+    /// Direction from the feature point to the stick's other end, base frame; non-zero, normalised
+    /// on load. Default R_default·[0, 1, 0] ≈ [0.1710, 0.8660, 0.4698] (the default mount's image
+    /// y axis).
+    pub stick_direction: [f64; 3],
+    /// Offset added to `home` from t = 0, m; each component -1000 ..= 1000. Default [0, 0, 0].
+    pub initial_offset: [f64; 3],
+    /// "static" | "constant-velocity" | "sinusoidal" | "leave-training-space" | "waypoints".
+    /// Default "static".
+    pub motion: Motion,
+    /// Time before the motion starts, s; 0 ..= 1e6. Default 0.0.
+    pub start_delay_s: f64,
+    /// Velocity of the constant-velocity motions, m/s, base frame; each component -10 ..= 10.
+    /// Default [0.02, 0.015, -0.01].
+    pub velocity: [f64; 3],
+    /// Amplitude of the sinusoidal motion per axis, m, base frame; each component -10 ..= 10.
+    /// Default [0.05, 0.05, 0.02].
+    pub amplitude: [f64; 3],
+    /// Frequency of the sinusoidal motion, Hz; 0 ..= 100. Default 0.1.
+    pub frequency_hz: f64,
+    /// Waypoints of the `waypoints` motion: rows [t, dx, dy, dz] (s from the motion's start;
+    /// offset from the start position, m, base frame); t strictly increasing and > 0; at most
+    /// [`MAX_WAYPOINTS`]. Default [] (required, non-empty, for `waypoints`).
+    pub waypoints: Vec<[f64; 4]>,
+}
+
+/// Most waypoints an object trajectory may have.
+pub const MAX_WAYPOINTS: usize = 1000;
+
+impl Default for RawObject {
+    fn default() -> Self {
+        Self {
+            stick_length: 0.1,
+            home: default_home(),
+            stick_direction: default_stick_direction(),
+            initial_offset: [0.0; 3],
+            motion: Motion::Static,
+            start_delay_s: 0.0,
+            velocity: [0.02, 0.015, -0.01],
+            amplitude: [0.05, 0.05, 0.02],
+            frequency_hz: 0.1,
+            waypoints: Vec::new(),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Validated configuration.
+// ---------------------------------------------------------------------------------------------
+
+/// Validated `[physics]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhysicsConfig {
+    /// Physics rate, Hz.
+    pub rate_hz: f64,
+}
+
+impl PhysicsConfig {
+    /// Simulation step, s (exactly 1 / rate_hz).
+    pub fn dt(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+    /// Wall-clock period of the loop, ns (rounded).
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.rate_hz).round() as u64
+    }
+}
+
+/// Validated `[arm]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmConfig {
+    /// Start position, m.
+    pub start: V3,
+    /// Acceleration norm limit, m/s².
+    pub max_accel: f64,
+    /// Speed norm limit, m/s.
+    pub max_speed: f64,
+    /// Workspace lower corner, m.
+    pub workspace_min: V3,
+    /// Workspace upper corner, m.
+    pub workspace_max: V3,
+    /// Command watchdog, ms.
+    pub command_timeout_ms: f64,
+}
+
+impl ArmConfig {
+    /// Command watchdog, ns.
+    pub fn command_timeout_ns(&self) -> u64 {
+        (self.command_timeout_ms * 1e6).round() as u64
+    }
+}
+
+/// Validated `[camera]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraConfig {
+    /// Frame rate, Hz.
+    pub rate_hz: f64,
+    /// Mount roll, degrees.
+    pub roll_deg: f64,
+    /// Mount pitch, degrees.
+    pub pitch_deg: f64,
+    /// Mount yaw, degrees.
+    pub yaw_deg: f64,
+    /// The mount rotation R (camera frame → end-effector/base frame), see [`mount_rotation`].
+    pub rotation: Mat3,
+    /// Camera centre relative to the hand, m.
+    pub offset: V3,
+    /// Capture-to-publish delay, ms.
+    pub latency_ms: f64,
+    /// Noise standard deviation, normalised units.
+    pub noise_std: f64,
+    /// Noise seed.
+    pub noise_seed: u64,
+    /// Field-of-view half-width, normalised units.
+    pub fov_half_width: f64,
+    /// Minimum depth, m.
+    pub min_depth: f64,
+    /// No frames after this simulation time, s (0 = never).
+    pub stop_after_s: f64,
+}
+
+impl CameraConfig {
+    /// Capture-to-publish delay, s.
+    pub fn latency_s(&self) -> f64 {
+        self.latency_ms / 1000.0
+    }
+}
+
+/// Validated `[object]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectConfig {
+    /// Stick length, m.
+    pub stick_length: f64,
+    /// Home of the feature point, m.
+    pub home: V3,
+    /// Unit stick direction.
+    pub stick_direction: V3,
+    /// Offset added to home from t = 0, m.
+    pub initial_offset: V3,
+    /// Motion kind.
+    pub motion: Motion,
+    /// Motion start delay, s.
+    pub start_delay_s: f64,
+    /// Velocity, m/s.
+    pub velocity: V3,
+    /// Sinusoid amplitude, m.
+    pub amplitude: V3,
+    /// Sinusoid frequency, Hz.
+    pub frequency_hz: f64,
+    /// Waypoints [t, dx, dy, dz] (validated: t strictly increasing, > 0).
+    pub waypoints: Vec<[f64; 4]>,
+}
+
+impl ObjectConfig {
+    /// Position of the feature point at t = 0 (home + initial_offset), m.
+    pub fn start_position(&self) -> V3 {
+        vec3::add(self.home, self.initial_offset)
+    }
+}
+
+/// The validated plant configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantConfig {
+    /// The file it came from (or `<defaults>`).
+    pub source: String,
+    /// IPC instance.
+    pub ipc: IpcSettings,
+    /// Physics.
+    pub physics: PhysicsConfig,
+    /// Arm.
+    pub arm: ArmConfig,
+    /// Camera.
+    pub camera: CameraConfig,
+    /// Object.
+    pub object: ObjectConfig,
+}
+
+impl CameraConfig {
+    /// What the camera sees with the hand at `hand` and the stick's feature point at `point`.
+    pub fn view(&self, hand: V3, point: V3, object: &ObjectConfig) -> StickView {
+        let c = vec3::add(hand, self.offset);
+        let q = vec3::add(
+            point,
+            vec3::scale(object.stick_direction, object.stick_length),
+        );
+        StickView::project(&self.rotation, c, point, q)
+    }
+}
+
+impl PlantConfig {
+    /// The calibrated interaction model of this plant (its real mount and stick), for the
+    /// calibrated baselines.
+    pub fn oracle(&self) -> handeye_control::mapping::oracle::Oracle {
+        handeye_control::mapping::oracle::Oracle::new(
+            self.camera.rotation,
+            vec3::scale(self.object.stick_direction, self.object.stick_length),
+        )
+    }
+}
+
+impl RawPlantConfig {
+    /// Validates into a [`PlantConfig`]; `file` names the source in errors.
+    pub fn validate(&self, file: &str) -> Result<PlantConfig, ConfigError> {
+        let c = Check::new(file);
+        let ipc = self.ipc.validate(&c)?;
+
+        let rate = c.range(
+            "physics.rate_hz",
+            self.physics.rate_hz,
+            MIN_PHYSICS_RATE_HZ,
+            MAX_PHYSICS_RATE_HZ,
+        )?;
+        let physics = PhysicsConfig { rate_hz: rate };
+
+        let a = &self.arm;
+        let workspace_min = c.vec3("arm.workspace_min", a.workspace_min, -1000.0, 1000.0)?;
+        let workspace_max = c.vec3("arm.workspace_max", a.workspace_max, -1000.0, 1000.0)?;
+        for i in 0..3 {
+            if workspace_min[i] >= workspace_max[i] {
+                return Err(c.err(
+                    &format!("arm.workspace_max[{i}]"),
+                    format!(
+                        "{} must exceed workspace_min[{i}] = {}",
+                        workspace_max[i], workspace_min[i]
+                    ),
+                ));
+            }
+        }
+        let start = c.vec3("arm.start", a.start, -1000.0, 1000.0)?;
+        for i in 0..3 {
+            if start[i] < workspace_min[i] || start[i] > workspace_max[i] {
+                return Err(c.err(
+                    &format!("arm.start[{i}]"),
+                    format!(
+                        "{} lies outside the workspace [{}, {}]",
+                        start[i], workspace_min[i], workspace_max[i]
+                    ),
+                ));
+            }
+        }
+        let arm = ArmConfig {
+            start,
+            max_accel: c.positive("arm.max_accel", a.max_accel, 1000.0)?,
+            max_speed: c.positive("arm.max_speed", a.max_speed, 100.0)?,
+            workspace_min,
+            workspace_max,
+            command_timeout_ms: c.positive(
+                "arm.command_timeout_ms",
+                a.command_timeout_ms,
+                60_000.0,
+            )?,
+        };
+
+        let k = &self.camera;
+        let cam_rate = c.range("camera.rate_hz", k.rate_hz, 1.0, rate)?;
+        let roll_deg = c.range("camera.roll_deg", k.roll_deg, -360.0, 360.0)?;
+        let pitch_deg = c.range("camera.pitch_deg", k.pitch_deg, -360.0, 360.0)?;
+        let yaw_deg = c.range("camera.yaw_deg", k.yaw_deg, -360.0, 360.0)?;
+        let latency_ms = c.range("camera.latency_ms", k.latency_ms, 0.0, 1000.0)?;
+        if latency_ms >= 1000.0 {
+            return Err(c.err(
+                "camera.latency_ms",
+                format!("{latency_ms} must be below 1000"),
+            ));
+        }
+        let camera = CameraConfig {
+            rate_hz: cam_rate,
+            roll_deg,
+            pitch_deg,
+            yaw_deg,
+            rotation: mount_rotation(roll_deg, pitch_deg, yaw_deg),
+            offset: c.vec3("camera.offset", k.offset, -10.0, 10.0)?,
+            latency_ms,
+            noise_std: c.range("camera.noise_std", k.noise_std, 0.0, 10.0)?,
+            noise_seed: k.noise_seed,
+            fov_half_width: c.positive("camera.fov_half_width", k.fov_half_width, 1000.0)?,
+            min_depth: c.positive("camera.min_depth", k.min_depth, 100.0)?,
+            stop_after_s: c.range("camera.stop_after_s", k.stop_after_s, 0.0, 1e6)?,
+        };
+
+        let o = &self.object;
+        let dir = c.vec3("object.stick_direction", o.stick_direction, -1000.0, 1000.0)?;
+        let n = vec3::norm(dir);
+        if n < 1e-9 {
+            return Err(c.err("object.stick_direction", "must be a non-zero vector"));
+        }
+        let object = ObjectConfig {
+            stick_length: c.positive("object.stick_length", o.stick_length, 10.0)?,
+            home: c.vec3("object.home", o.home, -1000.0, 1000.0)?,
+            stick_direction: vec3::scale(dir, 1.0 / n),
+            initial_offset: c.vec3("object.initial_offset", o.initial_offset, -1000.0, 1000.0)?,
+            motion: o.motion,
+            start_delay_s: c.range("object.start_delay_s", o.start_delay_s, 0.0, 1e6)?,
+            velocity: c.vec3("object.velocity", o.velocity, -10.0, 10.0)?,
+            amplitude: c.vec3("object.amplitude", o.amplitude, -10.0, 10.0)?,
+            frequency_hz: c.range("object.frequency_hz", o.frequency_hz, 0.0, 100.0)?,
+            waypoints: validate_waypoints(&c, o)?,
+        };
+
+        let view = camera.view(arm.start, object.start_position(), &object);
+        if !view.is_valid(camera.min_depth, camera.fov_half_width) {
+            return Err(c.err(
+                "object.home",
+                format!(
+                    "object is not in the camera's view at the start pose (x = {:.4}, y = {:.4}, \
+                     depth = {:.4} m, stick end depth = {:.4} m; camera.fov_half_width = {}, \
+                     camera.min_depth = {} m)",
+                    view.x,
+                    view.y,
+                    view.depth,
+                    view.end_depth,
+                    camera.fov_half_width,
+                    camera.min_depth
+                ),
+            ));
+        }
+
+        Ok(PlantConfig {
+            source: file.into(),
+            ipc,
+            physics,
+            arm,
+            camera,
+            object,
+        })
+    }
+}
+
+/// Checks `object.waypoints`: finite, times strictly increasing from > 0, offsets within
+/// ±1000 m, at most [`MAX_WAYPOINTS`], and at least one for `motion = "waypoints"`.
+fn validate_waypoints(c: &Check, o: &RawObject) -> Result<Vec<[f64; 4]>, ConfigError> {
+    let w = &o.waypoints;
+    if o.motion == Motion::Waypoints && w.is_empty() {
+        return Err(c.err(
+            "object.waypoints",
+            "motion = \"waypoints\" needs at least one [t, dx, dy, dz] row",
+        ));
+    }
+    if w.len() > MAX_WAYPOINTS {
+        return Err(c.err(
+            "object.waypoints",
+            format!("{} rows: at most {MAX_WAYPOINTS}", w.len()),
+        ));
+    }
+    let mut prev = 0.0;
+    for (i, row) in w.iter().enumerate() {
+        let key = format!("object.waypoints[{i}]");
+        if row.iter().any(|v| !v.is_finite()) {
+            return Err(c.err(&key, format!("{row:?}: every value must be finite")));
+        }
+        if row[0] <= prev {
+            return Err(c.err(
+                &key,
+                format!(
+                    "time {} s: waypoint times must be strictly increasing and above 0 (previous: {prev} s)",
+                    row[0]
+                ),
+            ));
+        }
+        if row[0] > 1e6 || row[1..].iter().any(|v| v.abs() > 1000.0) {
+            return Err(c.err(
+                &key,
+                format!("{row:?}: time must be <= 1e6 s and offsets within ±1000 m"),
+            ));
+        }
+        prev = row[0];
+    }
+    Ok(w.clone())
+}
+
+impl PlantConfig {
+    /// Parses and validates TOML text; `file_label` names it in errors.
+    pub fn from_toml_str(
+        text: &str,
+        file_label: &str,
+        overrides: &IpcOverrides,
+    ) -> Result<Self, ConfigError> {
+        let mut raw: RawPlantConfig = parse_toml(text, file_label)?;
+        overrides.apply(&mut raw.ipc);
+        raw.validate(file_label)
+    }
+
+    /// Loads a file, or the embedded defaults (file name `<defaults>`) when `path` is None.
+    pub fn from_file(path: Option<&Path>, overrides: &IpcOverrides) -> Result<Self, ConfigError> {
+        let (mut raw, file) = match path {
+            Some(p) => (read_toml::<RawPlantConfig>(p)?, p.display().to_string()),
+            None => (RawPlantConfig::default(), "<defaults>".to_string()),
+        };
+        overrides.apply(&mut raw.ipc);
+        raw.validate(&file)
+    }
+
+    /// The raw document this configuration is equivalent to (stick direction normalised).
+    pub fn to_raw(&self) -> RawPlantConfig {
+        RawPlantConfig {
+            ipc: RawIpc {
+                service_prefix: self.ipc.service_prefix.clone(),
+                iceoryx2_prefix: self.ipc.iceoryx2_prefix.clone(),
+                iceoryx2_root: self.ipc.iceoryx2_root.clone(),
+            },
+            physics: RawPhysics {
+                rate_hz: self.physics.rate_hz,
+            },
+            arm: RawArm {
+                start: self.arm.start,
+                max_accel: self.arm.max_accel,
+                max_speed: self.arm.max_speed,
+                workspace_min: self.arm.workspace_min,
+                workspace_max: self.arm.workspace_max,
+                command_timeout_ms: self.arm.command_timeout_ms,
+            },
+            camera: RawCamera {
+                rate_hz: self.camera.rate_hz,
+                roll_deg: self.camera.roll_deg,
+                pitch_deg: self.camera.pitch_deg,
+                yaw_deg: self.camera.yaw_deg,
+                offset: self.camera.offset,
+                latency_ms: self.camera.latency_ms,
+                noise_std: self.camera.noise_std,
+                noise_seed: self.camera.noise_seed,
+                fov_half_width: self.camera.fov_half_width,
+                min_depth: self.camera.min_depth,
+                stop_after_s: self.camera.stop_after_s,
+            },
+            object: RawObject {
+                stick_length: self.object.stick_length,
+                home: self.object.home,
+                stick_direction: self.object.stick_direction,
+                initial_offset: self.object.initial_offset,
+                motion: self.object.motion,
+                start_delay_s: self.object.start_delay_s,
+                velocity: self.object.velocity,
+                amplitude: self.object.amplitude,
+                frequency_hz: self.object.frequency_hz,
+                waypoints: self.object.waypoints.clone(),
+            },
+        }
+    }
+
+    /// This configuration as a commented TOML file.
+    pub fn to_toml(&self) -> String {
+        self.to_raw().to_toml()
+    }
+}
+
+/// The embedded defaults as a commented TOML file (parses back to the defaults).
+pub fn default_toml() -> String {
+    RawPlantConfig::default().to_toml()
+}
+
+mod toml_out;
+
+#[cfg(test)]
+mod tests;

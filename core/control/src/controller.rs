@@ -1,0 +1,557 @@
+//! The controller: one servo cycle from the newest feature sample to a limited acceleration
+//! command, chaining the sample gate and estimator, the velocity generator, the inverse mapping,
+//! and the limits. It also runs the collect phase (random exploration plus sample assembly).
+//!
+//! Lifecycle: [`Controller::new`] allocates (the network's buffers live in the mapping);
+//! [`Controller::tick`] does no allocation, no locking and no I/O. Requests from clients are
+//! applied between ticks with [`Controller::set_target`], [`Controller::stop`] and
+//! [`Controller::start_collect`].
+
+use crate::estimator::{Estimator, Gate, Rejection};
+use crate::exploration::{CollectParams, Exploration};
+use crate::generator::{GeneratorParams, Regime, VelocityGenerator};
+use crate::mapping::{InverseMapping, Observation};
+use handeye_contract::ipc::{
+    rest_reason, validity, CommandMode, FeatureSample, Mode, Status, TrainingSample,
+};
+use handeye_contract::vec3::{clamp_norm, is_finite, norm, sub, V3};
+
+/// The controller's parameters (`handeye-config` builds them from the daemon's config).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerParams {
+    /// Generator.
+    pub generator: GeneratorParams,
+    /// Servo period, s.
+    pub period_s: f64,
+    /// m/s².
+    pub max_accel: f64,
+    /// m/s.
+    pub max_speed: f64,
+    /// ns.
+    pub max_feature_age_ns: u64,
+    /// Subtract f(s, 0, 0).
+    pub cancel_bias: bool,
+    /// Sample gate.
+    pub max_abs_xy: f64,
+    /// Sample gate.
+    pub max_z: f64,
+    /// Exploration.
+    pub collect: CollectParams,
+}
+
+/// What one tick produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickOutput {
+    /// Acceleration to command, m/s² (finite, within limits; zero when resting).
+    pub accel: V3,
+    /// Command mode.
+    pub mode: CommandMode,
+    /// Sequence of the newest accepted feature (0: none).
+    pub feature_seq: u64,
+    /// Its capture time.
+    pub feature_capture_time_ns: u64,
+    /// `seq` of the sample passed to this tick, accepted or not (0: none).
+    pub input_seq: u64,
+    /// Velocity-generator regime of this tick (0 none, 1 approach, 2 slow-down, 3 PI).
+    pub regime: u32,
+    /// The target in force.
+    pub target: Option<V3>,
+    /// A training sample completed in this tick (collect only).
+    pub sample: Option<TrainingSample>,
+    /// The incoming sample was rejected, and why.
+    pub rejected: Option<Rejection>,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Frame {
+    t: u64,
+    s: V3,
+    accel: V3,
+}
+
+#[derive(Debug, Clone)]
+struct Collect {
+    explore: Exploration,
+    target: u64,
+    produced: u64,
+    ring: [Frame; 3],
+    filled: usize,
+    next_sample_ns: u64,
+}
+
+/// The controller.
+pub struct Controller<M: InverseMapping> {
+    p: ControllerParams,
+    mapping: Option<M>,
+    est: Estimator,
+    gen: VelocityGenerator,
+    target: Option<V3>,
+    stopped: bool,
+    collect: Option<Collect>,
+    collect_produced: u64,
+    collect_target: u64,
+    collect_done: bool,
+    // state exported in status
+    mode: Mode,
+    reason: u32,
+    regime: u32,
+    feature: V3,
+    feature_ok: bool,
+    last_frame_ns: Option<u64>,
+    last_valid: bool,
+    feature_seq: u64,
+    feature_capture_ns: u64,
+    held_accel: V3,
+    hand_vel: V3,
+    history: crate::mapping::history::HandHistory,
+    last_accel: V3,
+    last_mode: CommandMode,
+    last_now: u64,
+    cycle_dt: f64,
+    rejected: u64,
+    faults: u64,
+}
+
+impl<M: InverseMapping> Controller<M> {
+    /// A controller at rest with no target. `mapping` None = collect-only.
+    pub fn new(p: ControllerParams, mapping: Option<M>) -> Self {
+        let gate = Gate {
+            max_abs_xy: p.max_abs_xy,
+            max_z: p.max_z,
+            future_tolerance_ns: 1_000_000,
+        };
+        Self {
+            gen: VelocityGenerator::new(p.generator),
+            est: Estimator::new(gate),
+            p,
+            mapping,
+            target: None,
+            stopped: false,
+            collect: None,
+            collect_produced: 0,
+            collect_target: 0,
+            collect_done: false,
+            mode: Mode::Rest,
+            reason: rest_reason::NO_TARGET,
+            regime: 0,
+            feature: [0.0; 3],
+            feature_ok: false,
+            last_frame_ns: None,
+            last_valid: false,
+            feature_seq: 0,
+            feature_capture_ns: 0,
+            held_accel: [0.0; 3],
+            hand_vel: [0.0; 3],
+            history: Default::default(),
+            last_accel: [0.0; 3],
+            last_mode: CommandMode::Rest,
+            last_now: 0,
+            cycle_dt: 0.0,
+            rejected: 0,
+            faults: 0,
+        }
+    }
+
+    /// True when a mapping is loaded (tracking possible).
+    pub fn has_mapping(&self) -> bool {
+        self.mapping.is_some()
+    }
+
+    /// Parameters.
+    pub fn params(&self) -> &ControllerParams {
+        &self.p
+    }
+
+    /// Sets the desired feature s* and starts tracking (ends any collect run).
+    pub fn set_target(&mut self, target: V3) {
+        self.target = Some(target);
+        self.stopped = false;
+        self.collect = None;
+        self.gen.reset();
+    }
+
+    /// Clears the target and any collect run; the arm is brought to rest.
+    pub fn stop(&mut self) {
+        self.target = None;
+        self.stopped = true;
+        self.collect = None;
+    }
+
+    /// True while a collect run is in progress.
+    pub fn collecting(&self) -> bool {
+        self.collect.is_some()
+    }
+
+    /// Starts collecting `count` samples with exploration seeded by `seed`. Clears the target.
+    pub fn start_collect(&mut self, count: u64, seed: u64) {
+        if self.collect.is_some() {
+            return; // one run at a time; a second request is ignored
+        }
+        self.target = None;
+        self.stopped = false;
+        self.collect_done = false;
+        self.collect_produced = 0;
+        self.collect_target = count;
+        self.hand_vel = [0.0; 3];
+        self.collect = Some(Collect {
+            explore: Exploration::new(self.p.collect.clone(), seed),
+            target: count,
+            produced: 0,
+            ring: [Frame::default(); 3],
+            filled: 0,
+            next_sample_ns: 0,
+        });
+    }
+
+    fn ingest(&mut self, f: &FeatureSample, now_ns: u64) -> (bool, Option<Rejection>) {
+        // A repeated `seq` is rejected and counted like a reordered one: the daemon's subscriber
+        // only hands over newly received samples, so a repeat means the plant sent it twice.
+        let mut check = self.est.check(f, now_ns);
+        if check == Err(Rejection::Reordered) && self.is_stale(now_ns) {
+            // A restarted plant counts from 1 again: accept once the old stream is stale.
+            self.est.reset_all();
+            check = self.est.check(f, now_ns);
+        }
+        if let Err(r) = check {
+            self.rejected += 1;
+            return (false, Some(r));
+        }
+        self.last_frame_ns = Some(f.capture_time_ns);
+        if f.valid != validity::VALID {
+            self.est.skip_invalid(f);
+            self.last_valid = false;
+            return (false, None);
+        }
+        self.last_valid = true;
+        self.feature_seq = f.seq;
+        self.feature_capture_ns = f.capture_time_ns;
+        (true, None)
+    }
+
+    fn is_stale(&self, now_ns: u64) -> bool {
+        match self.last_frame_ns {
+            None => true,
+            Some(t) => now_ns.saturating_sub(t) > self.p.max_feature_age_ns,
+        }
+    }
+
+    fn rest(&mut self, reason: u32) -> V3 {
+        self.mode = Mode::Rest;
+        self.reason = reason;
+        self.regime = 0;
+        self.held_accel = [0.0; 3];
+        [0.0; 3]
+    }
+
+    /// One servo cycle. `newest` is the newest feature sample received (if any).
+    pub fn tick(&mut self, now_ns: u64, newest: Option<&FeatureSample>) -> TickOutput {
+        // The previous command was in force from the previous tick until now: dead reckoning and
+        // exploration integrate over the real interval, so a late cycle does not make them drift.
+        let nominal = self.p.period_s;
+        self.cycle_dt = if self.last_now == 0 || now_ns <= self.last_now {
+            nominal
+        } else {
+            ((now_ns - self.last_now) as f64 * 1e-9).clamp(0.1 * nominal, 100.0 * nominal)
+        };
+        self.last_now = now_ns;
+        let (new_frame, rejected) = match newest {
+            Some(f) => self.ingest(f, now_ns),
+            None => (false, None),
+        };
+        let (prev_a, prev_m) = (self.last_accel, self.last_mode);
+        self.dead_reckon(prev_a, prev_m);
+        self.history.advance(now_ns, self.hand_vel, self.cycle_dt);
+        if let Some(c) = self.collect.as_mut() {
+            let dt = self.cycle_dt;
+            let a = if prev_m == CommandMode::Collect {
+                prev_a
+            } else {
+                // Rest during a collect run (a feature gap): the plant brakes, at least at our
+                // own limit; model that, or the dead-reckoned box drifts across the gap.
+                let v = c.explore.velocity();
+                let n = norm(v);
+                if n > 0.0 {
+                    let k = -(self.p.max_accel * dt).min(n) / (dt * n);
+                    [v[0] * k, v[1] * k, v[2] * k]
+                } else {
+                    [0.0; 3]
+                }
+            };
+            c.explore.advance(a, dt);
+        }
+        let stale = self.is_stale(now_ns);
+        let mut sample = None;
+        let accel = if stale || !self.last_valid {
+            if let (true, Some(f)) = (new_frame, newest) {
+                // Passed the gate but already too old to use: it still advances the sequence
+                // and capture-time guard, so that no frame captured before it is taken next.
+                self.est.skip_invalid(f);
+            }
+            self.est.reset();
+            self.gen.reset();
+            self.feature_ok = false;
+            if let Some(c) = self.collect.as_mut() {
+                c.filled = 0;
+            }
+            self.rest(if stale {
+                rest_reason::FEATURE_STALE
+            } else {
+                rest_reason::FEATURE_INVALID
+            })
+        } else {
+            let est = if new_frame {
+                let f = newest.copied().unwrap_or_default();
+                let e = self.est.accept(&f);
+                self.feature = e.s;
+                self.feature_ok = true;
+                Some(e)
+            } else {
+                None
+            };
+            if self.collect.is_some() {
+                self.collect_step(now_ns, est.map(|e| (e.s, e.dt)), &mut sample)
+            } else if let (Some(target), true) = (self.target, self.mapping.is_some()) {
+                match est {
+                    Some(e) if e.frames >= 2 => self.track(target, e.s, e.v, e.dt, e.frames),
+                    Some(_) => self.rest(rest_reason::WARMING_UP),
+                    None if self.mode == Mode::Track => self.held_accel,
+                    None => [0.0; 3],
+                }
+            } else {
+                self.rest(if self.stopped {
+                    rest_reason::STOPPED
+                } else if self.collect_done {
+                    rest_reason::COLLECT_DONE
+                } else {
+                    rest_reason::NO_TARGET
+                })
+            }
+        };
+        let accel = self.limit(accel);
+        let mode = match self.mode {
+            Mode::Rest => CommandMode::Rest,
+            Mode::Track => CommandMode::Track,
+            Mode::Collect => CommandMode::Collect,
+        };
+        self.last_accel = accel;
+        self.last_mode = mode;
+        TickOutput {
+            accel,
+            mode,
+            feature_seq: self.feature_seq,
+            feature_capture_time_ns: self.feature_capture_ns,
+            input_seq: newest.map_or(0, |f| f.seq),
+            regime: self.regime,
+            target: self.target,
+            sample,
+            rejected,
+        }
+    }
+
+    fn track(&mut self, target: V3, s: V3, v: V3, dt: f64, frames: u32) -> V3 {
+        let e = sub(s, target);
+        let hand_speed = norm(self.hand_vel);
+        let cancel = self.p.cancel_bias;
+        let obs = Observation {
+            time_ns: self.feature_capture_ns,
+            s,
+            v,
+            first: frames <= 2,
+            hand_pos: self.history.at(self.feature_capture_ns),
+            hand_vel: self.hand_vel,
+            error: e,
+        };
+        let Some(m) = self.mapping.as_mut() else {
+            return self.rest(rest_reason::FAULT);
+        };
+        // A mapping may command this frame itself (exploration, p-ibvs): regime 0.
+        let (a, regime) = match m.observe(&obs) {
+            Some(a) => (a, 0),
+            None => {
+                let plan = self.gen.plan(e, v, hand_speed, dt);
+                let mut a = m.map(s, v, plan.accel);
+                if cancel && m.has_bias() {
+                    let b = m.map(s, [0.0; 3], [0.0; 3]);
+                    a = sub(a, b);
+                }
+                (a, plan.regime as u32)
+            }
+        };
+        if !is_finite(a) {
+            self.faults += 1;
+            return self.rest(rest_reason::FAULT);
+        }
+        self.mode = Mode::Track;
+        self.reason = rest_reason::NONE;
+        self.regime = regime;
+        self.held_accel = a;
+        a
+    }
+
+    fn collect_step(
+        &mut self,
+        now_ns: u64,
+        frame: Option<(V3, f64)>,
+        sample: &mut Option<TrainingSample>,
+    ) -> V3 {
+        let dt = self.p.period_s;
+        let interval_ns = (self.p.collect.sample_interval_s * 1e9) as u64;
+        let capture = self.feature_capture_ns;
+        let Some(c) = self.collect.as_mut() else {
+            return [0.0; 3];
+        };
+        let a = c.explore.next(dt);
+        if let Some((s, _)) = frame {
+            c.ring = [
+                c.ring[1],
+                c.ring[2],
+                Frame {
+                    t: capture,
+                    s,
+                    accel: a,
+                },
+            ];
+            c.filled = (c.filled + 1).min(3);
+            if c.filled == 3 && c.ring[1].t >= c.next_sample_ns {
+                let [f0, f1, f2] = c.ring;
+                let dt1 = (f1.t - f0.t) as f64 * 1e-9;
+                let dt2 = (f2.t - f1.t) as f64 * 1e-9;
+                if dt1 > 0.0 && dt2 > 0.0 && (dt1 - dt2).abs() < 0.25 * dt1 {
+                    let v1 = handeye_contract::vec3::scale(sub(f1.s, f0.s), 1.0 / dt1);
+                    let v2 = handeye_contract::vec3::scale(sub(f2.s, f1.s), 1.0 / dt2);
+                    let dv = handeye_contract::vec3::scale(sub(v2, v1), 2.0 / (dt1 + dt2));
+                    c.produced += 1;
+                    *sample = Some(TrainingSample {
+                        index: c.produced,
+                        time_ns: f1.t,
+                        s: f1.s,
+                        v: v1,
+                        dv,
+                        accel: f1.accel,
+                    });
+                    c.next_sample_ns = f1.t + interval_ns;
+                }
+            }
+        }
+        let _ = now_ns;
+        self.collect_produced = c.produced;
+        if c.produced >= c.target {
+            self.collect = None;
+            self.collect_done = true;
+            return self.rest(rest_reason::COLLECT_DONE);
+        }
+        self.mode = Mode::Collect;
+        self.reason = rest_reason::NONE;
+        self.regime = 0;
+        a
+    }
+
+    fn limit(&self, a: V3) -> V3 {
+        if !is_finite(a) || self.mode == Mode::Rest {
+            // Rest means zero on the wire; the plant brakes by itself (docs/ipc.md §4.2).
+            return [0.0; 3];
+        }
+        let (max_a, max_v) = if self.mode == Mode::Collect {
+            (self.p.collect.max_accel, self.p.collect.max_speed)
+        } else {
+            (self.p.max_accel, self.p.max_speed)
+        };
+        let mut a = clamp_norm(a, max_a);
+        let dt = self.p.period_s;
+        let next = [
+            self.hand_vel[0] + a[0] * dt,
+            self.hand_vel[1] + a[1] * dt,
+            self.hand_vel[2] + a[2] * dt,
+        ];
+        if norm(next) > max_v {
+            let lim = clamp_norm(next, max_v);
+            a = [
+                (lim[0] - self.hand_vel[0]) / dt,
+                (lim[1] - self.hand_vel[1]) / dt,
+                (lim[2] - self.hand_vel[2]) / dt,
+            ];
+            a = clamp_norm(a, max_a);
+        }
+        a
+    }
+
+    fn dead_reckon(&mut self, a: V3, mode: CommandMode) {
+        let dt = self.cycle_dt;
+        match mode {
+            CommandMode::Rest => {
+                // Model of the plant braking at (at least) our own limit.
+                let n = norm(self.hand_vel);
+                let dv = self.p.max_accel * dt;
+                if n <= dv {
+                    self.hand_vel = [0.0; 3];
+                } else {
+                    let k = (n - dv) / n;
+                    self.hand_vel = [
+                        self.hand_vel[0] * k,
+                        self.hand_vel[1] * k,
+                        self.hand_vel[2] * k,
+                    ];
+                }
+            }
+            _ => {
+                for i in 0..3 {
+                    self.hand_vel[i] += a[i] * dt;
+                }
+            }
+        }
+    }
+
+    /// The controller's part of the status snapshot (the loop fills cycles and misses).
+    pub fn status(&self) -> Status {
+        let target = self.target.unwrap_or([0.0; 3]);
+        let error = match (self.target, self.feature_ok) {
+            (Some(t), true) => norm(sub(self.feature, t)),
+            _ => 0.0,
+        };
+        let age_us = match self.last_frame_ns {
+            Some(t) => self.last_now.saturating_sub(t) / 1000,
+            None => u64::MAX,
+        };
+        Status {
+            contract_version: handeye_contract::ipc::CONTRACT_VERSION,
+            mode: self.mode as u32,
+            rest_reason: if self.mode == Mode::Rest {
+                self.reason
+            } else {
+                rest_reason::NONE
+            },
+            target_set: self.target.is_some() as u32,
+            target,
+            feature: self.feature,
+            error,
+            regime: self.regime,
+            plant_connected: !self.is_stale(self.last_now) as u32,
+            feature_age_us: age_us,
+            cycles: 0,
+            deadline_misses: 0,
+            rejected_features: self.rejected,
+            faults: self.faults,
+            last_accel: self.last_accel,
+            hand_vel_estimate: self.hand_vel,
+            collected: self.collect_produced,
+            collect_target: self.collect_target,
+            time_ns: self.last_now,
+            // Filled by the servo loop (real-time measures and trigger are not the controller's).
+            rt_flags: 0,
+            rt_priority: 0,
+            rt_cpu: -1,
+            trigger: 0,
+            dropped: 0,
+        }
+    }
+
+    /// The regime in force (0 when not tracking).
+    pub fn regime(&self) -> Option<Regime> {
+        match self.regime {
+            1 => Some(Regime::Approach),
+            2 => Some(Regime::SlowDown),
+            3 => Some(Regime::Pi),
+            _ => None,
+        }
+    }
+}

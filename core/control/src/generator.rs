@@ -1,0 +1,319 @@
+//! The feature-space velocity generator of paper §4.1: three regimes by the feature distance
+//! d(k) = |s(k) − s*|, and the PI law of eq. (6) near the target. Its output is the planned
+//! feature acceleration ΔV'(k+1) / T_pi that the inverse mapping turns into a hand acceleration.
+//!
+//! Interpretations the paper leaves open are stated in `docs/method.md`; in short:
+//! - the error is e = s − s*, and eq. (6) is applied with a minus sign (the paper's `+` would be
+//!   positive feedback with this error definition);
+//! - k counts PI steps of length T_pi (`pi_step_s`), not servo cycles; e(k−1), the error one PI
+//!   step earlier, is projected back from the measured feature velocity: e(k−1) = e(k) − T_pi·V(k);
+//! - ΔV'(k+1) = V'(k+1) − V(k) is to be achieved over one PI step, so the planned feature
+//!   acceleration is A' = ΔV'/T_pi.
+//!
+//! Pure arithmetic: no allocation, no I/O.
+
+use handeye_contract::vec3::{norm, scale, sub, V3};
+
+/// Generator parameters (validated by the config layer).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeneratorParams {
+    /// PI gain c1, 1/s.
+    pub c1: f64,
+    /// PI gain c2, dimensionless.
+    pub c2: f64,
+    /// Regime 1 above this distance.
+    pub d1: f64,
+    /// Regime 3 (PI) below this distance.
+    pub d2: f64,
+    /// The PI step T_pi, s.
+    pub pi_step_s: f64,
+    /// Planned speed cap in regimes 1–2 as a multiple of d, 1/s.
+    pub approach_gain: f64,
+    /// Ramp rate of the planned speed in regimes 1–2, 1/s².
+    pub speed_ramp: f64,
+    /// Absolute planned-speed cap, 1/s.
+    pub max_feature_speed: f64,
+    /// The low hand speed regime 2 slows to, m/s.
+    pub low_hand_speed: f64,
+    /// The maximum allowed hand speed regime 1 accelerates to, m/s.
+    pub max_hand_speed: f64,
+}
+
+impl Default for GeneratorParams {
+    fn default() -> Self {
+        Self {
+            c1: 40.0,
+            c2: 0.5,
+            d1: 0.003,
+            d2: 0.001,
+            pi_step_s: 0.2,
+            approach_gain: 2.0,
+            speed_ramp: 1.0,
+            max_feature_speed: 0.5,
+            low_hand_speed: 0.01,
+            max_hand_speed: 0.2,
+        }
+    }
+}
+
+/// The regime in force.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Regime {
+    /// d ≥ d1: speed up toward the maximum hand speed.
+    Approach = 1,
+    /// d2 ≤ d < d1: slow down toward a low hand speed.
+    SlowDown = 2,
+    /// d < d2: PI law of eq. (6).
+    Pi = 3,
+}
+
+/// One plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plan {
+    /// Regime used.
+    pub regime: Regime,
+    /// Planned feature velocity V'(k+1), 1/s.
+    pub velocity: V3,
+    /// Planned feature acceleration ΔV'(k+1)/T_pi, 1/s².
+    pub accel: V3,
+    /// Feature distance d(k).
+    pub distance: f64,
+}
+
+/// The generator and its state (the planned speed of the last step).
+#[derive(Debug, Clone)]
+pub struct VelocityGenerator {
+    p: GeneratorParams,
+    planned_speed: f64,
+    in_pi: bool,
+}
+
+impl VelocityGenerator {
+    /// A generator at rest.
+    pub fn new(p: GeneratorParams) -> Self {
+        Self {
+            p,
+            planned_speed: 0.0,
+            in_pi: false,
+        }
+    }
+
+    /// Parameters.
+    pub fn params(&self) -> &GeneratorParams {
+        &self.p
+    }
+
+    /// Forgets the planned speed (after a loss of features or a new target).
+    pub fn reset(&mut self) {
+        self.planned_speed = 0.0;
+        self.in_pi = false;
+    }
+
+    /// Plans one step. `error` = s(k) − s*, `velocity` = V(k) (measured), `hand_speed` = the
+    /// dead-reckoned hand speed (m/s), `dt` = time since the previous plan (s).
+    pub fn plan(&mut self, error: V3, velocity: V3, hand_speed: f64, dt: f64) -> Plan {
+        let p = &self.p;
+        let d = norm(error);
+        // Hysteresis: the PI regime is entered below d2 and left only at d1, so that a small
+        // disturbance near d2 does not toggle between two laws of different gain.
+        self.in_pi = d < p.d2 || (self.in_pi && d < p.d1);
+        let (regime, planned) = if self.in_pi {
+            // Eq. (6): V'(k+1) = V(k) − c1 (e(k) − c2 e(k−1)), e(k−1) = e(k) − T_pi V(k).
+            let e_prev = sub(error, scale(velocity, p.pi_step_s));
+            let inner = sub(error, scale(e_prev, p.c2));
+            let planned = sub(velocity, scale(inner, p.c1));
+            self.planned_speed = norm(planned);
+            (Regime::Pi, planned)
+        } else {
+            let regime = if d >= p.d1 {
+                Regime::Approach
+            } else {
+                Regime::SlowDown
+            };
+            let ramp = p.speed_ramp * dt;
+            let mut speed = self.planned_speed;
+            match regime {
+                Regime::Approach => {
+                    if hand_speed < p.max_hand_speed {
+                        speed += ramp;
+                    }
+                }
+                _ => {
+                    if hand_speed > p.low_hand_speed {
+                        speed -= ramp;
+                    }
+                }
+            }
+            // Never below the closing speed of the regime-3 boundary (so regimes 1-2 keep
+            // closing the loop whatever the hand speed or the mapping's error), never above the
+            // proportional approach profile.
+            let cap = (p.approach_gain * d).min(p.max_feature_speed);
+            let floor = (p.approach_gain * p.d2).min(cap);
+            speed = speed.clamp(floor, cap);
+            self.planned_speed = speed;
+            // Pointed at the target: direction −e/d.
+            (regime, scale(error, -speed / d))
+        };
+        let dv = sub(planned, velocity);
+        Plan {
+            regime,
+            velocity: planned,
+            accel: scale(dv, 1.0 / p.pi_step_s),
+            distance: d,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gen() -> VelocityGenerator {
+        VelocityGenerator::new(GeneratorParams::default())
+    }
+
+    #[test]
+    fn regime_1_points_at_target_and_ramps_up() {
+        let mut g = gen();
+        let e = [0.1, 0.0, 0.0];
+        let p1 = g.plan(e, [0.0; 3], 0.0, 0.01);
+        assert_eq!(p1.regime, Regime::Approach);
+        assert!(p1.velocity[0] < 0.0 && p1.velocity[1] == 0.0);
+        let p2 = g.plan(e, [0.0; 3], 0.0, 0.01);
+        assert!(norm(p2.velocity) > norm(p1.velocity), "speed ramps up");
+        assert!((norm(p2.velocity) - 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn regime_1_holds_speed_at_max_hand_speed() {
+        let mut g = gen();
+        let e = [0.0, 0.1, 0.0];
+        g.plan(e, [0.0; 3], 0.0, 0.01);
+        let a = g.plan(e, [0.0; 3], 0.5, 0.01);
+        let b = g.plan(e, [0.0; 3], 0.5, 0.01);
+        assert_eq!(norm(a.velocity), norm(b.velocity));
+    }
+
+    #[test]
+    fn regime_1_speed_capped_by_distance() {
+        let mut g = gen();
+        let e = [0.01, 0.0, 0.0];
+        for _ in 0..1000 {
+            g.plan(e, [0.0; 3], 0.0, 0.01);
+        }
+        let p = g.plan(e, [0.0; 3], 0.0, 0.01);
+        assert!((norm(p.velocity) - 2.0 * 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn regime_2_slows_down_until_low_hand_speed() {
+        let mut g = gen();
+        for _ in 0..100 {
+            g.plan([0.1, 0.0, 0.0], [0.0; 3], 0.0, 0.01);
+        }
+        let e = [0.002, 0.0, 0.0];
+        let a = g.plan(e, [0.0; 3], 0.1, 0.001);
+        assert_eq!(a.regime, Regime::SlowDown);
+        let b = g.plan(e, [0.0; 3], 0.1, 0.001);
+        assert!(norm(b.velocity) < norm(a.velocity));
+        let c = g.plan(e, [0.0; 3], 0.001, 0.001);
+        assert_eq!(norm(c.velocity), norm(b.velocity), "holds once slow");
+    }
+
+    #[test]
+    fn regime_2_never_parks_even_from_rest_or_behind_a_fast_hand() {
+        // After a reset (planned speed 0), and with the hand faster than the low speed (a moving
+        // object), the planned speed stays at the closing floor approach_gain * d2.
+        let mut g = gen();
+        let e = [0.0, 0.002, 0.0];
+        for _ in 0..10_000 {
+            let p = g.plan(e, [0.0; 3], 0.05, 0.01);
+            assert!(norm(p.velocity) >= 2.0 * 0.001 - 1e-15);
+            assert!(p.velocity[1] < 0.0, "points at the target");
+        }
+    }
+
+    #[test]
+    fn pi_law_matches_eq6_with_projected_previous_error() {
+        let mut g = gen();
+        let e = [5e-4, -2e-4, 1e-4];
+        let v = [1e-3, 0.0, -2e-3];
+        let p = g.plan(e, v, 0.0, 0.01);
+        assert_eq!(p.regime, Regime::Pi);
+        for i in 0..3 {
+            let e_prev = e[i] - 0.2 * v[i];
+            let vp = v[i] - 40.0 * (e[i] - 0.5 * e_prev);
+            assert!((p.velocity[i] - vp).abs() < 1e-15);
+            assert!((p.accel[i] - (vp - v[i]) / 0.2).abs() < 1e-12);
+            // Equivalent PD form: A' = −c1(1−c2)/T_pi · e − c1 c2 · V.
+            let pd = -100.0 * e[i] - 20.0 * v[i];
+            assert!((p.accel[i] - pd).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn literal_per_cycle_reading_is_barely_damped() {
+        // Eq. (6) with k = one 1 ms servo cycle: z^2 - (2 - a) z + (1 - a c2), a = T c1.
+        let (t, c1, c2) = (1e-3, 40.0, 0.5);
+        let a = t * c1;
+        let (b, c) = (-(2.0 - a), 1.0 - a * c2);
+        let disc: f64 = b * b - 4.0 * c;
+        assert!(disc < 0.0, "complex poles");
+        let r = c.sqrt();
+        let theta = (-b / (2.0 * r)).acos();
+        let zeta = -r.ln() / (r.ln().powi(2) + theta * theta).sqrt();
+        assert!((r - 0.990).abs() < 1e-3, "|z| = {r}");
+        assert!(zeta < 0.08, "damping {zeta}");
+        // The chosen form, A' = -(c1 (1-c2)/T_pi) e - c1 c2 V with T_pi = 0.2 s, is critically
+        // damped: s^2 + 20 s + 100 has the double root -10.
+        let (kp, kd) = (c1 * (1.0 - c2) / 0.2, c1 * c2);
+        assert!((kd * kd - 4.0 * kp).abs() < 1e-9);
+    }
+
+    #[test]
+    fn pi_regime_is_left_only_at_d1() {
+        let mut g = gen();
+        assert_eq!(
+            g.plan([5e-4, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
+            Regime::Pi
+        );
+        // A disturbance between d2 and d1 keeps the PI law...
+        assert_eq!(
+            g.plan([2e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
+            Regime::Pi
+        );
+        // ...one beyond d1 hands back to the approach regime.
+        assert_eq!(
+            g.plan([4e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
+            Regime::Approach
+        );
+        assert_eq!(
+            g.plan([2e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
+            Regime::SlowDown
+        );
+    }
+
+    #[test]
+    fn pi_law_is_zero_at_target_at_rest() {
+        let mut g = gen();
+        let p = g.plan([0.0; 3], [0.0; 3], 0.0, 0.01);
+        assert_eq!(p.accel, [0.0; 3]);
+    }
+
+    #[test]
+    fn closed_loop_on_ideal_double_integrator_converges() {
+        // Feature = position of a unit double integrator; ideal mapping.
+        let mut g = gen();
+        let (mut s, mut v) = ([0.05, -0.03, 0.02], [0.0; 3]);
+        let dt = 0.01;
+        for _ in 0..1000 {
+            let plan = g.plan(s, v, norm(v), dt);
+            for i in 0..3 {
+                v[i] += plan.accel[i] * dt;
+                s[i] += v[i] * dt;
+            }
+        }
+        assert!(norm(s) < 1e-8, "final error {}", norm(s));
+    }
+}

@@ -1,0 +1,52 @@
+//! The seam between the controller and its mappings: [`InverseMapping`] turns a planned feature
+//! acceleration into a hand acceleration, and [`Observation`] is what a mapping that learns
+//! online sees at each tracked frame. Every controller of [`super::Mapping`] implements it.
+
+use crate::network::Mlp;
+use handeye_contract::vec3::V3;
+
+/// Maps (s, V, ΔV') to a hand acceleration ΔT_h' (eq. 5). The network is one implementation;
+/// calibrated and estimated Jacobians are others.
+pub trait InverseMapping {
+    /// ΔT_h' = f(s, V, ΔV'). Must not allocate.
+    fn map(&mut self, s: V3, v: V3, dv: V3) -> V3;
+
+    /// Sees every new tracked frame before the generator plans (online estimators update
+    /// here). `Some(a)` commands `a` for this frame instead of generator + [`Self::map`]
+    /// (an exploratory motion, or a law that bypasses the generator). Must not allocate.
+    fn observe(&mut self, _o: &Observation) -> Option<V3> {
+        None
+    }
+
+    /// True when the mapping can have a learned output bias that `mapping.cancel_bias`
+    /// should remove (the network); a Jacobian law maps a zero plan at rest to zero anyway.
+    fn has_bias(&self) -> bool {
+        true
+    }
+}
+
+/// What the controller knows at a new tracked frame, for [`InverseMapping::observe`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Observation {
+    /// Capture time of the frame, ns.
+    pub time_ns: u64,
+    /// s(k).
+    pub s: V3,
+    /// V(k).
+    pub v: V3,
+    /// True when the previous frame is not usable (first frame with a velocity after a reset).
+    pub first: bool,
+    /// Dead-reckoned hand position at the capture time, m (relative to the daemon's start).
+    pub hand_pos: V3,
+    /// Dead-reckoned hand velocity now, m/s.
+    pub hand_vel: V3,
+    /// e = s(k) − s*.
+    pub error: V3,
+}
+
+impl InverseMapping for Mlp {
+    #[inline]
+    fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
+        self.forward(s, v, dv)
+    }
+}

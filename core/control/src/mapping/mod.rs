@@ -1,0 +1,217 @@
+//! The inverse mappings behind [`InverseMapping`], selectable by `mapping.controller`: the
+//! paper's network and the baselines it is compared with (issue 3). Every one but `p-ibvs` sits
+//! behind the same velocity generator; they differ only in how a planned feature acceleration
+//! becomes a hand acceleration.
+//!
+//! | `mapping.controller` | Module | What it knows |
+//! |---|---|---|
+//! | `network` | [`crate::network`] | nothing: trained offline on random motion (the paper) |
+//! | `jacobian-oracle` | [`oracle`] | **calibrated**: the plant's real mount and stick |
+//! | `broyden` | [`broyden`] | nothing: rank-1 online estimate after an exploratory motion |
+//! | `dynamic-broyden` | [`dynamic_broyden`] | nothing: RLS with forgetting plus the target-motion term |
+//! | `p-ibvs` | [`p_ibvs`] | **calibrated**: proportional IBVS, no generator, no PI |
+//!
+//! [`Mapping`] is an enum (static dispatch, no allocation in the cycle). The update formulas
+//! and their sources are in `docs/method.md` §10.
+
+pub mod broyden;
+pub mod dynamic_broyden;
+pub mod explore;
+pub mod history;
+pub mod mat3;
+pub mod oracle;
+pub mod p_ibvs;
+
+mod inverse;
+pub use inverse::{InverseMapping, Observation};
+
+use crate::network::Mlp;
+use broyden::{Broyden, BroydenParams};
+use dynamic_broyden::{DynamicBroyden, RlsParams};
+use handeye_contract::vec3::V3;
+use oracle::Oracle;
+use p_ibvs::{PIbvs, PIbvsParams};
+use std::path::PathBuf;
+
+/// Which controller maps the plan to the hand (`mapping.controller`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub enum ControllerKind {
+    /// The paper's neural network.
+    #[default]
+    Network,
+    /// Calibrated IBVS: the true interaction relation (a yardstick, not the method).
+    JacobianOracle,
+    /// Online rank-1 Broyden estimate of the image Jacobian.
+    Broyden,
+    /// RLS Jacobian estimate with forgetting plus the target-motion term.
+    DynamicBroyden,
+    /// Proportional IBVS with the calibrated Jacobian, no generator and no PI.
+    PIbvs,
+}
+
+impl ControllerKind {
+    /// Every kind, in the order of the results tables.
+    pub const ALL: [ControllerKind; 5] = [
+        Self::Network,
+        Self::JacobianOracle,
+        Self::Broyden,
+        Self::DynamicBroyden,
+        Self::PIbvs,
+    ];
+
+    /// The config spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Network => "network",
+            Self::JacobianOracle => "jacobian-oracle",
+            Self::Broyden => "broyden",
+            Self::DynamicBroyden => "dynamic-broyden",
+            Self::PIbvs => "p-ibvs",
+        }
+    }
+
+    /// The label shown to people: the calibrated ones say so.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Network => "network",
+            Self::JacobianOracle => "calibrated (jacobian-oracle)",
+            Self::Broyden => "broyden",
+            Self::DynamicBroyden => "dynamic-broyden",
+            Self::PIbvs => "calibrated p-ibvs",
+        }
+    }
+
+    /// True for the controllers that read the plant's real parameters.
+    pub fn calibrated(self) -> bool {
+        matches!(self, Self::JacobianOracle | Self::PIbvs)
+    }
+
+    /// Parses the config spelling.
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+}
+
+/// The validated `[mapping]` controller keys.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MappingSettings {
+    /// The controller.
+    pub controller: ControllerKind,
+    /// The plant config the calibrated controllers read (required for them).
+    pub oracle_plant: Option<PathBuf>,
+    /// Broyden.
+    pub broyden: BroydenParams,
+    /// Dynamic Broyden.
+    pub rls: RlsParams,
+    /// P-IBVS.
+    pub p_ibvs: PIbvsParams,
+}
+
+impl Default for MappingSettings {
+    fn default() -> Self {
+        Self {
+            controller: ControllerKind::Network,
+            oracle_plant: None,
+            broyden: BroydenParams::default(),
+            rls: RlsParams::default(),
+            p_ibvs: PIbvsParams::default(),
+        }
+    }
+}
+
+/// One of the controllers, statically dispatched.
+#[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
+pub enum Mapping {
+    /// The paper's network.
+    Network(Mlp),
+    /// Calibrated IBVS.
+    Calibrated(Oracle),
+    /// Static Broyden.
+    Broyden(Broyden),
+    /// Dynamic Broyden (RLS).
+    DynamicBroyden(DynamicBroyden),
+    /// Calibrated proportional IBVS.
+    PIbvs(PIbvs),
+}
+
+impl Mapping {
+    /// Which controller this is.
+    pub fn kind(&self) -> ControllerKind {
+        match self {
+            Self::Network(_) => ControllerKind::Network,
+            Self::Calibrated(_) => ControllerKind::JacobianOracle,
+            Self::Broyden(_) => ControllerKind::Broyden,
+            Self::DynamicBroyden(_) => ControllerKind::DynamicBroyden,
+            Self::PIbvs(_) => ControllerKind::PIbvs,
+        }
+    }
+
+    /// A one-line description for logs and `--check`.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Network(n) => format!("network 9-{}-3", n.hidden()),
+            m => m.kind().label().to_string(),
+        }
+    }
+
+    /// A non-network mapping from validated settings and, for the calibrated ones, the
+    /// plant's calibrated model (`handeye-config` builds it from a plant config).
+    pub fn baseline(s: &MappingSettings, oracle: Option<Oracle>) -> Option<Self> {
+        Some(match s.controller {
+            ControllerKind::Network => return None,
+            ControllerKind::JacobianOracle => Self::Calibrated(oracle?),
+            ControllerKind::PIbvs => Self::PIbvs(PIbvs::new(oracle?, s.p_ibvs)),
+            ControllerKind::Broyden => Self::Broyden(Broyden::new(s.broyden)),
+            ControllerKind::DynamicBroyden => Self::DynamicBroyden(DynamicBroyden::new(s.rls)),
+        })
+    }
+}
+
+impl InverseMapping for Mapping {
+    #[inline]
+    fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
+        match self {
+            Self::Network(n) => n.forward(s, v, dv),
+            Self::Calibrated(o) => o.accel(s, v, dv),
+            Self::Broyden(b) => b.map(dv),
+            Self::DynamicBroyden(d) => d.map(dv),
+            Self::PIbvs(p) => p.oracle.accel(s, v, dv),
+        }
+    }
+
+    #[inline]
+    fn observe(&mut self, o: &Observation) -> Option<V3> {
+        match self {
+            Self::Network(_) | Self::Calibrated(_) => None,
+            Self::Broyden(b) => b.observe(o),
+            Self::DynamicBroyden(d) => d.observe(o),
+            Self::PIbvs(p) => Some(p.command(o)),
+        }
+    }
+
+    #[inline]
+    fn has_bias(&self) -> bool {
+        matches!(self, Self::Network(_))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn controller_names_round_trip() {
+        for k in ControllerKind::ALL {
+            assert_eq!(ControllerKind::parse(k.name()), Some(k));
+        }
+        assert_eq!(ControllerKind::parse("magic"), None);
+        assert!(ControllerKind::JacobianOracle
+            .label()
+            .contains("calibrated"));
+        assert!(ControllerKind::PIbvs.label().contains("calibrated"));
+        assert!(ControllerKind::ALL
+            .iter()
+            .all(|k| k.calibrated() == k.label().contains("calibrated")));
+    }
+}

@@ -1,0 +1,102 @@
+//! Criterion benchmarks of the real-time path: network inference (9-40-3 and 9-16-3), the
+//! velocity generator, and one whole in-process controller cycle with a new frame.
+//!
+//! Run: `cargo bench -p handeye-core --bench hot_path`. Results and the goal they are held to
+//! (inference ≤ 300 ns, compute p99 ≤ 2 µs) are in docs/performance.md.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use handeye_config::daemon::DaemonConfig;
+use handeye_config::IpcOverrides;
+use handeye_contract::ipc::{validity, FeatureSample};
+use handeye_control::controller::{Controller, ControllerParams};
+use handeye_control::generator::{GeneratorParams, VelocityGenerator};
+use handeye_control::network::Mlp;
+use std::hint::black_box;
+use std::path::Path;
+
+fn weights(name: &str) -> Mlp {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../config/weights")
+        .join(name);
+    Mlp::load(&p).expect("weights")
+}
+
+fn random_mlp(hidden: usize) -> Mlp {
+    let mut doc = weights("default.json").to_document();
+    doc.hidden = hidden;
+    doc.w1.truncate(hidden);
+    doc.b1.truncate(hidden);
+    for row in doc.w2.iter_mut() {
+        row.truncate(hidden);
+    }
+    Mlp::from_document(&doc, "bench").expect("truncated network")
+}
+
+fn inference(c: &mut Criterion) {
+    let mut g = c.benchmark_group("inference");
+    for (name, mut net) in [
+        ("9-40-3", weights("default.json")),
+        ("9-16-3", random_mlp(16)),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                net.forward(
+                    black_box([0.01, -0.02, 0.1]),
+                    black_box([0.001, 0.002, -0.0001]),
+                    black_box([0.1, -0.05, 0.01]),
+                )
+            })
+        });
+    }
+    g.finish();
+}
+
+fn generator(c: &mut Criterion) {
+    let mut gen = VelocityGenerator::new(GeneratorParams::default());
+    c.bench_function("generator/pi", |b| {
+        b.iter(|| {
+            gen.plan(
+                black_box([2e-4, -1e-4, 5e-5]),
+                black_box([1e-3, 0.0, 0.0]),
+                0.01,
+                0.01,
+            )
+        })
+    });
+    c.bench_function("generator/approach", |b| {
+        b.iter(|| {
+            gen.plan(
+                black_box([0.05, -0.03, 0.01]),
+                black_box([1e-2, 0.0, 0.0]),
+                0.05,
+                0.01,
+            )
+        })
+    });
+}
+
+fn cycle(c: &mut Criterion) {
+    let cfg = DaemonConfig::load(None, &IpcOverrides::default()).expect("defaults");
+    let mut ctl = Controller::new(ControllerParams::from(&cfg), Some(weights("default.json")));
+    ctl.set_target([0.0, 0.0, 0.1]);
+    let mut t = 1_000_000_000u64;
+    let mut seq = 0u64;
+    c.bench_function("cycle/new-frame", |b| {
+        b.iter(|| {
+            t += 1_000_000;
+            seq += 1;
+            let ph = seq as f64 * 1e-3;
+            let f = FeatureSample {
+                seq,
+                capture_time_ns: t,
+                feature: [1e-3 * ph.sin(), 1e-3 * ph.cos(), 0.1],
+                valid: validity::VALID,
+                reserved: 0,
+            };
+            black_box(ctl.tick(t, Some(&f)))
+        })
+    });
+}
+
+criterion_group!(benches, inference, generator, cycle);
+criterion_main!(benches);
