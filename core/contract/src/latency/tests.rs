@@ -1,6 +1,7 @@
 //! Unit tests of the latency histograms and reports.
 
 use super::*;
+use crate::ipc::{histogram, PlantLatency, ReportScope, HISTOGRAMS};
 
 #[test]
 fn histograms_have_fixed_bounds_and_clamp() {
