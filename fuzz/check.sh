@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# CI check for the fuzz targets, cheap: builds every target against the current handeye-core
+# CI check for the fuzz targets, cheap: builds every target against the current library crates
 # (plain cargo, stable toolchain, no sanitizer, no cargo-fuzz needed) and runs each binary once
 # over the repository's own files as inputs. Fuzzing itself is `fuzz/run.sh` (cargo-fuzz).
 set -euo pipefail

@@ -1,7 +1,7 @@
 //! Criterion benchmarks of the real-time path: network inference (9-40-3 and 9-16-3), the
 //! velocity generator, and one whole in-process controller cycle with a new frame.
 //!
-//! Run: `cargo bench -p handeye-core --bench hot_path`. Results and the goal they are held to
+//! Run: `cargo bench -p handeyed --bench hot_path`. Results and the goal they are held to
 //! (inference ≤ 300 ns, compute p99 ≤ 2 µs) are in docs/performance.md.
 
 use criterion::{criterion_group, criterion_main, Criterion};

@@ -10,9 +10,9 @@
 //!
 //! and it exits 1 with "no camera driver ..." before it opens any port or moves anything.
 //!
-//! To make a driver: copy this file into your own binary crate (depending on `sim-plant` and
-//! `handeye-core`), replace every function marked `DRIVER:` with calls into your camera and arm
-//! SDKs, and keep everything else. What you get from the library:
+//! To make a driver: copy this file into your own binary crate (depending on `sim-plant`,
+//! `handeye-contract` and `handeye-config`), replace every function marked `DRIVER:` with calls
+//! into your camera and arm SDKs, and keep everything else. What you get from the library:
 //! - the iceoryx2 ports, the `frame_event` notification and the end-to-end latency reports
 //!   ([`sim_plant::run::run_rig`]);
 //! - the control cycle on absolute CLOCK_MONOTONIC deadlines (1 kHz here), each cycle stamped

@@ -399,7 +399,7 @@ fn rejects_bad_options_and_samples() {
 }
 
 /// The paper's scale: 3061 samples, H = 40, 20000 iterations. Run with
-/// `cargo test --release -p handeye-core train::tests::paper_scale_timing -- --ignored --nocapture`.
+/// `cargo test --release -p handeye-train tests::paper_scale_timing -- --ignored --nocapture`.
 #[test]
 #[ignore = "timing, ~tens of seconds"]
 fn paper_scale_timing() {

@@ -134,7 +134,10 @@ fn no_module_imports_its_importers() {
         let graph = module_graph(&root.join(dir));
         assert!(graph.len() >= 2, "{dir}: found only {graph:?}");
         if let Some(cycle) = find_cycle(&graph) {
-            panic!("{dir}: modules import each other in a circle: {}", cycle.join(" → "));
+            panic!(
+                "{dir}: modules import each other in a circle: {}",
+                cycle.join(" → ")
+            );
         }
     }
 }

@@ -125,6 +125,5 @@ pub fn decode(bytes: &[u8]) -> Result<Hist, String> {
         .map_err(|e| format!("{e:?}"))
 }
 
-
 #[cfg(test)]
 mod tests;

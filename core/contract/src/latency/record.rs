@@ -223,4 +223,3 @@ impl LoopRecorder {
         self.rotor.finish(|s| s.end_ns = now_ns);
     }
 }
-

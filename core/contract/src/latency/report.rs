@@ -342,4 +342,3 @@ pub fn report_json(since_start: &ReportScope, last_interval: &ReportScope) -> se
         "last_interval": scope_json(last_interval),
     })
 }
-
