@@ -25,3 +25,9 @@ pub fn install() -> std::io::Result<()> {
 pub fn requested() -> bool {
     SHUTDOWN.load(Ordering::SeqCst)
 }
+
+/// The flag itself, for loops that take their stop flag as a parameter instead of reading this
+/// module (the daemon's servo loop).
+pub fn flag() -> &'static AtomicBool {
+    &SHUTDOWN
+}

@@ -21,7 +21,7 @@
 //!
 //!   cargo run --release -p handeyed --example iox_pingpong -- --mode event --samples 20000
 
-use handeye_core::clock::monotonic_ns;
+use handeye_core::clock::{monotonic_ns, poll_readable, sleep_until_ns};
 use handeye_core::ipc::{
     self, qos, service, validity, Command, CommandMode, FeatureSample, IpcSettings,
 };
@@ -119,23 +119,6 @@ fn fifo(priority: i32) {
     }
 }
 
-fn sleep_until(t_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
-    while unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        )
-    } == libc::EINTR
-    {}
-}
-
 /// The servo loop's role: answer every sample.
 fn pong(o: Opts, ready: Arc<Barrier>, stop: Arc<AtomicBool>) {
     pin(o.cpu);
@@ -179,17 +162,7 @@ fn pong(o: Opts, ready: Arc<Barrier>, stop: Arc<AtomicBool>) {
             (Some(l), Some(fd)) => {
                 let mut got = ipc::take_newest(&sub);
                 while got.is_none() && !stop.load(Ordering::Relaxed) {
-                    let ts = libc::timespec {
-                        tv_sec: 0,
-                        tv_nsec: 10_000_000,
-                    };
-                    let mut pfd = libc::pollfd {
-                        fd,
-                        events: libc::POLLIN,
-                        revents: 0,
-                    };
-                    // SAFETY: one valid pollfd, a valid timespec, no signal mask.
-                    if unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) } > 0 {
+                    if poll_readable(fd, 10_000_000).expect("ppoll on the listener") {
                         let _ = l.try_wait(|_| {});
                     }
                     got = ipc::take_newest(&sub);
@@ -278,7 +251,7 @@ fn main() {
     let mut lost = 0u64;
     let mut next = monotonic_ns() + o.interval_ns;
     for seq in 1..=(o.warmup + o.samples) {
-        sleep_until(next);
+        sleep_until_ns(next).expect("clock_nanosleep");
         next += o.interval_ns;
         let t0 = monotonic_ns();
         let f = FeatureSample {

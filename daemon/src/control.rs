@@ -6,96 +6,17 @@
 //! with `try_send` / `try_recv`.
 
 use anyhow::Context;
-use crossbeam::channel::{bounded, Receiver, Sender, TryRecvError};
+use crossbeam::channel::TryRecvError;
 use handeye_core::config::daemon::DaemonConfig;
 use handeye_core::ipc::{
-    self, qos, result, service, Request, RequestKind, Response, Status, TrainingSample,
-    CONTRACT_VERSION,
+    self, qos, result, service, Request, RequestKind, Response, Status, CONTRACT_VERSION,
 };
 use handeye_core::request;
 use handeye_core::shutdown as signals;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use handeyed::links::{Links, ServoRequest};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-
-/// A request the servo thread applies between cycles.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ServoRequest {
-    /// New target.
-    SetTarget([f64; 3]),
-    /// Stop and rest.
-    Stop,
-    /// Start collecting.
-    Collect {
-        /// Samples.
-        count: u64,
-        /// Seed.
-        seed: u64,
-    },
-}
-
-/// The servo thread's ends of the channels.
-pub struct ServoSide {
-    /// Requests in.
-    pub requests: Receiver<ServoRequest>,
-    /// Status snapshots out.
-    pub status: Sender<Status>,
-    /// Training samples out.
-    pub samples: Sender<TrainingSample>,
-    /// Cycles run, stored every cycle (the supervisor's watchdog heartbeat).
-    pub heartbeat: Arc<AtomicU64>,
-    ready: Arc<AtomicBool>,
-}
-
-impl ServoSide {
-    /// Marks the servo loop as set up.
-    pub fn ready(&self) {
-        self.ready.store(true, Ordering::SeqCst);
-    }
-}
-
-/// Both ends, before the threads start.
-pub struct Links {
-    req_tx: Sender<ServoRequest>,
-    req_rx: Receiver<ServoRequest>,
-    status_tx: Sender<Status>,
-    status_rx: Receiver<Status>,
-    sample_tx: Sender<TrainingSample>,
-    sample_rx: Receiver<TrainingSample>,
-    ready: Arc<AtomicBool>,
-    /// The servo loop's cycle counter.
-    pub heartbeat: Arc<AtomicU64>,
-}
-
-impl Links {
-    /// Creates the bounded channels.
-    pub fn new() -> Self {
-        let (req_tx, req_rx) = bounded(16);
-        let (status_tx, status_rx) = bounded(64);
-        let (sample_tx, sample_rx) = bounded(4096);
-        Self {
-            req_tx,
-            req_rx,
-            status_tx,
-            status_rx,
-            sample_tx,
-            sample_rx,
-            ready: Arc::new(AtomicBool::new(false)),
-            heartbeat: Arc::new(AtomicU64::new(0)),
-        }
-    }
-
-    /// The servo thread's side (clones of the channel ends).
-    pub fn servo_side(&self) -> ServoSide {
-        ServoSide {
-            requests: self.req_rx.clone(),
-            status: self.status_tx.clone(),
-            samples: self.sample_tx.clone(),
-            heartbeat: self.heartbeat.clone(),
-            ready: self.ready.clone(),
-        }
-    }
-}
 
 fn validate(
     req: &Request,

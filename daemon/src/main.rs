@@ -120,7 +120,7 @@ fn run(cfg: DaemonConfig, net: Option<Mapping>) -> anyhow::Result<()> {
     let process_rt = rt::setup_process(&cfg.rt);
     rt::keep_off_servo_cpu(&cfg.rt);
     let has_net = net.is_some();
-    let links = control::Links::new();
+    let links = handeyed::links::Links::new();
     let servo_side = links.servo_side();
     let heartbeat = links.heartbeat.clone();
     // The histograms are allocated here, before the loop.
@@ -141,7 +141,10 @@ fn run(cfg: DaemonConfig, net: Option<Mapping>) -> anyhow::Result<()> {
     let servo = std::thread::Builder::new()
         .name("servo".into())
         .stack_size(rt::servo_stack_size(&cfg.rt))
-        .spawn(move || servo::run(cfg_servo, net, servo_side, recorder, flags))
+        .spawn(move || {
+            let stop = handeye_core::shutdown::flag();
+            servo::run(cfg_servo, net, servo_side, recorder, flags, stop)
+        })
         .context("spawning the servo thread")?;
     let servo_finished = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let supervisor = match &notifier {

@@ -26,7 +26,7 @@ use crate::hardware::{ArmSide, CameraSide};
 use crate::latency::E2e;
 use crate::sim::Plant;
 use anyhow::{anyhow, Context, Result};
-use handeye_core::clock::monotonic_ns;
+use handeye_core::clock::{monotonic_ns, sleep_until_ns};
 use handeye_core::config::plant::PlantConfig;
 use handeye_core::ipc::{
     self, qos, service, Command, FeatureSample, GroundTruth, IoxService, IpcSettings,
@@ -90,11 +90,11 @@ pub trait Wire {
 pub trait Timer {
     /// The current time, ns.
     fn now_ns(&self) -> u64;
-    /// Sleeps until the absolute time `deadline_ns`; returns early if `stop` is set.
+    /// Sleeps until the absolute time `deadline_ns`; may return early if `stop` is set.
     fn sleep_until(&self, deadline_ns: u64, stop: &AtomicBool) -> Result<()>;
 }
 
-/// CLOCK_MONOTONIC and `clock_nanosleep(TIMER_ABSTIME)`.
+/// CLOCK_MONOTONIC and `clock_nanosleep(TIMER_ABSTIME)` ([`sleep_until_ns`]).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Monotonic;
 
@@ -103,38 +103,15 @@ impl Timer for Monotonic {
     fn now_ns(&self) -> u64 {
         monotonic_ns()
     }
+    /// Does not sleep when `stop` is already set. A signal that arrives during the sleep does
+    /// not end it (the sleep resumes to the same deadline, at most one physics period); the loop
+    /// checks `stop` when it wakes.
     fn sleep_until(&self, deadline_ns: u64, stop: &AtomicBool) -> Result<()> {
-        sleep_until(deadline_ns, stop)
-    }
-}
-
-/// Sleeps until the absolute CLOCK_MONOTONIC time `deadline_ns`; returns early if `stop` is set
-/// by a signal. Returns immediately when the deadline has passed.
-fn sleep_until(deadline_ns: u64, stop: &AtomicBool) -> Result<()> {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
-    loop {
-        // SAFETY: ts is a valid timespec; the remaining-time pointer may be null with
-        // TIMER_ABSTIME.
-        let rc = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        };
-        match rc {
-            0 => return Ok(()),
-            libc::EINTR if stop.load(Ordering::Relaxed) => return Ok(()),
-            libc::EINTR => continue,
-            e => {
-                return Err(std::io::Error::from_raw_os_error(e))
-                    .context("clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME) failed")
-            }
+        if stop.load(Ordering::Relaxed) {
+            return Ok(());
         }
+        sleep_until_ns(deadline_ns)
+            .context("clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME) failed")
     }
 }
 

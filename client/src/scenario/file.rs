@@ -270,6 +270,8 @@ impl Scenario {
             // Timing does not matter on the simulated clock, and a SCHED_FIFO thread waiting
             // for ticks would only take CPU time from the plant on a small machine.
             raw.servo.trigger = "lockstep".into();
+            // A frame-mode scenario's frame_wait means nothing in lockstep (and is refused).
+            raw.servo.frame_wait = None;
             raw.rt.priority = 0;
             raw.rt.cpu = -1;
             raw.rt.cpu_dma_latency = false;

@@ -12,22 +12,18 @@ use crate::generator::GeneratorParams;
 use crate::ipc::IpcSettings;
 use std::path::{Path, PathBuf};
 
-/// How a new frame is noticed in [`Trigger::Frame`] mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FrameWait {
-    /// Sleep on the plant's `frame_event` notification (iceoryx2 event).
-    Event,
-    /// Busy-poll the feature subscriber.
-    Poll,
-}
-
-/// What starts a servo cycle.
+/// What starts a servo cycle (`servo.trigger`, and `servo.frame_wait` in frame mode): the servo
+/// loop's wait mode, chosen once at set-up.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Trigger {
     /// Absolute deadlines every period.
     FixedRate,
-    /// A new feature sample; the period is a watchdog.
-    Frame(FrameWait),
+    /// A new feature sample, noticed by sleeping on the plant's `frame_event` notification; the
+    /// period is a watchdog.
+    FrameEvent,
+    /// A new feature sample, noticed by busy-polling the feature subscriber; the period is a
+    /// watchdog.
+    FramePoll,
     /// A [`crate::ipc::Tick`] from a lockstep plant: one cycle per tick, on the plant's
     /// simulated clock (scenario runs and replays, never a real arm).
     Lockstep,
@@ -38,9 +34,41 @@ impl Trigger {
     pub fn code(self) -> u32 {
         match self {
             Self::FixedRate => crate::ipc::trigger::FIXED_RATE,
-            Self::Frame(FrameWait::Event) => crate::ipc::trigger::FRAME_EVENT,
-            Self::Frame(FrameWait::Poll) => crate::ipc::trigger::FRAME_POLL,
+            Self::FrameEvent => crate::ipc::trigger::FRAME_EVENT,
+            Self::FramePoll => crate::ipc::trigger::FRAME_POLL,
             Self::Lockstep => crate::ipc::trigger::LOCKSTEP,
+        }
+    }
+
+    /// From `servo.trigger` and `servo.frame_wait`. `frame_wait` applies to frame mode only
+    /// (default `"event"` there); given with another trigger it is refused rather than ignored.
+    fn parse(c: &Check, trigger: &str, frame_wait: Option<&str>) -> Result<Self, ConfigError> {
+        let frame = match trigger {
+            "fixed-rate" => Some(Self::FixedRate),
+            "lockstep" => Some(Self::Lockstep),
+            "frame" => None,
+            other => {
+                return Err(c.err(
+                    "servo.trigger",
+                    format!("{other:?}: use \"fixed-rate\", \"frame\" or \"lockstep\""),
+                ))
+            }
+        };
+        match (frame, frame_wait) {
+            (Some(t), None) => Ok(t),
+            (Some(_), Some(w)) => Err(c.err(
+                "servo.frame_wait",
+                format!(
+                    "{w:?} applies only to servo.trigger = \"frame\", but the trigger is \
+                     {trigger:?}: remove frame_wait, or set trigger = \"frame\""
+                ),
+            )),
+            (None, None | Some("event")) => Ok(Self::FrameEvent),
+            (None, Some("poll")) => Ok(Self::FramePoll),
+            (None, Some(other)) => Err(c.err(
+                "servo.frame_wait",
+                format!("{other:?}: use \"event\" or \"poll\""),
+            )),
         }
     }
 }
@@ -285,32 +313,7 @@ impl RawDaemonConfig {
                 k.max_samples
             },
         };
-        let trigger = match self.servo.trigger.as_str() {
-            "fixed-rate" => Trigger::FixedRate,
-            "frame" => Trigger::Frame(match self.servo.frame_wait.as_str() {
-                "event" => FrameWait::Event,
-                "poll" => FrameWait::Poll,
-                other => {
-                    return Err(c.err(
-                        "servo.frame_wait",
-                        format!("{other:?}: use \"event\" or \"poll\""),
-                    ))
-                }
-            }),
-            "lockstep" => Trigger::Lockstep,
-            other => {
-                return Err(c.err(
-                    "servo.trigger",
-                    format!("{other:?}: use \"fixed-rate\", \"frame\" or \"lockstep\""),
-                ))
-            }
-        };
-        if !matches!(self.servo.frame_wait.as_str(), "event" | "poll") {
-            return Err(c.err(
-                "servo.frame_wait",
-                format!("{:?}: use \"event\" or \"poll\"", self.servo.frame_wait),
-            ));
-        }
+        let trigger = Trigger::parse(&c, &self.servo.trigger, self.servo.frame_wait.as_deref())?;
         let r = &self.rt;
         if r.priority > 99 {
             return Err(c.err(

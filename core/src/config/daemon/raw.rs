@@ -40,10 +40,12 @@ pub struct RawServo {
     pub max_feature_age_ms: f64,
     /// Rate of the status topic, Hz.
     pub status_rate_hz: f64,
-    /// What starts a cycle: "fixed-rate" or "frame".
+    /// What starts a cycle: "fixed-rate", "frame" or "lockstep".
     pub trigger: String,
-    /// In frame mode, how a new frame is noticed: "event" or "poll".
-    pub frame_wait: String,
+    /// In frame mode only, how a new frame is noticed: "event" (when absent) or "poll". Refused
+    /// with another trigger.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame_wait: Option<String>,
 }
 
 impl Default for RawServo {
@@ -53,7 +55,7 @@ impl Default for RawServo {
             max_feature_age_ms: 50.0,
             status_rate_hz: 20.0,
             trigger: "fixed-rate".into(),
-            frame_wait: "event".into(),
+            frame_wait: None,
         }
     }
 }

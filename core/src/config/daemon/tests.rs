@@ -85,7 +85,7 @@ fn rt_trigger_and_report_keys_parse() {
          [report]\ninterval_ms = 250.0\nlog_intervals = 4\nfinal_path = \"/tmp/r.json\"\n",
     )
     .unwrap();
-    assert_eq!(c.trigger, Trigger::Frame(FrameWait::Poll));
+    assert_eq!(c.trigger, Trigger::FramePoll);
     assert_eq!(c.rt.priority, 0);
     assert_eq!(c.rt.cpu, None);
     assert!(!c.rt.lock_memory && !c.rt.cpu_dma_latency);
@@ -99,6 +99,59 @@ fn rt_trigger_and_report_keys_parse() {
     assert_eq!(d.report.final_path, None);
     let e = load("[rt]\ncpu = 100000\n").unwrap_err().to_string();
     assert!(e.contains("CPUs"), "{e}");
+}
+
+#[test]
+fn each_trigger_gives_its_wait_mode() {
+    for (text, want) in [
+        ("", Trigger::FixedRate),
+        ("trigger = \"fixed-rate\"\n", Trigger::FixedRate),
+        ("trigger = \"frame\"\n", Trigger::FrameEvent),
+        (
+            "trigger = \"frame\"\nframe_wait = \"event\"\n",
+            Trigger::FrameEvent,
+        ),
+        (
+            "trigger = \"frame\"\nframe_wait = \"poll\"\n",
+            Trigger::FramePoll,
+        ),
+        ("trigger = \"lockstep\"\n", Trigger::Lockstep),
+    ] {
+        let c = load(&format!("[servo]\n{text}")).unwrap();
+        assert_eq!(c.trigger, want, "{text}");
+    }
+}
+
+#[test]
+fn frame_wait_without_frame_trigger_is_refused_naming_file_key_and_reason() {
+    for (trigger, wait) in [
+        ("fixed-rate", "event"),
+        ("fixed-rate", "poll"),
+        ("lockstep", "event"),
+        ("lockstep", "poll"),
+    ] {
+        let text = format!("[servo]\ntrigger = \"{trigger}\"\nframe_wait = \"{wait}\"\n");
+        match load(&text).unwrap_err() {
+            ConfigError::Invalid { file, key, reason } => {
+                assert_eq!(file, "d.toml");
+                assert_eq!(key, "servo.frame_wait");
+                assert!(
+                    reason.contains("only to servo.trigger = \"frame\"")
+                        && reason.contains(trigger),
+                    "{reason}"
+                );
+            }
+            other => panic!("{text}: {other}"),
+        }
+    }
+    // The default trigger is fixed-rate: frame_wait alone is refused too.
+    let e = load("[servo]\nframe_wait = \"poll\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("servo.frame_wait") && e.contains("fixed-rate"),
+        "{e}"
+    );
 }
 
 #[test]
