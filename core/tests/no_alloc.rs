@@ -1,6 +1,8 @@
-//! The real-time path allocates nothing: 10,000 controller cycles (tracking, then collecting)
-//! under a counting global allocator, with the network's inference in the loop; and 10,000
-//! cycles of latency recording with histogram sets rotated to a reporting thread.
+//! The real-time path of the core allocates, frees and reallocates nothing: 10,000 controller
+//! cycles (tracking, then collecting) under a counting global allocator, with the network's
+//! inference in the loop; every baseline controller; and 10,000 cycles of latency recording with
+//! histogram sets rotated to a reporting thread. The whole servo cycle around them (waits,
+//! channels, ports) is counted in `daemon/tests/no_alloc.rs`.
 
 use handeye_core::config::daemon::DaemonConfig;
 use handeye_core::config::IpcOverrides;
@@ -9,33 +11,68 @@ use handeye_core::ipc::{validity, CommandMode, FeatureSample};
 use handeye_core::network::{Mlp, INPUTS, OUTPUTS};
 use nalgebra::{DMatrix, DVector};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::Ordering;
 
 struct Counting;
 
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Allocations made by this thread (tests run in parallel threads).
-    static MINE: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+/// Allocations, frees and reallocations made by one thread.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Calls {
+    allocs: usize,
+    frees: usize,
+    reallocs: usize,
 }
 
-fn mine() -> usize {
+impl std::ops::Sub for Calls {
+    type Output = Calls;
+    fn sub(self, o: Calls) -> Calls {
+        Calls {
+            allocs: self.allocs - o.allocs,
+            frees: self.frees - o.frees,
+            reallocs: self.reallocs - o.reallocs,
+        }
+    }
+}
+
+/// No call at all.
+const NONE: Calls = Calls {
+    allocs: 0,
+    frees: 0,
+    reallocs: 0,
+};
+
+thread_local! {
+    /// Allocator calls made by this thread (tests run in parallel threads).
+    static MINE: std::cell::Cell<Calls> = const { std::cell::Cell::new(NONE) };
+}
+
+fn mine() -> Calls {
     MINE.with(|c| c.get())
+}
+
+fn count(f: impl FnOnce(&mut Calls)) {
+    let _ = MINE.try_with(|c| {
+        let mut v = c.get();
+        f(&mut v);
+        c.set(v);
+    });
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        let _ = MINE.try_with(|c| c.set(c.get() + 1));
+        count(|c| c.allocs += 1);
         unsafe { System.alloc(l) }
     }
+    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+        count(|c| c.allocs += 1);
+        unsafe { System.alloc_zeroed(l) }
+    }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        count(|c| c.frees += 1);
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        let _ = MINE.try_with(|c| c.set(c.get() + 1));
+        count(|c| c.reallocs += 1);
         unsafe { System.realloc(p, l, n) }
     }
 }
@@ -102,7 +139,7 @@ fn ten_thousand_cycles_allocate_nothing() {
         tracked > 5_000,
         "the loop really tracked ({tracked} cycles)"
     );
-    assert_eq!(after - before, 0, "allocations inside the cycle");
+    assert_eq!(after - before, NONE, "allocator calls inside the cycle");
 }
 
 #[test]
@@ -152,8 +189,8 @@ fn every_baseline_controller_allocates_nothing() {
         assert!(tracked > 4_000, "{}: tracked {tracked} cycles", kind.name());
         assert_eq!(
             after - before,
-            0,
-            "{}: allocations inside the cycle",
+            NONE,
+            "{}: allocator calls inside the cycle",
             kind.name()
         );
     }
@@ -247,7 +284,7 @@ fn latency_recording_and_set_rotation_allocate_nothing() {
     done.store(true, Ordering::SeqCst);
     drop(rec);
     let (sets, cycles_since_reset) = reporter.join().unwrap();
-    assert_eq!(allocs, 0, "allocations while recording and rotating");
+    assert_eq!(allocs, NONE, "allocator calls while recording and rotating");
     assert!(sets >= 10, "the sets really rotated ({sets} hand-overs)");
     assert!(
         cycles_since_reset > 0 && cycles_since_reset < 10_000,
