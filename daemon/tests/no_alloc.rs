@@ -253,7 +253,7 @@ impl TickSource for Ticks<'_> {
         p.advance(200_000);
         let t = tick(step + 1);
         // A 100 Hz camera under the 1 kHz simulation: a frame with every 10th tick.
-        if (step + 1) % 10 == 0 {
+        if (step + 1).is_multiple_of(10) {
             p.frame_seq.set(p.frame_seq.get() + 1);
             p.ready
                 .set(Some(Plant::feature(p.frame_seq.get(), t.time_ns)));
@@ -368,7 +368,7 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
         if k == cycles {
             stop.store(true, Ordering::Relaxed);
         }
-        if k % 25 == 0 {
+        if k.is_multiple_of(25) {
             reporter_idle();
         }
         let before = mine();
@@ -524,7 +524,7 @@ fn on_the_iceoryx2_ports_only_the_publishers_loan_allocates() {
     const CYCLES: u64 = 3_000;
     let (mut calls, mut tracked, mut received) = (Calls::default(), 0u64, 0u64);
     for k in 0..=CYCLES {
-        if k % 10 == 0 {
+        if k.is_multiple_of(10) {
             let f = Plant::feature(k / 10 + 1, plant.now.get());
             features.send_copy(f).unwrap();
         }

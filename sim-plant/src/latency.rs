@@ -4,8 +4,13 @@
 //! [`INTERVAL_NS`] through a [`Rotor`] double buffer, never waiting; a reporting thread
 //! serializes each interval's histogram (HdrHistogram V2 compressed) and publishes it on
 //! `plant_latency`, where `handeyed` adds it to its reports (`docs/ipc.md` §3.9).
+//!
+//! The reporting thread polls ([`POLL`]) instead of blocking on the channel: a receiver blocked
+//! in `recv` would make every hand-off of the loop take the channel's waker lock and wake it with
+//! a syscall. With nobody blocked, the loop's `try_send`/`try_recv` are a few atomic operations.
 
 use anyhow::{anyhow, Result};
+use crossbeam_channel::TryRecvError;
 use handeye_core::ipc::{self, Command, IpcSettings, PlantLatency, BLOB_CAPACITY};
 use handeye_core::latency::{encode, new_histogram, rotor, Hist, Rotor, RotorPeer};
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -13,6 +18,9 @@ use std::time::Duration;
 
 /// Length of one reporting interval, ns (1 s).
 pub const INTERVAL_NS: u64 = 1_000_000_000;
+
+/// How often the reporting thread looks for a full interval (and for new subscribers).
+pub const POLL: Duration = Duration::from_millis(20);
 
 /// One interval's end-to-end histogram.
 pub struct Interval {
@@ -104,8 +112,62 @@ pub fn payload(seq: u64, i: &Interval) -> Option<PlantLatency> {
     Some(p)
 }
 
-/// The reporting thread: publishes every interval handed over, returns it emptied, and ends
-/// when the loop has finished.
+/// Whether the loop side is still there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Drained {
+    /// Every interval handed over so far was published; the loop goes on.
+    Idle,
+    /// The loop has finished and its last interval was published.
+    Finished,
+}
+
+/// The reporting side's state between polls.
+pub struct Reporter {
+    peer: RotorPeer<Interval>,
+    seq: u64,
+    warned: bool,
+}
+
+impl Reporter {
+    /// The reporting side of an [`E2e`].
+    pub fn new(peer: RotorPeer<Interval>) -> Self {
+        Self {
+            peer,
+            seq: 0,
+            warned: false,
+        }
+    }
+
+    /// Publishes every interval handed over so far with `publish`, and returns each emptied to
+    /// the loop; never blocks.
+    pub fn drain(&mut self, mut publish: impl FnMut(PlantLatency)) -> Drained {
+        loop {
+            match self.peer.full.try_recv() {
+                Ok(mut i) => {
+                    self.seq += 1;
+                    match payload(self.seq, &i) {
+                        Some(p) => publish(p),
+                        None if !self.warned => {
+                            eprintln!(
+                                "sim-plant: warning: an end-to-end latency histogram does not \
+                                 fit in {BLOB_CAPACITY} bytes; such intervals are not reported"
+                            );
+                            self.warned = true;
+                        }
+                        None => {}
+                    }
+                    i.hist.reset();
+                    let _ = self.peer.spare.try_send(i);
+                }
+                Err(TryRecvError::Empty) => return Drained::Idle,
+                Err(TryRecvError::Disconnected) => return Drained::Finished,
+            }
+        }
+    }
+}
+
+/// The reporting thread: every [`POLL`], publishes the intervals handed over and returns them
+/// emptied; ends when the loop has finished.
 pub fn spawn_reporter(
     settings: IpcSettings,
     peer: RotorPeer<Interval>,
@@ -119,35 +181,18 @@ pub fn spawn_reporter(
                 .publisher_builder()
                 .create()
                 .map_err(|e| anyhow!("cannot create the plant-latency publisher: {e:?}"))?;
-            let mut seq = 0u64;
-            let mut too_big = false;
+            let mut reporter = Reporter::new(peer);
             loop {
                 // Connect to a new subscriber (a restarted daemon) promptly, not only at the next
                 // report a second later.
                 let _ = publisher.update_connections();
-                match peer.full.recv_timeout(Duration::from_millis(20)) {
-                    Ok(mut i) => {
-                        seq += 1;
-                        match payload(seq, &i) {
-                            Some(p) => {
-                                let _ = publisher.send_copy(p);
-                            }
-                            None if !too_big => {
-                                eprintln!(
-                                    "sim-plant: warning: an end-to-end latency histogram does \
-                                     not fit in {BLOB_CAPACITY} bytes; such intervals are not \
-                                     reported"
-                                );
-                                too_big = true;
-                            }
-                            None => {}
-                        }
-                        i.hist.reset();
-                        let _ = peer.spare.try_send(i);
-                    }
-                    Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
-                    Err(crossbeam_channel::RecvTimeoutError::Disconnected) => return Ok(()),
+                let drained = reporter.drain(|p| {
+                    let _ = publisher.send_copy(p);
+                });
+                if drained == Drained::Finished {
+                    return Ok(());
                 }
+                std::thread::sleep(POLL);
             }
         })
         .map_err(|e| anyhow!("cannot start the latency reporting thread: {e}"))
@@ -179,5 +224,39 @@ mod tests {
         assert_eq!(h.len(), 2);
         assert_eq!(p.count, 2);
         assert!(h.equivalent(h.max(), 2_000));
+    }
+
+    #[test]
+    fn the_reporter_publishes_each_handed_over_interval_returns_it_and_sees_the_end() {
+        let (mut e, peer) = E2e::new(0);
+        let mut r = Reporter::new(peer);
+        let mut published = Vec::new();
+        assert_eq!(r.drain(|p| published.push(p)), Drained::Idle);
+        assert!(published.is_empty(), "nothing handed over yet");
+        let answer = |feature_seq, cap| Command {
+            feature_seq,
+            feature_capture_time_ns: cap,
+            ..Default::default()
+        };
+        e.on_command(&answer(1, 1_000), 4_000);
+        e.end_step(INTERVAL_NS);
+        assert_eq!(r.drain(|p| published.push(p)), Drained::Idle);
+        assert_eq!(published.len(), 1);
+        assert_eq!((published[0].seq, published[0].count), (1, 1));
+        // The emptied interval came back: the next hand-over finds a spare and rotates again.
+        e.on_command(&answer(2, 2 * INTERVAL_NS), 2 * INTERVAL_NS + 7_000);
+        e.end_step(2 * INTERVAL_NS);
+        assert_eq!(r.drain(|p| published.push(p)), Drained::Idle);
+        assert_eq!(published.len(), 2);
+        assert_eq!((published[1].seq, published[1].count), (2, 1));
+        assert_eq!(
+            (published[1].start_time_ns, published[1].end_time_ns),
+            (INTERVAL_NS, 2 * INTERVAL_NS)
+        );
+        // The loop finishes: its partial interval, then the end.
+        e.finish(2 * INTERVAL_NS + 10);
+        assert_eq!(r.drain(|p| published.push(p)), Drained::Finished);
+        assert_eq!(published.len(), 3);
+        assert_eq!(published[2].count, 0);
     }
 }

@@ -239,7 +239,6 @@ fn tick(step: u64) -> Tick {
     Tick {
         step,
         time_ns: handeye_core::lockstep::step_time_ns(step, MS),
-        ..Default::default()
     }
 }
 

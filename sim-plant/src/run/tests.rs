@@ -356,11 +356,20 @@ fn a_stop_request_ends_the_loop_at_the_next_wake_up() {
 }
 
 #[test]
-fn sleep_until_the_past_returns_at_once() {
+fn the_monotonic_timer_sleeps_to_its_deadline_and_not_once_stop_is_set() {
     let stop = AtomicBool::new(false);
     let t0 = monotonic_ns();
-    sleep_until(t0.saturating_sub(1_000_000), &stop).unwrap();
-    sleep_until(t0 + 2_000_000, &stop).unwrap();
+    Monotonic
+        .sleep_until(t0.saturating_sub(1_000_000), &stop)
+        .unwrap();
+    Monotonic.sleep_until(t0 + 2_000_000, &stop).unwrap();
     let dt = monotonic_ns() - t0;
     assert!((2_000_000..200_000_000).contains(&dt), "{dt}");
+    // Stop already set: a sleep of an hour returns at once.
+    stop.store(true, Ordering::Relaxed);
+    let t1 = monotonic_ns();
+    Monotonic
+        .sleep_until(t1 + 3_600_000_000_000, &stop)
+        .unwrap();
+    assert!(monotonic_ns() - t1 < 1_000_000_000);
 }
