@@ -77,14 +77,54 @@ fn items() -> Vec<Item> {
     ]
 }
 
+/// §8 of docs/ipc.md, read from the document: the record kinds table (kind, stream, payload
+/// type, size) and the header and record sizes it states.
 #[test]
-fn kind_sizes_are_those_of_docs_ipc_md_section_8() {
-    let sizes: Vec<(u32, u32)> = known_kinds().iter().map(|k| (k.kind, k.size)).collect();
+fn kinds_and_sizes_are_those_of_docs_ipc_md_section_8() {
+    let md = crate::ipc::layout_tests::ipc_md();
+    let s8 = &md[md.find("\n## 8.").expect("§8")..];
+    let number_after = |key: &str| -> usize {
+        let rest = &s8[s8.find(key).unwrap_or_else(|| panic!("no {key:?} in §8")) + key.len()..];
+        let n: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        n.parse()
+            .unwrap_or_else(|_| panic!("no number after {key:?} in §8"))
+    };
+    assert_eq!(number_after("**Header** ("), HEADER_FIXED);
+    assert_eq!(number_after("| kind table | "), KIND_ENTRY);
+    assert_eq!(number_after("**Record** ("), RECORD_HEADER);
+    let table = &s8[s8.find("**Record kinds**").unwrap()..s8.find("**Record** (").unwrap()];
+    // "| 1 | `features` | `FeatureSample` (§3.1) | 48 |": (kind, payload type or none, size).
+    let documented: Vec<(u32, Option<String>, u32)> = table
+        .lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.strip_prefix("| ")?.split(" | ").collect();
+            let kind = cells[0].trim().parse().ok()?;
+            let payload = cells[2]
+                .strip_prefix('`')
+                .map(|p| p[..p.find('`').unwrap()].into());
+            let size = cells[3].trim_end_matches(" |").trim().parse().unwrap();
+            Some((kind, payload, size))
+        })
+        .collect();
+    let ours: Vec<(u32, Option<String>, u32)> = known_kinds()
+        .iter()
+        .map(|k| {
+            let payload = k
+                .type_name
+                .strip_prefix("handeye::")
+                .filter(|p| !p.contains(':'));
+            (k.kind, payload.map(str::to_string), k.size)
+        })
+        .collect();
     assert_eq!(
-        sizes,
-        vec![(1, 48), (2, 104), (3, 216), (4, 104), (5, 16), (6, 32)]
+        documented, ours,
+        "left: docs/ipc.md §8, right: known_kinds()"
     );
-    assert_eq!(Header::new("abc/", 0).len(), 48 + 6 * 48 + 8);
+    let kinds = known_kinds().len();
+    assert_eq!(
+        Header::new("abc/", 0).len(),
+        HEADER_FIXED + kinds * KIND_ENTRY + 8
+    );
 }
 
 #[test]

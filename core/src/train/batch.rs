@@ -157,24 +157,22 @@ impl Batch {
 
     /// Loss and gradient at `theta`.
     pub(super) fn value_grad(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
+        // Run-time dispatch exists only on x86-64; other targets (aarch64) run the body as
+        // compiled for their baseline (NEON is part of the aarch64 baseline).
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked just above).
-            return unsafe { self.value_grad_avx512(theta, grad) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { self.value_grad_avx2(theta, grad) };
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F (checked just above).
+                return unsafe { self.value_grad_avx512(theta, grad) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                return unsafe { self.value_grad_avx2(theta, grad) };
+            }
         }
         self.value_grad_body(theta, grad)
     }
 
-    /// [`Batch::value_grad`] compiled for AVX2, chosen at run time. Two thirds of the training
-    /// time were the hidden layer's `tanh` and the element-wise loops around the matrix
-    /// products, which the x86-64 baseline build runs two lanes wide (SSE2); the products
-    /// themselves already dispatch at run time (matrixmultiply). The arithmetic is the same
-    /// IEEE operations in the same order (Rust never contracts `a * b + c` into an FMA), so the
-    /// results are bit-identical to the baseline build's; only the vector width differs.
     /// [`Batch::value_grad`] compiled for AVX-512F: eight lanes for the `tanh` and the
     /// element-wise loops (the division stays as costly per lane); same operations in the same
     /// order, so bit-identical results (checked with `cmp` on the weights file: 14 % faster on
@@ -185,6 +183,12 @@ impl Batch {
         self.value_grad_body(theta, grad)
     }
 
+    /// [`Batch::value_grad`] compiled for AVX2, chosen at run time. Two thirds of the training
+    /// time were the hidden layer's `tanh` and the element-wise loops around the matrix
+    /// products, which the x86-64 baseline build runs two lanes wide (SSE2); the products
+    /// themselves already dispatch at run time (matrixmultiply). The arithmetic is the same
+    /// IEEE operations in the same order (Rust never contracts `a * b + c` into an FMA), so the
+    /// results are bit-identical to the baseline build's; only the vector width differs.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn value_grad_avx2(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
