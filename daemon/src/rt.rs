@@ -270,10 +270,56 @@ pub fn describe(flags: u32, priority: u32, cpu: i32) -> String {
 mod tests {
     use super::*;
 
+    fn page_size() -> usize {
+        // SAFETY: sysconf has no preconditions.
+        unsafe { libc::sysconf(libc::_SC_PAGESIZE) as usize }
+    }
+
+    /// Pages of `[lo, hi)` that are resident (mincore), and how many pages that is.
+    fn resident(lo: usize, hi: usize) -> (usize, usize) {
+        let page = page_size();
+        let n = (hi - lo) / page;
+        let mut vec = vec![0u8; n];
+        // SAFETY: [lo, hi) lies inside this thread's mapped stack; vec has one byte per page.
+        let r = unsafe { libc::mincore(lo as *mut libc::c_void, hi - lo, vec.as_mut_ptr()) };
+        assert_eq!(r, 0, "mincore: {}", std::io::Error::last_os_error());
+        (vec.iter().filter(|&&b| b & 1 != 0).count(), n)
+    }
+
+    /// The pages below the caller's frame are not resident before `prefault_stack` and all are
+    /// after it (stacks grow down on x86-64 and aarch64). The region is first dropped with
+    /// MADV_DONTNEED and kept out of transparent huge pages, so that "not resident" holds
+    /// before and the check cannot pass without the prefault.
     #[test]
-    fn prefault_touches_the_stack_and_returns() {
-        prefault_stack(256 * 1024);
-        prefault_stack(0);
+    fn prefault_makes_the_stack_below_the_caller_resident() {
+        const BYTES: usize = 512 * 1024;
+        std::thread::Builder::new()
+            .stack_size(2 * BYTES + 256 * 1024)
+            .spawn(|| {
+                let page = page_size();
+                let marker = 0u8;
+                let sp = std::hint::black_box(&marker) as *const u8 as usize;
+                // From 64 KiB below this frame (room for the calls made here) to 32 KiB above
+                // the prefault's end (its frames hold a little more than the bytes asked for).
+                let hi = (sp - 64 * 1024) & !(page - 1);
+                let lo = (hi - (BYTES - 96 * 1024)).next_multiple_of(page);
+                // SAFETY: [lo, hi) is unused stack of this thread, below every live frame.
+                unsafe {
+                    let p = lo as *mut libc::c_void;
+                    assert_eq!(libc::madvise(p, hi - lo, libc::MADV_NOHUGEPAGE), 0);
+                    assert_eq!(libc::madvise(p, hi - lo, libc::MADV_DONTNEED), 0);
+                }
+                let (before, pages) = resident(lo, hi);
+                assert_eq!(before, 0, "{before} of {pages} pages resident before");
+                prefault_stack(0);
+                assert_eq!(resident(lo, hi).0, 0, "prefault_stack(0) touched the stack");
+                prefault_stack(BYTES);
+                let (after, pages) = resident(lo, hi);
+                assert_eq!(after, pages, "{after} of {pages} pages resident after");
+            })
+            .unwrap()
+            .join()
+            .unwrap();
     }
 
     #[test]

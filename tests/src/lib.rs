@@ -5,13 +5,65 @@
 //!
 //! Waiting is bounded by generous hang guards (they fail a test that would otherwise hang; they
 //! are not performance assertions).
+//!
+//! Daemons run without real-time priority unless a test asks for it: [`Instance::new`] gives
+//! every `handeyed` it starts `[rt] priority = 0` and `cpu = -1` (SCHED_OTHER, not pinned) for
+//! whichever of the two keys its config does not set. The few tests that need the daemon's
+//! real-time defaults (SCHED_FIFO 80 pinned to CPU 1) use [`Instance::realtime`], which runs
+//! them one at a time (see [`RT_SERIAL`]).
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// Held by every [`Instance::realtime`] for its whole life, so that at most one test at a time
+/// has daemons at SCHED_FIFO 80 pinned to CPU 1: the tests run in parallel (one thread per
+/// CPU by default) but all in one process, `it`, so a process-wide mutex serialises exactly the
+/// real-time tests and leaves the others parallel. Two such daemons on one CPU would compete
+/// for it at the same priority, and each test's figures (wake-up delays, late wake-ups) would
+/// measure the other test.
+static RT_SERIAL: Mutex<()> = Mutex::new(());
+
+/// The `[rt]` keys a test daemon gets unless its config sets them: no real-time priority, no
+/// pinning.
+const NO_RT: [(&str, &str); 2] = [("priority", "0"), ("cpu", "-1")];
+
+/// `config` with [`NO_RT`]'s keys added where `[rt]` does not set them. Text that is not valid
+/// TOML is returned as it is (a test of bad input wants the daemon to see exactly that).
+fn without_rt(config: &str) -> String {
+    let Ok(table) = config.parse::<toml::Table>() else {
+        return config.to_string();
+    };
+    let rt = table.get("rt").and_then(|v| v.as_table());
+    let missing: String = NO_RT
+        .iter()
+        .filter(|(k, _)| rt.is_none_or(|t| !t.contains_key(*k)))
+        .map(|(k, v)| format!("{k} = {v}\n"))
+        .collect();
+    if missing.is_empty() {
+        return config.to_string();
+    }
+    let mut out = String::new();
+    let mut added = false;
+    for line in config.lines() {
+        out.push_str(line);
+        out.push('\n');
+        let header = line.split('#').next().unwrap_or("").trim();
+        if header == "[rt]" && !added {
+            out.push_str(&missing);
+            added = true;
+        }
+    }
+    if !added {
+        out.push_str("[rt]\n");
+        out.push_str(&missing);
+    }
+    out
+}
 
 /// Directory holding the built binaries (the test executable lives in `<dir>/deps/`).
 pub fn bin_dir() -> PathBuf {
@@ -49,14 +101,30 @@ pub struct Instance {
     pub dir: PathBuf,
     bins: PathBuf,
     children: Vec<(String, Child)>,
+    /// Some for [`Instance::realtime`]: daemons keep their `[rt]` defaults. Dropped after the
+    /// processes are stopped ([`Drop`] runs before the fields are dropped).
+    realtime: Option<MutexGuard<'static, ()>>,
 }
 
 /// A named child process.
 pub type Pid = usize;
 
 impl Instance {
-    /// A fresh instance named after the test.
+    /// A fresh instance named after the test; its daemons run without real-time priority.
     pub fn new(name: &str) -> Self {
+        Self::make(name, None)
+    }
+
+    /// A fresh instance whose daemons keep the real-time defaults of `[rt]` (SCHED_FIFO 80,
+    /// pinned to CPU 1, where the system permits them). Waits until no other real-time
+    /// instance exists ([`RT_SERIAL`]); a test that panicked while holding it does not block
+    /// the others.
+    pub fn realtime(name: &str) -> Self {
+        let guard = RT_SERIAL.lock().unwrap_or_else(PoisonError::into_inner);
+        Self::make(name, Some(guard))
+    }
+
+    fn make(name: &str, realtime: Option<MutexGuard<'static, ()>>) -> Self {
         let n = COUNTER.fetch_add(1, Ordering::SeqCst);
         let tag = format!("{name}-{}-{n}", std::process::id());
         let dir = std::env::temp_dir().join("handeye-it").join(&tag);
@@ -70,6 +138,17 @@ impl Instance {
             dir,
             bins: bin_dir(),
             children: Vec::new(),
+            realtime,
+        }
+    }
+
+    /// The config text a daemon of this instance is started with: `config`, plus [`NO_RT`]
+    /// unless this is a [`Instance::realtime`] instance. Empty: the daemon's defaults.
+    fn daemon_config(&self, config: &str) -> String {
+        if self.realtime.is_some() {
+            config.to_string()
+        } else {
+            without_rt(config)
         }
     }
 
@@ -121,15 +200,10 @@ impl Instance {
         self.spawn("sim-plant", &extra)
     }
 
-    /// Starts `handeyed` with the given config text (empty: defaults) and extra arguments.
+    /// Starts `handeyed` with the given config text (empty: defaults) and extra arguments;
+    /// outside [`Instance::realtime`] without real-time priority (see [`NO_RT`]).
     pub fn start_daemon(&mut self, config: &str, more: &[&str]) -> Pid {
-        let mut extra: Vec<String> = Vec::new();
-        if !config.is_empty() {
-            let p = self.write("daemon.toml", config);
-            extra = vec!["--config".into(), p.display().to_string()];
-        }
-        extra.extend(more.iter().map(|s| s.to_string()));
-        self.spawn("handeyed", &extra)
+        self.start_daemon_env(config, more, &[])
     }
 
     /// Starts any program (a plant in another language, say) as `program args… --prefix P
@@ -159,9 +233,10 @@ impl Instance {
 
     /// Starts `handeyed` like [`Instance::start_daemon`], with extra environment variables.
     pub fn start_daemon_env(&mut self, config: &str, more: &[&str], env: &[(&str, &str)]) -> Pid {
+        let config = self.daemon_config(config);
         let mut extra: Vec<String> = Vec::new();
         if !config.is_empty() {
-            let p = self.write("daemon.toml", config);
+            let p = self.write("daemon.toml", &config);
             extra = vec!["--config".into(), p.display().to_string()];
         }
         extra.extend(more.iter().map(|s| s.to_string()));
@@ -383,4 +458,36 @@ impl Observer {
 /// Reads a number from a status JSON value.
 pub fn num(s: &serde_json::Value, key: &str) -> f64 {
     s[key].as_f64().unwrap_or(f64::NAN)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::without_rt;
+
+    #[test]
+    fn test_daemons_get_no_real_time_unless_their_config_says_otherwise() {
+        assert_eq!(without_rt(""), "[rt]\npriority = 0\ncpu = -1\n");
+        assert_eq!(
+            without_rt("[servo]\nrate_hz = 100.0\n"),
+            "[servo]\nrate_hz = 100.0\n[rt]\npriority = 0\ncpu = -1\n"
+        );
+        // Keys the config sets are kept; the missing one goes into its own [rt] section.
+        assert_eq!(
+            without_rt("[rt] # real time\npriority = 10\n[report]\ninterval_ms = 100.0\n"),
+            "[rt] # real time\ncpu = -1\npriority = 10\n[report]\ninterval_ms = 100.0\n"
+        );
+        let full = "[rt]\npriority = 0\ncpu = 0\n";
+        assert_eq!(without_rt(full), full);
+        // Not TOML: left for the daemon to refuse.
+        assert_eq!(without_rt("[rt\npriority = "), "[rt\npriority = ");
+        for text in [
+            "",
+            "[servo]\nrate_hz = 100.0\n",
+            "[rt]\nlock_memory = false\n",
+        ] {
+            let t: toml::Table = without_rt(text).parse().unwrap();
+            assert_eq!(t["rt"]["priority"].as_integer(), Some(0), "{text}");
+            assert_eq!(t["rt"]["cpu"].as_integer(), Some(-1), "{text}");
+        }
+    }
 }

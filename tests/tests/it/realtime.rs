@@ -1,6 +1,8 @@
 //! Real-time set-up, trigger modes and latency reports, with the real processes. Nothing here
-//! asserts a duration: the tests hold whether or not the system permits SCHED_FIFO, pinning,
-//! memory locking and /dev/cpu_dma_latency (root or not), and on a loaded machine.
+//! asserts a performance figure: the tests hold whether or not the system permits SCHED_FIFO,
+//! pinning, memory locking and /dev/cpu_dma_latency (root or not), and on a loaded machine.
+//! Daemons run without real-time priority (the harness's default) except in the two tests
+//! that need the `[rt]` defaults, which use `Instance::realtime` and so run one at a time.
 
 use handeye_core::latency::parse_log;
 use handeye_tests::{num, Instance};
@@ -15,7 +17,8 @@ fn count(r: &serde_json::Value, scope: &str, h: &str) -> u64 {
 
 #[test]
 fn status_reports_what_is_in_force_and_each_refusal_warns_once() {
-    let mut inst = Instance::new("rtstatus");
+    // The defaults themselves are under test: SCHED_FIFO 80 on CPU 1 where permitted.
+    let mut inst = Instance::realtime("rtstatus");
     let d = inst.start_daemon("", &[]);
     let s = inst.wait_status("first snapshot", Duration::from_secs(30), |s| {
         num(s, "cycles") > 0.0
@@ -168,13 +171,13 @@ fn sigterm_writes_the_final_report() {
     assert!(!parse_log(&hdr).unwrap().is_empty());
 }
 
-fn frame_mode_tracks(name: &str, wait: &str, rt: &str) {
+fn frame_mode_tracks(name: &str, wait: &str) {
     let mut inst = Instance::new(name);
     // A 50 Hz watchdog under a 100 Hz camera: every cycle should start on a frame.
     inst.start_daemon(
         &format!(
             "[servo]\nrate_hz = 50.0\ntrigger = \"frame\"\nframe_wait = \"{wait}\"\n\
-             [report]\ninterval_ms = 200.0\n{rt}"
+             [report]\ninterval_ms = 200.0\n"
         ),
         &[],
     );
@@ -187,25 +190,38 @@ fn frame_mode_tracks(name: &str, wait: &str, rt: &str) {
         s["mode"] == "track" && num(s, "error") < 1e-4
     });
     assert_eq!(s["trigger"], format!("frame-{wait}"));
-    let r = inst.wait_report("frame-started cycles", Duration::from_secs(30), |r| {
-        r["since_start"]["frame_cycles"].as_u64().unwrap_or(0) > 10
-            && count(r, "since_start", "e2e") > 0
+    // In an interval wholly after convergence (the plant has long been sending), frames
+    // started most cycles: with frames every 10 ms the 20 ms watchdog fires only when a frame
+    // is late by more than a frame period (on a loaded machine, now and then; measured 16 of
+    // 17 to 21 of 21 with the machine's load average near 19), and a trigger that ignored
+    // frames would start none.
+    let li = |r: &serde_json::Value, k: &str| r["last_interval"][k].as_u64().unwrap_or(0);
+    let first = inst.wait_report("a first interval", Duration::from_secs(30), |r| {
+        li(r, "end_time_ns") > 0
     });
+    let converged_by = li(&first, "end_time_ns");
+    let r = inst.wait_report(
+        "an interval after convergence",
+        Duration::from_secs(30),
+        |r| li(r, "start_time_ns") >= converged_by && count(r, "since_start", "e2e") > 0,
+    );
+    let (frame_cycles, cycles) = (li(&r, "frame_cycles"), li(&r, "cycles"));
     assert!(
-        r["since_start"]["frame_cycles"].as_u64() <= r["since_start"]["cycles"].as_u64(),
-        "{r}"
+        cycles > 0 && frame_cycles * 2 > cycles,
+        "{frame_cycles} of {cycles} cycles started by a frame: {r}"
     );
 }
 
 #[test]
 fn frame_trigger_woken_by_event_tracks() {
-    frame_mode_tracks("frameevent", "event", "");
+    frame_mode_tracks("frameevent", "event");
 }
 
 #[test]
 fn frame_trigger_by_polling_tracks() {
-    // Busy-polling must not hold a shared test machine's core at real-time priority.
-    frame_mode_tracks("framepoll", "poll", "[rt]\npriority = 0\ncpu = -1\n");
+    // Busy-polling at real-time priority would hold a core of the shared test machine: like
+    // every test daemon (the harness's default), this one runs SCHED_OTHER, unpinned.
+    frame_mode_tracks("framepoll", "poll");
 }
 
 #[test]
@@ -227,9 +243,10 @@ fn frame_trigger_watchdog_rests_the_arm_without_frames() {
 
 /// A stall of the whole daemon (SIGSTOP for 300 ms at 1 kHz) is one late wake-up that skips
 /// about 300 deadlines: the report counts both, the way cyclictest would count the one overrun.
+/// Real-time priority keeps the load of the machine from adding late wake-ups of its own.
 #[test]
 fn a_stall_is_one_late_wake_up_skipping_many_deadlines() {
-    let mut inst = Instance::new("latewake");
+    let mut inst = Instance::realtime("latewake");
     let d = inst.start_daemon("[report]\ninterval_ms = 200.0\n", &[]);
     let scope = |r: &serde_json::Value, k: &str| r["since_start"][k].as_u64().unwrap();
     let before = inst.wait_report("a first interval", Duration::from_secs(30), |r| {
@@ -250,5 +267,17 @@ fn a_stall_is_one_late_wake_up_skipping_many_deadlines() {
         late * 10 < misses,
         "late wake-ups {late}, skipped {misses}: {after}"
     );
-    assert!(late <= scope(&after, "deadline_misses"));
+    // That wake-up came at least the 300 ms of the stall after its deadline (the deadline was
+    // at most one period after SIGSTOP), and the deadlines it skipped are all counted.
+    let longest = after["since_start"]["histograms"]["wakeup"]["max"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        longest >= 290_000_000,
+        "longest wake-up delay {longest} ns after a 300 ms stall: {after}"
+    );
+    assert!(
+        misses + 1 >= longest * 99 / 100 / 1_000_000,
+        "the longest wake-up ({longest} ns) skipped more deadlines than the {misses} counted"
+    );
 }

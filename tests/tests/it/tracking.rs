@@ -44,12 +44,35 @@ fn converges_on_a_static_object() {
 #[test]
 fn converges_with_a_60_hz_camera_under_a_1_khz_loop() {
     let mut inst = Instance::new("cam60");
-    let s = track(
+    track(
         &mut inst,
         "[camera]\nrate_hz = 60.0\n[object]\ninitial_offset = [-0.03, 0.02, -0.02]\n",
         "",
     );
-    assert!(num(&s, "cycles") > 0.0);
+    // In a reporting interval wholly after convergence, the loop ran about 1000 / 60 = 17
+    // cycles per frame: the feature-age histogram takes one value per frame the loop uses,
+    // the cycle count one per cycle (a loop that waited for frames, or a 1 kHz camera, would
+    // give about one).
+    let end = |r: &serde_json::Value, k: &str| r["last_interval"][k].as_u64().unwrap_or(0);
+    let first = inst.wait_report("a first interval", Duration::from_secs(30), |r| {
+        end(r, "end_time_ns") > 0
+    });
+    let converged_by = end(&first, "end_time_ns");
+    let r = inst.wait_report(
+        "an interval after convergence",
+        Duration::from_secs(30),
+        |r| end(r, "start_time_ns") >= converged_by,
+    );
+    let cycles = end(&r, "cycles");
+    let frames = r["last_interval"]["histograms"]["feature_age"]["count"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        frames > 0 && cycles >= 8 * frames,
+        "{cycles} cycles on {frames} frames: {r}"
+    );
+    let s = inst.status().expect("status");
+    assert!(num(&s, "error") < BOUND, "error {}", s["error"]);
 }
 
 #[test]
