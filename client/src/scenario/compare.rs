@@ -1,6 +1,7 @@
 //! `handeyectl scenario compare`: every scenario of a folder with every controller, then the
-//! results table (between the markers below) in a Markdown file, with links to the plots and
-//! the issue's goals evaluated on the measured numbers. Text outside the markers is kept.
+//! results table (between the markers below) in a Markdown file (`OUT/results.md` unless
+//! `--table` names another), with links to the plots and the issue's goals evaluated on the
+//! measured numbers. Text outside the markers is kept.
 
 use super::file::Scenario;
 use super::run::{self, error_plot, Outcome};
@@ -55,7 +56,8 @@ fn sci(x: f64) -> String {
     }
 }
 
-/// Runs the comparison.
+/// Runs the comparison and writes the table into `table`; `command` is the command line that
+/// does it again (quoted in the table).
 pub fn run(
     conn: &ConnArgs,
     dir: &Path,
@@ -63,6 +65,7 @@ pub fn run(
     table: &Path,
     kinds: &[ControllerKind],
     lockstep: bool,
+    command: &str,
 ) -> anyhow::Result<()> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("reading {}", dir.display()))?
@@ -103,7 +106,7 @@ pub fn run(
         std::fs::write(out.join(&name).join("overlay.svg"), overlay.render())?;
         all.push((f.clone(), runs));
     }
-    let section = render(&all, out, table, lockstep);
+    let section = render(&all, out, table, lockstep, command);
     let old = std::fs::read_to_string(table).unwrap_or_default();
     let text = match (old.find(BEGIN), old.find(END)) {
         (Some(a), Some(b)) if b > a => format!("{}{section}{}", &old[..a], &old[b + END.len()..]),
@@ -128,13 +131,20 @@ fn find<'a>(
         .find(|o| o.name.starts_with(prefix) && o.controller == k)
 }
 
-fn render(all: &[(PathBuf, Vec<Outcome>)], out: &Path, table: &Path, lockstep: bool) -> String {
+/// The generated section; `command` is the command line that regenerates it.
+fn render(
+    all: &[(PathBuf, Vec<Outcome>)],
+    out: &Path,
+    table: &Path,
+    lockstep: bool,
+    command: &str,
+) -> String {
     let from = table.parent().unwrap_or(Path::new("."));
     let mut s = String::new();
     let _ = writeln!(s, "{BEGIN}\n");
     let _ = writeln!(
         s,
-        "Regenerate with `handeyectl scenario compare scenarios/paper --out results/` ({}). \
+        "Regenerate with `{command}` ({}). \
          Feature errors are true errors (ground truth projected with the \
          plant's real geometry) in normalised image units; \"calibrated\" controllers read the \
          plant's real parameters and are yardsticks, not the method. Definitions of every column: \

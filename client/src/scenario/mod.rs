@@ -1,7 +1,8 @@
 //! `handeyectl scenario`: reproducible scenario runs (issue 3). `run FILE --out DIR` runs one
 //! scenario file (schema: `docs/scenarios.md`) with real `sim-plant` and `handeyed` processes;
 //! `compare DIR --out OUT` runs every scenario in a folder with every controller and writes the
-//! results table into `docs/results.md`.
+//! results table into `OUT/results.md`, or into the Markdown file given with `--table` (the
+//! project's own table: `--table docs/results.md`).
 
 pub mod compare;
 pub mod file;
@@ -42,9 +43,10 @@ pub enum ScenarioCmd {
         /// Output folder (one subfolder per scenario and controller).
         #[arg(long)]
         out: PathBuf,
-        /// Markdown file whose results section is (re)written.
-        #[arg(long, default_value = "docs/results.md")]
-        table: PathBuf,
+        /// Markdown file whose results section is (re)written, the rest of it kept (created
+        /// when missing) [default: OUT/results.md].
+        #[arg(long)]
+        table: Option<PathBuf>,
         /// Only these controllers (comma-separated names); default all.
         #[arg(long, value_delimiter = ',')]
         controllers: Vec<String>,
@@ -112,7 +114,22 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
                     .map(|c| parse_kind(c))
                     .collect::<anyhow::Result<_>>()?
             };
-            compare::run(conn, dir, out, table, &kinds, !*real_time)
+            let mut command = format!(
+                "handeyectl scenario compare {} --out {}",
+                dir.display(),
+                out.display()
+            );
+            if let Some(t) = table {
+                command += &format!(" --table {}", t.display());
+            }
+            if !controllers.is_empty() {
+                command += &format!(" --controllers {}", controllers.join(","));
+            }
+            if *real_time {
+                command += " --real-time";
+            }
+            let table = table.clone().unwrap_or_else(|| out.join("results.md"));
+            compare::run(conn, dir, out, &table, &kinds, !*real_time, &command)
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Scenario runs (issue 3): `handeyectl scenario run` with the real processes, in lockstep for
 //! every case of the paper's Fig. 5 (deterministic, so the bounds are tight), once in real time
-//! (Fig. 5(a)), the identical-traces check, and the refusal of bad scenario files before anything
-//! starts.
+//! (Fig. 5(a)), the identical-traces check, the refusal of bad scenario files before anything
+//! starts, and where `scenario compare` writes its table.
 
 use handeye_tests::{repo_root, Instance};
 use std::path::{Path, PathBuf};
@@ -155,7 +155,10 @@ fn two_lockstep_runs_give_identical_traces() {
 /// from t = 5.96 s (the object starts moving at 5.0 s) to the end.
 #[test]
 fn paper_5a_converges_with_the_network() {
-    let inst = Instance::new("scn5a");
+    // A real-time scenario run: the runner starts handeyed with the scenario's `[daemon]`
+    // config, whose `[rt]` defaults (SCHED_FIFO 80, CPU 1) the harness cannot change, so it
+    // runs as a real-time test, one at a time with the others.
+    let inst = Instance::realtime("scn5a");
     let file = repo_root().join("scenarios/paper/5a.toml");
     let out = inst.dir.join("5a");
     let run = inst.ctl(&[
@@ -253,4 +256,77 @@ fn bad_scenario_files_are_refused_with_file_key_and_reason() {
             "nothing started for {name}"
         );
     }
+}
+
+/// `scenario compare DIR --out OUT` writes its table into OUT/results.md and nothing into the
+/// folder it runs in; `--table FILE` replaces only the generated section of FILE.
+#[test]
+fn compare_writes_the_table_into_out_unless_told_otherwise() {
+    let inst = Instance::new("scncmp");
+    let dir = inst.dir.join("scenarios");
+    let cwd = inst.dir.join("cwd");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::create_dir_all(&cwd).unwrap();
+    std::fs::write(
+        dir.join("short.toml"),
+        "[scenario]\nname = \"short\"\nduration_s = 4.0\n\
+         [[targets]]\ntime_s = 0.0\nfeature = [0.0, 0.0, 0.1]\n",
+    )
+    .unwrap();
+    let compare = |out: &Path, table: Option<&Path>| {
+        let mut args = vec![
+            "scenario".to_string(),
+            "compare".into(),
+            dir.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+            "--controllers".into(),
+            "network".into(),
+        ];
+        if let Some(t) = table {
+            args.extend(["--table".into(), t.display().to_string()]);
+        }
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let run = inst.ctl_in(&cwd, &args);
+        assert!(
+            run.status.success(),
+            "{}\n{}",
+            String::from_utf8_lossy(&run.stdout),
+            String::from_utf8_lossy(&run.stderr)
+        );
+    };
+
+    let out = inst.dir.join("out");
+    compare(&out, None);
+    let table = std::fs::read_to_string(out.join("results.md")).expect("OUT/results.md");
+    assert!(table.starts_with("# Results\n"), "{table}");
+    // One row, linking the scenario and the plots relative to the table's folder.
+    let row = table
+        .lines()
+        .find(|l| l.starts_with("| [short]("))
+        .unwrap_or_else(|| panic!("no row for the scenario: {table}"));
+    assert!(row.contains("(short/network/fig5.svg)"), "{row}");
+    assert!(out.join("short/network/fig5.svg").exists());
+    assert!(
+        table.contains(&format!("--out {} --controllers network`", out.display())),
+        "the regenerating command: {table}"
+    );
+    let left: Vec<_> = std::fs::read_dir(&cwd).unwrap().collect();
+    assert!(left.is_empty(), "written into the working folder: {left:?}");
+
+    // --table: the section is appended to a file without markers, then replaced in place.
+    let mine = inst.dir.join("notes.md");
+    std::fs::write(&mine, "# My notes\n\nkept\n").unwrap();
+    let out2 = inst.dir.join("out2");
+    compare(&out2, Some(&mine));
+    let once = std::fs::read_to_string(&mine).unwrap();
+    assert!(once.starts_with("# My notes\n\nkept\n"), "{once}");
+    assert_eq!(once.matches("| [short](").count(), 1, "{once}");
+    compare(&out2, Some(&mine));
+    let twice = std::fs::read_to_string(&mine).unwrap();
+    assert_eq!(twice, once, "lockstep: the same table, replaced in place");
+    assert!(
+        !out2.join("results.md").exists(),
+        "--table given: no OUT/results.md"
+    );
 }
