@@ -7,7 +7,7 @@
 use handeye_config::daemon::DaemonConfig;
 use handeye_config::IpcOverrides;
 use handeye_contract::ipc::{result, Mode, Status};
-use handeye_contract::request::{decode, encode, validate, Policy, Valid, REQUEST_SIZE};
+use handeye_contract::request::{decode, encode, validate, Valid, REQUEST_SIZE};
 use handeye_contract::vec3::is_finite;
 use libfuzzer_sys::fuzz_target;
 use std::sync::OnceLock;
@@ -24,7 +24,7 @@ fuzz_target!(|data: &[u8]| {
     let req = decode(&data[..REQUEST_SIZE]).expect("any 48 bytes are a request");
     assert_eq!(encode(&req)[..], data[..REQUEST_SIZE]);
     let flags = data[REQUEST_SIZE];
-    let policy = Policy::new(config(), flags & 1 != 0);
+    let policy = config().policy(flags & 1 != 0);
     let status = Status {
         mode: u32::from(flags >> 1) % 4,
         ..Default::default()
