@@ -292,10 +292,11 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
         let (done, busy) = (done.clone(), busy.clone());
         std::thread::spawn(move || {
             let mut acc = Accumulator::new(16, T0);
-            let mut sets = 0u64;
+            let (mut sets, mut frame_cycles) = (0u64, 0u64);
             loop {
                 busy.store(true, Ordering::SeqCst);
                 while let Ok(mut s) = peer.rotor.full.try_recv() {
+                    frame_cycles += s.frame_cycles;
                     acc.absorb(&mut s);
                     sets += 1;
                     let _ = peer.rotor.spare.try_send(s);
@@ -306,7 +307,7 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
                 }
                 busy.store(false, Ordering::SeqCst);
                 if done.load(Ordering::SeqCst) {
-                    return sets;
+                    return (sets, frame_cycles);
                 }
                 std::thread::sleep(Duration::from_millis(1));
             }
@@ -380,11 +381,11 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
         }
     }
     let counts = servo.counts();
-    let frame_cycles = servo.loop_set().frame_cycles;
+    // finish() hands the last, partial set over, so the reporter sees every frame cycle.
     servo.finish().unwrap();
     std::thread::sleep(Duration::from_millis(20));
     done.store(true, Ordering::SeqCst);
-    let sets_rotated = reporter.join().unwrap();
+    let (sets_rotated, frame_cycles) = reporter.join().unwrap();
     control.join().unwrap();
     Run {
         calls,
