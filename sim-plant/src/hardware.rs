@@ -72,6 +72,12 @@ pub trait CameraSide {
     fn frames_dropped(&self) -> u64 {
         0
     }
+
+    /// Frames a simulated camera loses on purpose (its drop, burst and dropout model); 0 for
+    /// real hardware.
+    fn frames_lost(&self) -> u64 {
+        0
+    }
 }
 
 /// The arm side: takes the watchdog's verdict each control cycle and applies it within the arm's
@@ -144,6 +150,9 @@ impl<C: CameraSide, A> CameraSide for Rig<C, A> {
     }
     fn frames_dropped(&self) -> u64 {
         self.camera.frames_dropped()
+    }
+    fn frames_lost(&self) -> u64 {
+        self.camera.frames_lost()
     }
 }
 

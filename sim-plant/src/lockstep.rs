@@ -184,6 +184,7 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
         late_steps: 0,
         rejected_commands: plant.watchdog.rejected(),
         dropped_frames: plant.camera.queue().dropped(),
+        lost_frames: plant.camera.lost(),
         answer_probe: None,
     })
 }

@@ -136,14 +136,19 @@ fn real_main(args: Args) -> Result<()> {
     };
     eprintln!(
         "sim-plant: stopped after {} steps ({:.3} s simulated), {} frames, {} late steps caught up, \
-         {} deadline misses, {} malformed commands, {} frames dropped",
+         {} deadline misses, {} malformed commands, {} frames dropped{}",
         stats.steps,
         stats.steps as f64 * cfg.physics.dt(),
         stats.frames,
         stats.late_steps,
         stats.deadline_misses,
         stats.rejected_commands,
-        stats.dropped_frames
+        stats.dropped_frames,
+        if stats.lost_frames > 0 {
+            format!(", {} frames lost by the camera model", stats.lost_frames)
+        } else {
+            String::new()
+        }
     );
     if let Some(p) = stats.answer_probe {
         eprintln!("sim-plant: {}", p.line());

@@ -6,6 +6,7 @@
 
 use handeye_config::plant::{Motion, ObjectConfig};
 use handeye_contract::vec3::{self, V3};
+use std::f64::consts::PI;
 
 /// The object's trajectory.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,8 +21,12 @@ pub struct Trajectory {
     pub velocity: V3,
     /// Sinusoid amplitude per axis, m.
     pub amplitude: V3,
-    /// Sinusoid frequency, Hz.
-    pub frequency_hz: f64,
+    /// Sinusoid frequency per axis, Hz.
+    pub frequency_hz: V3,
+    /// Sinusoid phase per axis, radians.
+    pub phase: V3,
+    /// Drift velocity added to the sinusoid, m/s.
+    pub drift: V3,
     /// Waypoints [t, dx, dy, dz] of the waypoints motion (t strictly increasing, > 0).
     pub waypoints: Vec<[f64; 4]>,
 }
@@ -35,7 +40,9 @@ impl Trajectory {
             start_delay_s: cfg.start_delay_s,
             velocity: cfg.velocity,
             amplitude: cfg.amplitude,
-            frequency_hz: cfg.frequency_hz,
+            frequency_hz: cfg.frequency_hz.per_axis(),
+            phase: cfg.phase_deg.map(f64::to_radians),
+            drift: cfg.drift,
             waypoints: cfg.waypoints.clone(),
         }
     }
@@ -67,8 +74,13 @@ impl Trajectory {
             Motion::Static => [0.0; 3],
             Motion::ConstantVelocity | Motion::LeaveTrainingSpace => vec3::scale(self.velocity, tm),
             Motion::Sinusoidal => {
-                let s = (2.0 * std::f64::consts::PI * self.frequency_hz * tm).sin();
-                vec3::scale(self.amplitude, s)
+                // With phase 0 and no drift this is amplitude·sin(2π·f·τ) exactly, bit for bit.
+                let mut o = [0.0; 3];
+                for (i, o) in o.iter_mut().enumerate() {
+                    let arg = 2.0 * PI * self.frequency_hz[i] * tm + self.phase[i];
+                    *o = self.amplitude[i] * (arg.sin() - self.phase[i].sin()) + self.drift[i] * tm;
+                }
+                o
             }
             Motion::Waypoints => match self.leg(tm) {
                 (t0, p0, Some((t1, p1))) => {
@@ -91,8 +103,12 @@ impl Trajectory {
             Motion::Static => [0.0; 3],
             Motion::ConstantVelocity | Motion::LeaveTrainingSpace => self.velocity,
             Motion::Sinusoidal => {
-                let w = 2.0 * std::f64::consts::PI * self.frequency_hz;
-                vec3::scale(self.amplitude, w * (w * tm).cos())
+                let mut v = [0.0; 3];
+                for (i, v) in v.iter_mut().enumerate() {
+                    let w = 2.0 * PI * self.frequency_hz[i];
+                    *v = self.amplitude[i] * (w * (w * tm + self.phase[i]).cos()) + self.drift[i];
+                }
+                v
             }
             Motion::Waypoints => match self.leg(tm) {
                 (t0, p0, Some((t1, p1))) => vec3::scale(vec3::sub(p1, p0), 1.0 / (t1 - t0)),
@@ -113,7 +129,9 @@ mod tests {
             start_delay_s: delay,
             velocity: [0.02, 0.015, -0.01],
             amplitude: [0.05, 0.05, 0.02],
-            frequency_hz: 0.1,
+            frequency_hz: [0.1; 3],
+            phase: [0.0; 3],
+            drift: [0.0; 3],
             waypoints: vec![[2.0, 0.02, 0.0, 0.0], [4.0, 0.02, 0.04, -0.02]],
         }
     }
@@ -215,5 +233,68 @@ mod tests {
             t.position(0.0),
             vec3::add(cfg.object.home, [0.01, 0.0, 0.0])
         ));
+    }
+
+    #[test]
+    fn zero_phase_and_drift_give_the_original_sinusoid_bit_for_bit() {
+        let t = traj(Motion::Sinusoidal, 1.0);
+        for k in 0..5000 {
+            let s = k as f64 * 0.0137;
+            let tm = s - 1.0;
+            let old = if tm <= 0.0 {
+                t.start
+            } else {
+                let x = (2.0 * PI * 0.1 * tm).sin();
+                vec3::add(t.start, vec3::scale(t.amplitude, x))
+            };
+            assert_eq!(t.position(s), old, "t = {s}");
+        }
+    }
+
+    #[test]
+    fn phases_make_a_circle_that_starts_at_the_start_position() {
+        // Radius 0.1 m at 0.2 Hz in the base x-y plane: x leads y by 90°.
+        let mut t = traj(Motion::Sinusoidal, 0.0);
+        t.amplitude = [0.1, 0.1, 0.0];
+        t.frequency_hz = [0.2; 3];
+        t.phase = [90f64.to_radians(), 0.0, 0.0];
+        assert!(close(t.position(0.0), t.start));
+        let centre = vec3::add(t.start, [-0.1, 0.0, 0.0]);
+        for k in 0..100 {
+            let s = k as f64 * 0.05;
+            let r = vec3::sub(t.position(s), centre);
+            assert!((vec3::norm(r) - 0.1).abs() < 1e-12, "radius at {s}: {r:?}");
+            assert!(r[2].abs() < 1e-15);
+            // The velocity is tangent, 2π·0.2·0.1 m/s.
+            let v = t.velocity_at(s + 1e-9);
+            assert!((vec3::norm(v) - 2.0 * PI * 0.02).abs() < 1e-9);
+            assert!((v[0] * r[0] + v[1] * r[1] + v[2] * r[2]).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn per_axis_frequencies_and_drift_make_lissajous_figures_and_helices() {
+        let mut t = traj(Motion::Sinusoidal, 0.5);
+        t.amplitude = [0.05, 0.04, 0.03];
+        t.frequency_hz = [0.2, 0.3, 0.1];
+        t.phase = [0.3, -1.0, 2.0];
+        t.drift = [0.0, 0.0, 0.01];
+        for s in [0.7, 1.9, 4.4, 13.0] {
+            let tm = s - 0.5;
+            let want = [
+                0.05 * ((2.0 * PI * 0.2 * tm + 0.3).sin() - 0.3f64.sin()),
+                0.04 * ((2.0 * PI * 0.3 * tm - 1.0).sin() - (-1.0f64).sin()),
+                0.03 * ((2.0 * PI * 0.1 * tm + 2.0).sin() - 2.0f64.sin()) + 0.01 * tm,
+            ];
+            assert!(close(t.position(s), vec3::add(t.start, want)), "{s}");
+            let h = 1e-6;
+            let d = vec3::scale(vec3::sub(t.position(s + h), t.position(s - h)), 0.5 / h);
+            assert!(close_to(d, t.velocity_at(s), 1e-8), "{s}: {d:?}");
+        }
+        // The x-y figure repeats after the common period (10 s); z keeps drifting.
+        let a = t.position(3.0);
+        let b = t.position(13.0);
+        assert!((a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12);
+        assert!((b[2] - a[2] - 0.1).abs() < 1e-12);
     }
 }

@@ -53,6 +53,8 @@ pub struct RunStats {
     /// Frames lost before publication (the simulation: from a full latency ring, always 0
     /// unless the ring is mis-sized).
     pub dropped_frames: u64,
+    /// Frames the simulated camera lost on purpose (drops, bursts, dropouts; 0 for hardware).
+    pub lost_frames: u64,
     /// The publication → answer probe's percentiles, when [`LoopParams::answer_probe_ns`] is set.
     pub answer_probe: Option<ProbeSummary>,
 }
@@ -379,6 +381,7 @@ where
         late_steps: counts.late_cycles,
         rejected_commands: hw.watchdog().rejected(),
         dropped_frames: hw.frames_dropped(),
+        lost_frames: hw.frames_lost(),
         answer_probe: ports.probe.as_ref().map(AnswerProbe::summary),
     })
 }

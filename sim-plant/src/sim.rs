@@ -90,6 +90,14 @@ impl Plant {
     fn advance(&mut self, clock: &impl Clock, accel: Option<V3>) -> Option<GroundTruth> {
         let k = self.step;
         let mut truth = None;
+        if self.camera.readout_step().is_some_and(|r| r <= k) {
+            // Rolling shutter: the feature point's row of the frame being read is read now.
+            let scene = Scene {
+                hand: self.arm.p,
+                object: self.trajectory.position(k as f64 * self.dt),
+            };
+            self.camera.read_out(k, self.geometry.project(&scene));
+        }
         if self.camera.is_frame(k) {
             let scene = Scene {
                 hand: self.arm.p,
@@ -170,6 +178,10 @@ impl CameraSide for Plant {
 
     fn frames_dropped(&self) -> u64 {
         self.camera.queue().dropped()
+    }
+
+    fn frames_lost(&self) -> u64 {
+        self.camera.lost()
     }
 }
 
@@ -316,8 +328,55 @@ mod tests {
 
     #[test]
     fn runs_are_deterministic() {
+        for toml in [
+            "[camera]\nnoise_std = 0.002\n[object]\nmotion = \"sinusoidal\"\n",
+            "[camera]\nnoise_std = 0.002\nrate_hz = 30.0\nframe_jitter_ms = 3.0\nlatency_ms = 40.0\n\
+             latency_jitter_ms = 10.0\ndrop_probability = 0.05\nburst_probability = 0.02\n\
+             rolling_shutter_ms = 20.0\nquantise = true\nunits = \"pixels\"\n\
+             dropouts = [[0.5, 0.15]]\n[object]\nmotion = \"sinusoidal\"\n\
+             phase_deg = [90.0, 0.0, 0.0]\nfrequency_hz = [0.2, 0.2, 0.1]\n",
+        ] {
+            deterministic(toml);
+        }
+    }
+
+    #[test]
+    fn the_rolling_shutter_reads_the_scene_after_the_time_stamp() {
+        // An object moving fast along base x, seen near the image centre: the measured x is the
+        // projection of the scene (y + 1)/2 · 20 ms after each frame's time stamp.
+        let toml = "[camera]\nrolling_shutter_ms = 20.0\nrate_hz = 25.0\n\
+                    [object]\nmotion = \"constant-velocity\"\nvelocity = [0.2, 0.0, 0.0]\n";
+        let mut p = plant(toml);
+        let clock = MockClock::new(0);
+        let mut out = Vec::new();
+        for _ in 0..1000u64 {
+            p.step(&clock, None);
+            while let Some(f) = p.pop_due() {
+                out.push(f);
+            }
+            clock.advance(MS);
+        }
+        assert_eq!(out.len(), 25);
+        for f in &out {
+            let k = f.capture_time_ns / MS;
+            let at = |k: u64| {
+                let scene = Scene {
+                    hand: [0.0; 3],
+                    object: p.trajectory.position(k as f64 * 1e-3),
+                };
+                p.geometry.project(&scene).unwrap()
+            };
+            let row = (at(k)[1] + 1.0) / 2.0;
+            let delay = (row * 20.0 - 1e-6).ceil() as u64;
+            assert!((9..=11).contains(&delay), "{delay}");
+            assert_eq!(f.feature, at(k + delay));
+            assert_ne!(f.feature, at(k));
+        }
+    }
+
+    fn deterministic(toml: &str) {
         let run = || {
-            let mut p = plant("[camera]\nnoise_std = 0.002\n[object]\nmotion = \"sinusoidal\"\n");
+            let mut p = plant(toml);
             let clock = MockClock::new(0);
             let mut v = Vec::new();
             for k in 0..2000u64 {

@@ -405,4 +405,104 @@ mod tests {
             .to_string();
         assert!(e.contains("not in the camera's view"), "{e}");
     }
+
+    /// The committed scenario files of issue 3, by path from the repository root.
+    fn committed(dir: &str) -> Vec<PathBuf> {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(dir);
+        let mut v: Vec<PathBuf> = std::fs::read_dir(&root)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn the_paper_and_example_scenarios_read_as_before() {
+        let files: Vec<PathBuf> = ["scenarios/paper", "scenarios/examples"]
+            .iter()
+            .flat_map(|d| committed(d))
+            .collect();
+        assert!(files.len() >= 7, "{files:?}");
+        for f in files {
+            let text = std::fs::read_to_string(&f).unwrap();
+            let raw: RawScenario = parse_toml(&text, &f.display().to_string()).unwrap();
+            let p = raw.plant.validate("x").unwrap();
+            // None of them names a key added for real cameras: the camera is the ideal one
+            // and the sinusoid has no phase or drift.
+            assert!(p.camera.is_ideal_timing(), "{f:?}");
+            assert!(!p.camera.quantise, "{f:?}");
+            assert_eq!(
+                p.camera.units,
+                handeye_config::plant::FeatureUnits::Normalised
+            );
+            assert_eq!((p.object.phase_deg, p.object.drift), ([0.0; 3], [0.0; 3]));
+            assert!(matches!(
+                p.object.frequency_hz,
+                handeye_config::plant::Frequency::One(_)
+            ));
+            // What the runner writes for the plant reads back to the same configuration.
+            let again =
+                PlantConfig::from_toml_str(&p.to_toml(), "again", &Default::default()).unwrap();
+            assert_eq!(again.to_raw(), p.to_raw(), "{f:?}");
+        }
+    }
+
+    #[test]
+    fn real_camera_and_motion_keys_are_accepted() {
+        let s = load(&format!(
+            "{OK}[plant.camera]\nrate_hz = 30.0\nlatency_ms = 40.0\nnoise_std = 6.25e-4\n\
+             quantise = true\nframe_jitter_ms = 2.0\nlatency_jitter_ms = 10.0\n\
+             drop_probability = 0.02\nburst_probability = 0.005\nburst_max_frames = 4\n\
+             rolling_shutter_ms = 15.0\ndropouts = [[6.0, 0.15]]\n\
+             [plant.object]\nmotion = \"sinusoidal\"\namplitude = [0.1, 0.1, 0.0]\n\
+             frequency_hz = [0.2, 0.2, 0.0]\nphase_deg = [90.0, 0.0, 0.0]\n\
+             drift = [0.0, 0.0, 0.005]\n"
+        ))
+        .unwrap();
+        let c = &s.plant.camera;
+        assert_eq!(
+            (c.rate_hz, c.latency_ms, c.burst_max_frames),
+            (30.0, 40.0, 4)
+        );
+        assert_eq!(c.dropouts, vec![[6.0, 0.15]]);
+        assert_eq!(s.plant.object.frequency_hz.per_axis(), [0.2, 0.2, 0.0]);
+        // The generated sim-plant.toml carries every one of them.
+        let p = PlantConfig::from_toml_str(&s.plant_toml(), "p", &Default::default()).unwrap();
+        assert_eq!(p.to_raw(), s.plant.to_raw());
+        // Pixel output: the targets are then in pixels, and must fit the daemon's range.
+        let e = load(
+            &format!("{OK}[plant.camera]\nunits = \"pixels\"\n")
+                .replace("[0.0, 0.0, 0.1]", "[320.0, 240.0, 80.0]"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("targets[0].feature"), "{e}");
+    }
+
+    #[test]
+    fn bad_real_camera_values_name_the_scenario_key() {
+        for (extra, key) in [
+            (
+                "[plant.camera]\nframe_jitter_ms = 6.0\n",
+                "plant.camera.frame_jitter_ms",
+            ),
+            (
+                "[plant.camera]\ndropouts = [[1.0, -0.1]]\n",
+                "plant.camera.dropouts[0][1]",
+            ),
+            (
+                "[plant.camera]\ndrop_probability = 2.0\n",
+                "plant.camera.drop_probability",
+            ),
+            (
+                "[plant.object]\nphase_deg = [0.0, 0.0, nan]\n",
+                "plant.object.phase_deg[2]",
+            ),
+        ] {
+            let e = load(&format!("{OK}{extra}")).unwrap_err().to_string();
+            assert!(e.contains("s.toml") && e.contains(key), "{extra}: {e}");
+        }
+    }
 }

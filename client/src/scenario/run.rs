@@ -351,7 +351,8 @@ pub fn run(
             ti += 1;
         }
         let view = cam.view(g.hand_pos, g.object_pos, obj);
-        let truth = view.feature();
+        // In the units the plant publishes (pixels with `camera.units = "pixels"`).
+        let truth = cam.to_output_units(view.feature());
         let f = features.get(&g.time_ns);
         let valid = f.map(|f| f.valid == validity::VALID);
         let meas = match f {

@@ -131,10 +131,13 @@ pub struct RawCamera {
     pub offset: [f64; 3],
     /// Capture-to-publish delay, ms; >= 0, < 1000. Default 0.0.
     pub latency_ms: f64,
-    /// Standard deviation of Gaussian noise added to x, y and z, normalised image units;
-    /// 0 ..= 10 (0 = no noise). Default 0.0.
+    /// Standard deviation of Gaussian noise added to x, y and z, normalised image units (for
+    /// σ pixels: σ / focal_px; 0.5 px at 800 px is 6.25e-4), whatever `units` is; 0 ..= 10
+    /// (0 = no noise). Default 0.0.
     pub noise_std: f64,
-    /// Seed of the noise generator (same seed, same noise sequence). Default 1.
+    /// Seed of the camera's random streams (same seed, same sequences): the noise, and in
+    /// separate streams the frame and latency jitter, drops and bursts, so that enabling one
+    /// does not change another's draws. Default 1.
     pub noise_seed: u64,
     /// Half-width of the field of view, normalised image units: a feature point with |x| or |y|
     /// above this is flagged INVALID; > 0, <= 1000. Default 1.0.
@@ -145,6 +148,68 @@ pub struct RawCamera {
     /// Simulated camera failure: no frames are published after this simulation time, s
     /// (the arm and the ground truth go on); 0 = never. 0 ..= 1e6. Default 0.0.
     pub stop_after_s: f64,
+    /// Units of the published features: "normalised" (focal length 1, origin on the optical
+    /// axis) or "pixels" (x = focal_px·x + cx, y = focal_px·y + cy, z = focal_px·z: origin at
+    /// the image corner, z the stick's length in pixels). Default "normalised".
+    pub units: FeatureUnits,
+    /// Focal length, pixels: the pixel grid of `quantise` and `units = "pixels"`; > 0,
+    /// <= 1e6. Default 800.0.
+    pub focal_px: f64,
+    /// Principal point [cx, cy], pixels (where the optical axis meets the image); each
+    /// -1e6 ..= 1e6. Default [320, 240].
+    pub principal_point: [f64; 2],
+    /// Round the measured x, y and z to whole pixels (after the noise), as a detector without
+    /// sub-pixel interpolation does. Default false.
+    pub quantise: bool,
+    /// Frame-time jitter, ms: each frame is captured at its nominal time plus a uniform draw
+    /// in [-j, +j] (its time stamp is the true capture time); 0 ..= below half the frame period.
+    /// Default 0.0.
+    pub frame_jitter_ms: f64,
+    /// Latency jitter, ms: each frame's capture-to-publish delay is latency_ms plus a uniform
+    /// draw in [0, j]; frames are still published in capture order. >= 0, latency_ms + j < 1000.
+    /// Default 0.0.
+    pub latency_jitter_ms: f64,
+    /// Probability that a frame is lost, independently of the others; 0 ..< 1. Default 0.0.
+    pub drop_probability: f64,
+    /// Probability per frame that a burst of lost frames starts at it; 0 ..< 1. Default 0.0.
+    pub burst_probability: f64,
+    /// Longest burst, frames: a burst loses a uniformly drawn 1 ..= this many consecutive
+    /// frames; 1 ..= 100000. Default 5.
+    pub burst_max_frames: u64,
+    /// Rolling-shutter readout time, ms (0 = global shutter): the rows are read from the top
+    /// (y = -fov_half_width) to the bottom (y = +fov_half_width) over this time, so the feature
+    /// point is measured (y + h)/(2h) · rolling_shutter_ms after the frame's time stamp;
+    /// 0 ..= below the frame period minus twice frame_jitter_ms. Default 0.0.
+    pub rolling_shutter_ms: f64,
+    /// Timed camera dropouts: rows [start_s, duration_s] (simulation time, s); no frame whose
+    /// nominal capture time lies in [start_s, start_s + duration_s) is published. start in
+    /// [0, 1e6], duration in (0, 1e6], at most [`MAX_DROPOUTS`] rows. Default [].
+    pub dropouts: Vec<[f64; 2]>,
+}
+
+/// Most dropout intervals a camera may have.
+pub const MAX_DROPOUTS: usize = 1000;
+
+/// Units of the published features (`camera.units`).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum FeatureUnits {
+    /// Normalised image units: focal length 1, origin on the optical axis.
+    #[default]
+    Normalised,
+    /// Pixels: origin at the image corner (principal point at `principal_point`), z the stick's
+    /// length in pixels.
+    Pixels,
+}
+
+impl FeatureUnits {
+    /// The TOML spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Normalised => "normalised",
+            Self::Pixels => "pixels",
+        }
+    }
 }
 
 impl Default for RawCamera {
@@ -161,6 +226,17 @@ impl Default for RawCamera {
             fov_half_width: 1.0,
             min_depth: 0.05,
             stop_after_s: 0.0,
+            units: FeatureUnits::Normalised,
+            focal_px: 800.0,
+            principal_point: [320.0, 240.0],
+            quantise: false,
+            frame_jitter_ms: 0.0,
+            latency_jitter_ms: 0.0,
+            drop_probability: 0.0,
+            burst_probability: 0.0,
+            burst_max_frames: 5,
+            rolling_shutter_ms: 0.0,
+            dropouts: Vec::new(),
         }
     }
 }
@@ -174,7 +250,9 @@ pub enum Motion {
     Static,
     /// After `start_delay_s`, the object moves at `velocity`.
     ConstantVelocity,
-    /// After `start_delay_s`, offset = amplitude ⊙ sin(2π·frequency_hz·(t − start_delay_s)).
+    /// After `start_delay_s`, per axis i, with τ = t − start_delay_s:
+    /// offset_i = amplitude_i·(sin(2π·frequency_hz_i·τ + phase_i) − sin(phase_i)) + drift_i·τ
+    /// (circles, ellipses, Lissajous figures, helices).
     Sinusoidal,
     /// Constant velocity whose `velocity` is meant to carry the object beyond the training box
     /// (paper Fig. 5(a)); same motion as `constant-velocity`, kept as its own scenario name.
@@ -226,12 +304,49 @@ pub struct RawObject {
     /// Amplitude of the sinusoidal motion per axis, m, base frame; each component -10 ..= 10.
     /// Default [0.05, 0.05, 0.02].
     pub amplitude: [f64; 3],
-    /// Frequency of the sinusoidal motion, Hz; 0 ..= 100. Default 0.1.
-    pub frequency_hz: f64,
+    /// Frequency of the sinusoidal motion, Hz: one value for every axis, or [fx, fy, fz];
+    /// each 0 ..= 100. Default 0.1.
+    pub frequency_hz: Frequency,
+    /// Phase of the sinusoidal motion per axis, degrees; each -360 ..= 360. The offset is
+    /// shifted so that it is zero at the motion's start (the object starts at its start
+    /// position whatever the phase). Default [0, 0, 0].
+    pub phase_deg: [f64; 3],
+    /// Constant velocity added to the sinusoidal motion (a helix: a circle plus a drift along
+    /// its axis), m/s, base frame; each component -10 ..= 10. Default [0, 0, 0].
+    pub drift: [f64; 3],
     /// Waypoints of the `waypoints` motion: rows [t, dx, dy, dz] (s from the motion's start;
     /// offset from the start position, m, base frame); t strictly increasing and > 0; at most
     /// [`MAX_WAYPOINTS`]. Default [] (required, non-empty, for `waypoints`).
     pub waypoints: Vec<[f64; 4]>,
+}
+
+/// `object.frequency_hz`: one frequency for every axis, or one per axis.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(
+    untagged,
+    expecting = "a float (Hz, every axis) or an array of three floats (Hz per axis)"
+)]
+pub enum Frequency {
+    /// The same frequency on every axis, Hz.
+    One(f64),
+    /// [fx, fy, fz], Hz.
+    PerAxis([f64; 3]),
+}
+
+impl Frequency {
+    /// The frequency of each axis, Hz.
+    pub fn per_axis(self) -> V3 {
+        match self {
+            Self::One(f) => [f; 3],
+            Self::PerAxis(a) => a,
+        }
+    }
+}
+
+impl Default for Frequency {
+    fn default() -> Self {
+        Self::One(0.1)
+    }
 }
 
 /// Most waypoints an object trajectory may have.
@@ -248,7 +363,9 @@ impl Default for RawObject {
             start_delay_s: 0.0,
             velocity: [0.02, 0.015, -0.01],
             amplitude: [0.05, 0.05, 0.02],
-            frequency_hz: 0.1,
+            frequency_hz: Frequency::One(0.1),
+            phase_deg: [0.0; 3],
+            drift: [0.0; 3],
             waypoints: Vec::new(),
         }
     }
@@ -327,12 +444,75 @@ pub struct CameraConfig {
     pub min_depth: f64,
     /// No frames after this simulation time, s (0 = never).
     pub stop_after_s: f64,
+    /// Units of the published features.
+    pub units: FeatureUnits,
+    /// Focal length, px.
+    pub focal_px: f64,
+    /// Principal point [cx, cy], px.
+    pub principal_point: [f64; 2],
+    /// Round x, y, z to whole pixels.
+    pub quantise: bool,
+    /// Frame-time jitter half-width, ms.
+    pub frame_jitter_ms: f64,
+    /// Latency jitter, ms (added, uniform in [0, this]).
+    pub latency_jitter_ms: f64,
+    /// Probability of an independent frame loss.
+    pub drop_probability: f64,
+    /// Probability per frame that a burst starts.
+    pub burst_probability: f64,
+    /// Longest burst, frames.
+    pub burst_max_frames: u64,
+    /// Rolling-shutter readout time, ms.
+    pub rolling_shutter_ms: f64,
+    /// Dropouts [start_s, duration_s].
+    pub dropouts: Vec<[f64; 2]>,
 }
 
 impl CameraConfig {
     /// Capture-to-publish delay, s.
     pub fn latency_s(&self) -> f64 {
         self.latency_ms / 1000.0
+    }
+
+    /// A normalised feature [x, y, z] in the published units: unchanged for
+    /// [`FeatureUnits::Normalised`], [f·x + cx, f·y + cy, f·z] for [`FeatureUnits::Pixels`].
+    pub fn to_output_units(&self, f: V3) -> V3 {
+        match self.units {
+            FeatureUnits::Normalised => f,
+            FeatureUnits::Pixels => {
+                let (k, [cx, cy]) = (self.focal_px, self.principal_point);
+                [k * f[0] + cx, k * f[1] + cy, k * f[2]]
+            }
+        }
+    }
+
+    /// A normalised feature rounded to whole pixels of the `focal_px`/`principal_point` grid
+    /// (x and y to the nearest pixel centre, z to the nearest whole length), still normalised.
+    pub fn quantised(&self, f: V3) -> V3 {
+        let (k, [cx, cy]) = (self.focal_px, self.principal_point);
+        [
+            ((k * f[0] + cx).round() - cx) / k,
+            ((k * f[1] + cy).round() - cy) / k,
+            (k * f[2]).round() / k,
+        ]
+    }
+
+    /// True when a frame captured at simulation time `t_s` falls in a dropout interval.
+    pub fn in_dropout(&self, t_s: f64) -> bool {
+        self.dropouts
+            .iter()
+            .any(|&[start, len]| t_s >= start && t_s < start + len)
+    }
+
+    /// True when every imperfection beyond noise and latency is off (the camera of the
+    /// paper's scenarios).
+    pub fn is_ideal_timing(&self) -> bool {
+        self.frame_jitter_ms == 0.0
+            && self.latency_jitter_ms == 0.0
+            && self.drop_probability == 0.0
+            && self.burst_probability == 0.0
+            && self.rolling_shutter_ms == 0.0
+            && self.dropouts.is_empty()
     }
 }
 
@@ -355,8 +535,12 @@ pub struct ObjectConfig {
     pub velocity: V3,
     /// Sinusoid amplitude, m.
     pub amplitude: V3,
-    /// Sinusoid frequency, Hz.
-    pub frequency_hz: f64,
+    /// Sinusoid frequency (one, or per axis), Hz.
+    pub frequency_hz: Frequency,
+    /// Sinusoid phase per axis, degrees.
+    pub phase_deg: V3,
+    /// Drift velocity of the sinusoidal motion, m/s.
+    pub drift: V3,
     /// Waypoints [t, dx, dy, dz] (validated: t strictly increasing, > 0).
     pub waypoints: Vec<[f64; 4]>,
 }
@@ -486,7 +670,30 @@ impl RawPlantConfig {
             fov_half_width: c.positive("camera.fov_half_width", k.fov_half_width, 1000.0)?,
             min_depth: c.positive("camera.min_depth", k.min_depth, 100.0)?,
             stop_after_s: c.range("camera.stop_after_s", k.stop_after_s, 0.0, 1e6)?,
+            units: k.units,
+            focal_px: c.positive("camera.focal_px", k.focal_px, 1e6)?,
+            principal_point: [
+                c.range("camera.principal_point[0]", k.principal_point[0], -1e6, 1e6)?,
+                c.range("camera.principal_point[1]", k.principal_point[1], -1e6, 1e6)?,
+            ],
+            quantise: k.quantise,
+            frame_jitter_ms: 0.0,
+            latency_jitter_ms: 0.0,
+            drop_probability: probability(&c, "camera.drop_probability", k.drop_probability)?,
+            burst_probability: probability(&c, "camera.burst_probability", k.burst_probability)?,
+            burst_max_frames: if (1..=100_000).contains(&k.burst_max_frames) {
+                k.burst_max_frames
+            } else {
+                return Err(c.err(
+                    "camera.burst_max_frames",
+                    format!("{} is outside [1, 100000]", k.burst_max_frames),
+                ));
+            },
+            rolling_shutter_ms: 0.0,
+            dropouts: validate_dropouts(&c, &k.dropouts)?,
         };
+        let mut camera = camera;
+        validate_camera_timing(&c, k, &mut camera)?;
 
         let o = &self.object;
         let dir = c.vec3("object.stick_direction", o.stick_direction, -1000.0, 1000.0)?;
@@ -503,7 +710,16 @@ impl RawPlantConfig {
             start_delay_s: c.range("object.start_delay_s", o.start_delay_s, 0.0, 1e6)?,
             velocity: c.vec3("object.velocity", o.velocity, -10.0, 10.0)?,
             amplitude: c.vec3("object.amplitude", o.amplitude, -10.0, 10.0)?,
-            frequency_hz: c.range("object.frequency_hz", o.frequency_hz, 0.0, 100.0)?,
+            frequency_hz: match o.frequency_hz {
+                Frequency::One(f) => {
+                    Frequency::One(c.range("object.frequency_hz", f, 0.0, 100.0)?)
+                }
+                Frequency::PerAxis(a) => {
+                    Frequency::PerAxis(c.vec3("object.frequency_hz", a, 0.0, 100.0)?)
+                }
+            },
+            phase_deg: c.vec3("object.phase_deg", o.phase_deg, -360.0, 360.0)?,
+            drift: c.vec3("object.drift", o.drift, -10.0, 10.0)?,
             waypoints: validate_waypoints(&c, o)?,
         };
 
@@ -534,6 +750,87 @@ impl RawPlantConfig {
             object,
         })
     }
+}
+
+/// Checks and sets the camera's timing keys, which bound one another: the frame jitter is below
+/// half the frame period (frames stay in order), the latency with its jitter is below 1 s, and
+/// the rolling-shutter readout plus twice the frame jitter is below the frame period (a frame's
+/// readout ends before the next frame starts).
+fn validate_camera_timing(
+    c: &Check,
+    k: &RawCamera,
+    camera: &mut CameraConfig,
+) -> Result<(), ConfigError> {
+    let period_ms = 1000.0 / camera.rate_hz;
+    let jitter = c.range("camera.frame_jitter_ms", k.frame_jitter_ms, 0.0, 1000.0)?;
+    if jitter > 0.0 && jitter >= 0.5 * period_ms {
+        return Err(c.err(
+            "camera.frame_jitter_ms",
+            format!(
+                "{jitter} ms must be below half the frame period ({:.4} ms at camera.rate_hz = {}), \
+                 so that frames stay in order",
+                0.5 * period_ms,
+                camera.rate_hz
+            ),
+        ));
+    }
+    let lj = c.range("camera.latency_jitter_ms", k.latency_jitter_ms, 0.0, 1000.0)?;
+    if camera.latency_ms + lj >= 1000.0 {
+        return Err(c.err(
+            "camera.latency_jitter_ms",
+            format!(
+                "{lj} ms: camera.latency_ms + latency_jitter_ms = {} ms must be below 1000",
+                camera.latency_ms + lj
+            ),
+        ));
+    }
+    let rs = c.range(
+        "camera.rolling_shutter_ms",
+        k.rolling_shutter_ms,
+        0.0,
+        1000.0,
+    )?;
+    if rs > 0.0 && rs + 2.0 * jitter >= period_ms {
+        return Err(c.err(
+            "camera.rolling_shutter_ms",
+            format!(
+                "{rs} ms: the readout plus twice camera.frame_jitter_ms ({jitter} ms) must be below \
+                 the frame period ({period_ms:.4} ms at camera.rate_hz = {})",
+                camera.rate_hz
+            ),
+        ));
+    }
+    camera.frame_jitter_ms = jitter;
+    camera.latency_jitter_ms = lj;
+    camera.rolling_shutter_ms = rs;
+    Ok(())
+}
+
+/// A probability: finite, in [0, 1).
+fn probability(c: &Check, key: &str, v: f64) -> Result<f64, ConfigError> {
+    if !v.is_finite() {
+        return Err(c.err(key, "value is not finite"));
+    }
+    if !(0.0..1.0).contains(&v) {
+        return Err(c.err(key, format!("{v} is outside [0, 1)")));
+    }
+    Ok(v)
+}
+
+/// Checks `camera.dropouts`: finite rows [start, duration], start in [0, 1e6], duration in
+/// (0, 1e6], at most [`MAX_DROPOUTS`].
+fn validate_dropouts(c: &Check, rows: &[[f64; 2]]) -> Result<Vec<[f64; 2]>, ConfigError> {
+    if rows.len() > MAX_DROPOUTS {
+        return Err(c.err(
+            "camera.dropouts",
+            format!("{} rows: at most {MAX_DROPOUTS}", rows.len()),
+        ));
+    }
+    for (i, &[start, len]) in rows.iter().enumerate() {
+        c.range(&format!("camera.dropouts[{i}][0]"), start, 0.0, 1e6)?;
+        c.positive(&format!("camera.dropouts[{i}][1]"), len, 1e6)?;
+    }
+    Ok(rows.to_vec())
 }
 
 /// Checks `object.waypoints`: finite, times strictly increasing from > 0, offsets within
@@ -631,6 +928,17 @@ impl PlantConfig {
                 fov_half_width: self.camera.fov_half_width,
                 min_depth: self.camera.min_depth,
                 stop_after_s: self.camera.stop_after_s,
+                units: self.camera.units,
+                focal_px: self.camera.focal_px,
+                principal_point: self.camera.principal_point,
+                quantise: self.camera.quantise,
+                frame_jitter_ms: self.camera.frame_jitter_ms,
+                latency_jitter_ms: self.camera.latency_jitter_ms,
+                drop_probability: self.camera.drop_probability,
+                burst_probability: self.camera.burst_probability,
+                burst_max_frames: self.camera.burst_max_frames,
+                rolling_shutter_ms: self.camera.rolling_shutter_ms,
+                dropouts: self.camera.dropouts.clone(),
             },
             object: RawObject {
                 stick_length: self.object.stick_length,
@@ -642,6 +950,8 @@ impl PlantConfig {
                 velocity: self.object.velocity,
                 amplitude: self.object.amplitude,
                 frequency_hz: self.object.frequency_hz,
+                phase_deg: self.object.phase_deg,
+                drift: self.object.drift,
                 waypoints: self.object.waypoints.clone(),
             },
         }

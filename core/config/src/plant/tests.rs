@@ -228,3 +228,179 @@ fn overrides_apply() {
     assert_eq!(c.ipc.service_prefix, "t1/");
     assert_eq!(c.ipc.iceoryx2_root, "/tmp/x");
 }
+
+/// Every key of a real camera and of the sinusoid's shape, at non-default values.
+const REAL_CAMERA: &str = "[camera]\nrate_hz = 50.0\nlatency_ms = 15.0\nnoise_std = 6.25e-4\n\
+     units = \"pixels\"\nfocal_px = 640.0\nprincipal_point = [319.5, 239.5]\nquantise = true\n\
+     frame_jitter_ms = 2.0\nlatency_jitter_ms = 5.0\ndrop_probability = 0.01\n\
+     burst_probability = 0.002\nburst_max_frames = 8\nrolling_shutter_ms = 12.0\n\
+     dropouts = [[3.0, 0.15], [10.0, 1.0]]\n\
+     [object]\nmotion = \"sinusoidal\"\namplitude = [0.1, 0.1, 0.02]\n\
+     frequency_hz = [0.2, 0.2, 0.05]\nphase_deg = [90.0, 0.0, 0.0]\ndrift = [0.0, 0.0, 0.01]\n";
+
+#[test]
+fn the_ideal_camera_is_the_default() {
+    let c = PlantConfig::from_file(None, &IpcOverrides::default()).unwrap();
+    let k = &c.camera;
+    assert!(k.is_ideal_timing());
+    assert_eq!((k.units, k.quantise), (FeatureUnits::Normalised, false));
+    assert_eq!(k.to_output_units([0.1, -0.2, 0.3]), [0.1, -0.2, 0.3]);
+    assert_eq!(c.object.frequency_hz, Frequency::One(0.1));
+    assert_eq!((c.object.phase_deg, c.object.drift), ([0.0; 3], [0.0; 3]));
+    // A file of the old keys only reads as before: the new keys take their defaults.
+    let old = load(
+        "[camera]\nrate_hz = 60.0\nnoise_std = 0.001\nnoise_seed = 3\n\
+                    [object]\nmotion = \"sinusoidal\"\nfrequency_hz = 0.25\n",
+    )
+    .unwrap();
+    assert!(old.camera.is_ideal_timing());
+    assert_eq!(old.object.frequency_hz.per_axis(), [0.25; 3]);
+}
+
+#[test]
+fn real_camera_keys_load_and_round_trip() {
+    let c = load(REAL_CAMERA).unwrap();
+    let k = &c.camera;
+    assert_eq!(k.units, FeatureUnits::Pixels);
+    assert_eq!((k.focal_px, k.principal_point), (640.0, [319.5, 239.5]));
+    assert!(k.quantise && !k.is_ideal_timing());
+    assert_eq!(k.burst_max_frames, 8);
+    assert_eq!(k.dropouts, vec![[3.0, 0.15], [10.0, 1.0]]);
+    assert!(k.in_dropout(3.0) && k.in_dropout(3.1) && !k.in_dropout(3.15) && k.in_dropout(10.5));
+    assert_eq!(k.to_output_units([0.0, 0.0, 0.1]), [319.5, 239.5, 64.0]);
+    assert_eq!(c.object.frequency_hz.per_axis(), [0.2, 0.2, 0.05]);
+    let again = load(&c.to_toml()).unwrap();
+    assert_eq!(
+        again,
+        PlantConfig {
+            source: again.source.clone(),
+            ..c.clone()
+        }
+    );
+    assert_eq!(again.to_raw(), c.to_raw());
+}
+
+#[test]
+fn quantisation_is_to_the_pixel_grid() {
+    let c = load("[camera]\nfocal_px = 100.0\nprincipal_point = [50.0, 40.5]\n").unwrap();
+    let q = c.camera.quantised([0.0123, 0.0123, 0.1234]);
+    // 51.23 -> 51, 41.73 -> 42, 12.34 -> 12.
+    assert!(
+        (q[0] - 0.01).abs() < 1e-15 && (q[1] - 0.015).abs() < 1e-15 && (q[2] - 0.12).abs() < 1e-15,
+        "{q:?}"
+    );
+}
+
+#[test]
+fn real_camera_values_are_refused_with_file_key_and_reason() {
+    for (text, key, why) in [
+        ("[camera]\nfocal_px = 0.0\n", "camera.focal_px", "> 0"),
+        (
+            "[camera]\nfocal_px = nan\n",
+            "camera.focal_px",
+            "not finite",
+        ),
+        (
+            "[camera]\nprincipal_point = [inf, 0.0]\n",
+            "camera.principal_point[0]",
+            "not finite",
+        ),
+        (
+            "[camera]\nprincipal_point = [0.0, 2e6]\n",
+            "camera.principal_point[1]",
+            "outside",
+        ),
+        (
+            "[camera]\nframe_jitter_ms = -1.0\n",
+            "camera.frame_jitter_ms",
+            "outside",
+        ),
+        (
+            "[camera]\nframe_jitter_ms = 5.0\n",
+            "camera.frame_jitter_ms",
+            "half the frame period",
+        ),
+        (
+            "[camera]\nlatency_jitter_ms = nan\n",
+            "camera.latency_jitter_ms",
+            "not finite",
+        ),
+        (
+            "[camera]\nlatency_ms = 900.0\nlatency_jitter_ms = 100.0\n",
+            "camera.latency_jitter_ms",
+            "below 1000",
+        ),
+        (
+            "[camera]\ndrop_probability = 1.0\n",
+            "camera.drop_probability",
+            "[0, 1)",
+        ),
+        (
+            "[camera]\ndrop_probability = -0.1\n",
+            "camera.drop_probability",
+            "[0, 1)",
+        ),
+        (
+            "[camera]\nburst_probability = inf\n",
+            "camera.burst_probability",
+            "not finite",
+        ),
+        (
+            "[camera]\nburst_max_frames = 0\n",
+            "camera.burst_max_frames",
+            "[1, 100000]",
+        ),
+        (
+            "[camera]\nrolling_shutter_ms = 10.0\n",
+            "camera.rolling_shutter_ms",
+            "frame period",
+        ),
+        (
+            "[camera]\nrolling_shutter_ms = 6.0\nframe_jitter_ms = 2.0\n",
+            "camera.rolling_shutter_ms",
+            "twice",
+        ),
+        (
+            "[camera]\ndropouts = [[-1.0, 0.1]]\n",
+            "camera.dropouts[0][0]",
+            "outside",
+        ),
+        (
+            "[camera]\ndropouts = [[1.0, 0.0]]\n",
+            "camera.dropouts[0][1]",
+            "> 0",
+        ),
+        (
+            "[camera]\ndropouts = [[1.0, 0.1], [2.0, nan]]\n",
+            "camera.dropouts[1][1]",
+            "not finite",
+        ),
+        ("[camera]\nunits = \"furlongs\"\n", "units", "furlongs"),
+        (
+            "[object]\nfrequency_hz = [0.1, -0.1, 0.1]\n",
+            "object.frequency_hz[1]",
+            "outside",
+        ),
+        (
+            "[object]\nfrequency_hz = [0.1, 0.1]\n",
+            "frequency_hz",
+            "three floats",
+        ),
+        (
+            "[object]\nphase_deg = [0.0, 400.0, 0.0]\n",
+            "object.phase_deg[1]",
+            "outside",
+        ),
+        (
+            "[object]\ndrift = [0.0, 0.0, nan]\n",
+            "object.drift[2]",
+            "not finite",
+        ),
+    ] {
+        let e = load(text).unwrap_err().to_string();
+        assert!(
+            e.contains("p.toml") && e.contains(key) && e.contains(why),
+            "{text}: {e}"
+        );
+    }
+}

@@ -22,14 +22,24 @@ impl RawPlantConfig {
             &self.camera,
             &self.object,
         );
-        let waypoints = format!(
-            "[{}]",
-            o.waypoints
-                .iter()
-                .map(|r| format!("[{}, {}, {}, {}]", f(r[0]), f(r[1]), f(r[2]), f(r[3])))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+        fn rows<const N: usize>(r: &[[f64; N]]) -> String {
+            format!(
+                "[{}]",
+                r.iter()
+                    .map(|row| format!(
+                        "[{}]",
+                        row.iter().map(|x| f(*x)).collect::<Vec<_>>().join(", ")
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+        let principal_point = format!("[{}, {}]", f(k.principal_point[0]), f(k.principal_point[1]));
+        let frequency = match o.frequency_hz {
+            Frequency::One(x) => f(x),
+            Frequency::PerAxis(a) => v(a),
+        };
+        let waypoints = rows(&o.waypoints);
         format!(
             "\
 # sim-plant configuration. Every key is optional; omitted keys take the values shown here.
@@ -71,7 +81,8 @@ yaw_deg = {yaw_deg}
 offset = {offset}
 # Capture-to-publish delay, ms (0 <= latency < 1000).
 latency_ms = {latency_ms}
-# Gaussian noise on x, y, z, normalised units (0 = none), and its seed.
+# Gaussian noise on x, y, z, normalised units (0 = none; σ pixels = σ / focal_px), and the
+# seed of every random stream of the camera (noise, jitter, drops: one stream each).
 noise_std = {noise_std}
 noise_seed = {noise_seed}
 # |x| or |y| of the feature point above this flags the frame INVALID.
@@ -80,6 +91,28 @@ fov_half_width = {fov_half_width}
 min_depth = {min_depth}
 # Simulated camera failure: no frames after this simulation time, s (0 = never).
 stop_after_s = {stop_after_s}
+# Published units: \"normalised\" (focal length 1) or \"pixels\" (x = focal_px·x + cx,
+# y = focal_px·y + cy, z = focal_px·z: origin at the image corner, z the stick in pixels).
+units = {units}
+# Focal length, px, and principal point [cx, cy], px: the pixel grid of units and quantise.
+focal_px = {focal_px}
+principal_point = {principal_point}
+# Round the measured x, y, z to whole pixels (after the noise).
+quantise = {quantise}
+# Frame-time jitter, ms: capture at the nominal time ± a uniform draw (below half a period).
+frame_jitter_ms = {frame_jitter_ms}
+# Latency jitter, ms: latency_ms + a uniform draw in [0, this]; frames stay in order.
+latency_jitter_ms = {latency_jitter_ms}
+# Independent frame loss probability [0, 1); bursts: probability per frame that a burst of
+# 1 ..= burst_max_frames lost frames starts.
+drop_probability = {drop_probability}
+burst_probability = {burst_probability}
+burst_max_frames = {burst_max_frames}
+# Rolling-shutter readout, ms (0 = global shutter): the feature point at image y is measured
+# (y + fov_half_width) / (2·fov_half_width) of this after the frame's time stamp.
+rolling_shutter_ms = {rolling_shutter_ms}
+# Timed dropouts: rows [start_s, duration_s]; frames captured in them are not published.
+dropouts = {dropouts}
 
 [object]
 # Stick length, m.
@@ -96,9 +129,13 @@ motion = {motion}
 start_delay_s = {start_delay_s}
 # Velocity of the constant-velocity motions, m/s.
 velocity = {velocity}
-# Sinusoidal motion: offset = amplitude ⊙ sin(2π·frequency_hz·(t − start_delay_s)).
+# Sinusoidal motion, per axis i, τ = t − start_delay_s:
+# offset_i = amplitude_i·(sin(2π·frequency_hz_i·τ + phase_i) − sin(phase_i)) + drift_i·τ.
+# frequency_hz: one value, or [fx, fy, fz]; phase_deg in degrees; drift in m/s (a helix).
 amplitude = {amplitude}
 frequency_hz = {frequency_hz}
+phase_deg = {phase_deg}
+drift = {drift}
 # Waypoints motion: rows [t, dx, dy, dz] (s from the motion's start; offset from the start, m),
 # linear in time between rows, holding the last.
 waypoints = {waypoints}
@@ -124,6 +161,17 @@ waypoints = {waypoints}
             fov_half_width = f(k.fov_half_width),
             min_depth = f(k.min_depth),
             stop_after_s = f(k.stop_after_s),
+            units = s(k.units.name()),
+            focal_px = f(k.focal_px),
+            principal_point = principal_point,
+            quantise = k.quantise,
+            frame_jitter_ms = f(k.frame_jitter_ms),
+            latency_jitter_ms = f(k.latency_jitter_ms),
+            drop_probability = f(k.drop_probability),
+            burst_probability = f(k.burst_probability),
+            burst_max_frames = k.burst_max_frames,
+            rolling_shutter_ms = f(k.rolling_shutter_ms),
+            dropouts = rows(&k.dropouts),
             stick_length = f(o.stick_length),
             home = v(o.home),
             stick_direction = v(o.stick_direction),
@@ -132,7 +180,9 @@ waypoints = {waypoints}
             start_delay_s = f(o.start_delay_s),
             velocity = v(o.velocity),
             amplitude = v(o.amplitude),
-            frequency_hz = f(o.frequency_hz),
+            frequency_hz = frequency,
+            phase_deg = v(o.phase_deg),
+            drift = v(o.drift),
             waypoints = waypoints,
         )
     }
