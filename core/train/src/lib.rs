@@ -471,6 +471,7 @@ fn network_from(theta: &[f64], h: usize, norm: &Normalisation) -> Mlp {
 
 mod batch;
 mod lbfgs;
+pub mod relabel;
 pub mod samples;
 
 #[cfg(test)]
