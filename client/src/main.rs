@@ -7,10 +7,12 @@ mod conn;
 mod demo;
 mod log_cmd;
 mod metrics;
+mod noise_cmd;
 mod plot;
 mod procs;
 mod record_cmd;
 mod report_cmd;
+mod samples_cmd;
 mod scenario;
 mod status_cmd;
 mod train_cmd;
@@ -56,8 +58,15 @@ enum Cmd {
     },
     /// Clear the target and bring the arm to rest.
     Stop,
-    /// Move the arm randomly through the training space and record samples to CSV.
+    /// Move the arm randomly through the training space and record samples to CSV (and the
+    /// run's raw stream beside it, OUT.raw).
     Collect(collect_cmd::CollectArgs),
+    /// Work on sample files: `relabel` recomputes the labels from a raw recording.
+    #[command(subcommand)]
+    Samples(samples_cmd::SamplesCmd),
+    /// Measure a camera on a static scene: feature noise per axis, frame interval and jitter,
+    /// lost frames, and the estimator settings they suggest.
+    Noise(noise_cmd::NoiseArgs),
     /// Train the network offline on a sample file.
     Train(train_cmd::TrainArgs),
     /// Run the Fig. 5(a) demo: start sim-plant and handeyed, track, summarise.
@@ -114,6 +123,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("stopped: the arm is being brought to rest");
         }
         Cmd::Collect(a) => collect_cmd::run(&cli.conn, a)?,
+        Cmd::Samples(c) => samples_cmd::run(c)?,
+        Cmd::Noise(a) => noise_cmd::run(&cli.conn, a)?,
         Cmd::Train(a) => train_cmd::run(a)?,
         Cmd::Demo(a) => return demo::run(&cli.conn, a),
         Cmd::Scenario(c) => scenario::run(&cli.conn, c)?,

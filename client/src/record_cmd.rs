@@ -43,7 +43,8 @@ pub struct RecordArgs {
     pub duration: Option<f64>,
 }
 
-fn subscriber<T: core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static>(
+/// A subscriber to `suffix` with the observer's buffer (the stream is opened, or created).
+pub fn subscriber<T: core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static>(
     node: &iceoryx2::prelude::Node<IoxService>,
     settings: &ipc::IpcSettings,
     suffix: &str,
