@@ -103,8 +103,32 @@ pub struct Metrics {
     pub hand_max_axis_excursion_m: f64,
     /// Largest per-axis object displacement from its start, m.
     pub object_max_axis_excursion_m: f64,
+    /// RMS norm of the non-rest commands over the final window, m/s² (NaN: none).
+    pub accel_rms_final: f64,
+    /// Fraction of the commands over the final window that were rest commands.
+    pub rest_fraction_final: f64,
     /// Rows evaluated.
     pub rows: usize,
+}
+
+/// The command figures of the final window: the RMS norm of the non-rest commands and the
+/// fraction of rest commands, over `commands` (time s, accel, rest) with t ≥ `end` −
+/// `final_window_s`. (NaN, NaN) without commands there.
+pub fn command_figures(commands: &[(f64, V3, bool)], end: f64, final_window_s: f64) -> (f64, f64) {
+    let w: Vec<&(f64, V3, bool)> = commands
+        .iter()
+        .filter(|c| c.0 >= end - final_window_s && c.0 <= end)
+        .collect();
+    if w.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let moving: Vec<f64> = w.iter().filter(|c| !c.2).map(|c| norm(c.1)).collect();
+    let rms = if moving.is_empty() {
+        f64::NAN
+    } else {
+        (moving.iter().map(|a| a * a).sum::<f64>() / moving.len() as f64).sqrt()
+    };
+    (rms, (w.len() - moving.len()) as f64 / w.len() as f64)
 }
 
 fn dot(a: V3, b: V3) -> f64 {
@@ -225,6 +249,8 @@ pub fn compute(rows: &[Row], accels: &[V3], p: &MetricParams) -> Metrics {
         below_threshold_from_s,
         hand_max_axis_excursion_m: excursion(&|r| r.hand),
         object_max_axis_excursion_m: excursion(&|r| r.object),
+        accel_rms_final: f64::NAN,
+        rest_fraction_final: f64::NAN,
         rows: rows.len(),
     }
 }
@@ -258,6 +284,31 @@ fn segment(rows: &[Row], band: f64) -> Segment {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn command_figures_cover_the_final_window_only() {
+        let cmds: Vec<(f64, V3, bool)> = (0..1000)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                // 3 m/s² before t = 7 s; then 0.3 and 0.4 alternating, every 4th a rest.
+                let a = if t < 7.0 {
+                    [3.0, 0.0, 0.0]
+                } else if k % 2 == 0 {
+                    [0.3, 0.0, 0.0]
+                } else {
+                    [0.0, 0.4, 0.0]
+                };
+                (t, a, k % 4 == 3)
+            })
+            .collect();
+        let (rms, rest) = command_figures(&cmds, 9.99, 2.0);
+        // Non-rest in [7.99, 9.99]: 0.3 on even k, 0.4 on odd k with k % 4 == 1: 2 : 1.
+        let want = ((2.0 * 0.09 + 0.16) / 3.0f64).sqrt();
+        assert!((rms - want).abs() < 1e-3, "{rms} vs {want}");
+        assert!((rest - 0.25).abs() < 0.01, "{rest}");
+        let (rms, rest) = command_figures(&cmds, 50.0, 1.0);
+        assert!(rms.is_nan() && rest.is_nan());
+    }
 
     fn row(t: f64, e: V3) -> Row {
         Row {

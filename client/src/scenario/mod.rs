@@ -143,8 +143,8 @@ pub fn print_summary(o: &run::Outcome) {
     };
     println!(
         "{} / {}: settling {} (2 % band), overshoot {:.1} %, steady state mean {:.3e} max {:.3e}, \
-         RMS {:.3e}, peak accel {:.3} m/s², drift {:.2} mm, in view {}, deadline misses {} of {} cycles, \
-         mapping faults {}",
+         RMS {:.3e}, peak accel {:.3} m/s², final accel RMS {:.3} m/s² (rest {:.0} %), drift {:.2} mm, \
+         in view {}, deadline misses {} of {} cycles, mapping faults {}",
         o.name,
         o.controller.label(),
         opt(m.settling_time_s),
@@ -153,6 +153,8 @@ pub fn print_summary(o: &run::Outcome) {
         m.steady_state_max,
         m.rms_error,
         m.peak_accel,
+        m.accel_rms_final,
+        m.rest_fraction_final * 100.0,
         m.offset_drift_max_m * 1e3,
         m.stayed_in_view,
         o.deadline_misses,

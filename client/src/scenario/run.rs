@@ -388,7 +388,18 @@ pub fn run(
         .filter(|c| c.2 != CommandMode::Rest as u32)
         .map(|c| c.1)
         .collect();
-    let m = metrics::compute(&rows, &accels, &scenario.metrics);
+    let mut m = metrics::compute(&rows, &accels, &scenario.metrics);
+    // Commands on the simulation time line (the ground truth links the two clocks).
+    if let Some(first) = truths.first() {
+        let to_t = |ns: u64| first.t + (ns as f64 - first.gt.time_ns as f64) * 1e-9;
+        let timed: Vec<(f64, V3, bool)> = commands
+            .iter()
+            .map(|c| (to_t(c.0), c.1, c.2 == CommandMode::Rest as u32))
+            .collect();
+        let end = truths.last().map(|t| t.t).unwrap_or(0.0);
+        (m.accel_rms_final, m.rest_fraction_final) =
+            metrics::command_figures(&timed, end, scenario.metrics.final_window_s);
+    }
     let controller = scenario.controller();
     let json = serde_json::json!({
         "scenario": scenario.header.name,
