@@ -68,10 +68,11 @@ pub struct CollectArgs {
 }
 
 /// Extra daemon samples asked for in smoothed mode: the instants within one half window of the
-/// run's start and end get no label; at most one per 5 ms there, plus 2 % for windows lost to
-/// gaps in the run.
+/// run's start and end get no label; at most one per 5 ms there, plus 5 % for windows lost to
+/// gaps in the run (a client held up for longer than its 64-sample command buffer loses
+/// commands, and the instants within a half window of them).
 fn margin(samples: u64, half_window_s: f64) -> u64 {
-    2 * (half_window_s / 0.005).ceil() as u64 + samples.div_ceil(50)
+    2 * (half_window_s / 0.005).ceil() as u64 + samples.div_ceil(20)
 }
 
 /// The path of the raw recording: `--raw`, or OUT with `.raw` appended.
@@ -375,7 +376,7 @@ mod tests {
     #[test]
     fn the_margin_covers_both_edges_of_the_run() {
         // ±0.3 s at one sample per 20 ms loses about 15 instants at each end.
-        assert!(margin(3061, 0.3) >= 30 + 3061 / 50);
+        assert!(margin(3061, 0.3) >= 30 + 3061 / 20);
         assert!(margin(10, 0.3) >= 30);
     }
 }
