@@ -13,10 +13,12 @@
 //! for, and the first `--samples` labelled ones are written once the run is over (or
 //! interrupted). `causal` writes the daemon's own samples (frame differences) as they arrive.
 //!
-//! In causal mode the CSV is created with its header before the first sample and each row is
+//! The CSV is created with its header before the first sample. In causal mode each row is
 //! appended with one `write`, so an interrupted run (Ctrl-C, SIGTERM, SIGKILL) leaves the header
 //! plus whole rows. On Ctrl-C or SIGTERM the client also tells the daemon to stop, which brings
-//! the arm to rest; in smoothed mode it then labels what was recorded.
+//! the arm to rest; in smoothed mode it then labels what was recorded (none of a run shorter
+//! than twice the window) and writes those rows. A SIGKILLed smoothed run leaves the header
+//! only, and the raw recording, whose whole records read back (`samples relabel`).
 
 use crate::conn::{result_message, Conn, ConnArgs};
 use crate::record_cmd::subscriber;
@@ -194,15 +196,11 @@ pub fn run(conn_args: &ConnArgs, args: &CollectArgs) -> anyhow::Result<()> {
         commands: Vec::new(),
         counts: [0; 3],
     };
-    // Causal: rows stream into the file as they arrive. Smoothed: the file is written at the end.
-    let mut writer = if smoothed {
-        None
-    } else {
-        Some(
-            SampleWriter::create(&args.out)
-                .with_context(|| format!("cannot create {}", args.out.display()))?,
-        )
-    };
+    // Causal: rows stream into the file as they arrive. Smoothed: the file is written at the end
+    // (created with its header now, so that a killed run never leaves an older file's rows).
+    let created = SampleWriter::create(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let mut writer = if smoothed { None } else { Some(created) };
     let mut requested = if smoothed {
         args.samples + margin(args.samples, params.half_window_s)
     } else {

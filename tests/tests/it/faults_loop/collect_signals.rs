@@ -1,16 +1,19 @@
 //! SIGTERM and SIGKILL during `collect`: every sample up to the last complete row is kept
-//! (issue 5, item 9).
+//! (issue 5, item 9), and with offline labels (issue 11) what was recorded is labelled.
 
 use super::*;
 
 /// SIGTERM, then SIGKILL, to `handeyectl collect` and to the daemon during a collect run: the
-/// file keeps every sample up to the last complete row, never a torn one.
+/// file keeps every sample up to the last complete row, never a torn one. With the daemon's
+/// causal labels rows stream into the file; with offline labels a client stopped by SIGTERM
+/// labels the run recorded so far (the first and last 300 ms of it get no label).
 #[test]
 fn signals_during_collect_keep_whole_rows() {
-    for (victim, sig) in [
-        ("client", libc::SIGTERM),
-        ("daemon", libc::SIGTERM),
-        ("daemon", libc::SIGKILL),
+    for (victim, sig, labels, before) in [
+        ("client", libc::SIGTERM, "causal", 20),
+        ("daemon", libc::SIGTERM, "causal", 20),
+        ("daemon", libc::SIGKILL, "causal", 20),
+        ("client", libc::SIGTERM, "smoothed", 150),
     ] {
         let mut inst = Instance::new("collectsig");
         let daemon = inst.start_daemon(
@@ -35,6 +38,8 @@ fn signals_during_collect_keep_whole_rows() {
                 "100000",
                 "--out",
                 csv.to_str().unwrap(),
+                "--labels",
+                labels,
             ]
             .map(String::from),
         );
@@ -44,7 +49,7 @@ fn signals_during_collect_keep_whole_rows() {
             .spawn()
             .unwrap();
         inst.wait_status("collecting", Duration::from_secs(30), |s| {
-            s["collected"].as_u64().unwrap_or(0) > 20
+            s["collected"].as_u64().unwrap_or(0) > before
         });
         if victim == "client" {
             // SAFETY: kill(2) on our own child.
@@ -68,8 +73,16 @@ fn signals_during_collect_keep_whole_rows() {
         assert!(text.ends_with('\n'), "{victim}/{sig}: torn last row");
         let rows = handeye_train::samples::load(&csv)
             .unwrap_or_else(|e| panic!("{victim}/{sig}: whole rows only: {e}"));
-        assert!(rows.len() > 20, "{victim}/{sig}: {} rows kept", rows.len());
+        assert!(
+            rows.len() > 20,
+            "{victim}/{sig}/{labels}: {} rows kept",
+            rows.len()
+        );
         assert_eq!(rows.len(), text.lines().count() - 1);
+        // The raw recording reads back whatever stopped the run.
+        let raw = handeye_contract::reclog::read_all(&inst.dir.join("samples.csv.raw"))
+            .unwrap_or_else(|e| panic!("{victim}/{sig}/{labels}: raw recording: {e}"));
+        assert!(raw.records.len() > rows.len());
         let _ = status;
         if victim == "client" {
             // The client told the daemon to stop: the arm rests.
