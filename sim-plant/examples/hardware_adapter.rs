@@ -36,7 +36,7 @@ use sim_plant::hardware::{feature_sample, ArmSide, CameraSide, HardwareError, Ri
 use sim_plant::run::{run_rig, LoopParams};
 use sim_plant::watchdog::Watchdog;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
+use handeye_contract::shutdown;
 
 /// Control-cycle rate of the loop, Hz: the rate at which the newest command is applied.
 const CONTROL_RATE_HZ: f64 = 1000.0;
@@ -287,25 +287,6 @@ impl ArmSide for ArmDriver {
 // The process.
 // ---------------------------------------------------------------------------------------------
 
-/// Set by SIGTERM / SIGINT.
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_signal: libc::c_int) {
-    STOP.store(true, Ordering::SeqCst);
-}
-
-fn install_signal_handlers() -> Result<()> {
-    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-    for sig in [libc::SIGTERM, libc::SIGINT] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        if unsafe { libc::signal(sig, handler) } == libc::SIG_ERR {
-            return Err(std::io::Error::last_os_error())
-                .with_context(|| format!("cannot install the handler for signal {sig}"));
-        }
-    }
-    Ok(())
-}
-
 fn real_main(args: Args) -> Result<()> {
     let mut raw = RawIpc::default();
     if let Some(p) = args.prefix {
@@ -315,7 +296,7 @@ fn real_main(args: Args) -> Result<()> {
         raw.iceoryx2_root = r;
     }
     let settings = raw.validate(&Check::new("<command line>"))?;
-    install_signal_handlers()?;
+    shutdown::install().context("installing signal handlers")?;
 
     // DRIVER: your lens and sensor, and your arm's limits: acceleration ≥ the daemon's
     // `limits.max_accel` (2 m/s²) and `collect.max_accel`, speed ≥ `limits.max_speed` (0.2 m/s)
@@ -349,7 +330,7 @@ fn real_main(args: Args) -> Result<()> {
         &settings,
         "hardware-adapter",
         &params,
-        &STOP,
+        shutdown::flag(),
         || {
             eprintln!(
                 "hardware-adapter: serving on prefix {} at {CONTROL_RATE_HZ} Hz control",

@@ -13,7 +13,7 @@ use handeye_config::{ConfigError, IpcOverrides};
 use sim_plant::run;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
+use handeye_contract::shutdown;
 
 /// Simulated eye-in-hand plant: a translating arm, a mounted camera and a moving stick.
 #[derive(Debug, Parser)]
@@ -85,26 +85,6 @@ fn parse_duration(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Set by SIGTERM / SIGINT.
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_signal: libc::c_int) {
-    STOP.store(true, Ordering::SeqCst);
-}
-
-fn install_signal_handlers() -> Result<()> {
-    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-    for sig in [libc::SIGTERM, libc::SIGINT] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        let prev = unsafe { libc::signal(sig, handler) };
-        if prev == libc::SIG_ERR {
-            return Err(std::io::Error::last_os_error())
-                .with_context(|| format!("cannot install the handler for signal {sig}"));
-        }
-    }
-    Ok(())
-}
-
 fn real_main(args: Args) -> Result<()> {
     let overrides = IpcOverrides {
         service_prefix: args.prefix,
@@ -115,7 +95,7 @@ fn real_main(args: Args) -> Result<()> {
         print!("{}", cfg.to_toml());
         return Ok(());
     }
-    install_signal_handlers()?;
+    shutdown::install().context("installing signal handlers")?;
     if let Some(Sub::Replay { file, lockstep }) = &args.command {
         return replay_main(&cfg, file, *lockstep);
     }
@@ -127,12 +107,12 @@ fn real_main(args: Args) -> Result<()> {
                 .duration
                 .map(|d| (d * cfg.physics.rate_hz).round() as u64),
         };
-        sim_plant::lockstep::run(&cfg, &STOP, opts)?
+        sim_plant::lockstep::run(&cfg, shutdown::flag(), opts)?
     } else {
         let probe = args
             .answer_probe
             .then(|| (1e9 / cfg.camera.rate_hz).round() as u64);
-        run::run(&cfg, &STOP, args.duration.map(|d| (d * 1e9) as u64), probe)?
+        run::run(&cfg, shutdown::flag(), args.duration.map(|d| (d * 1e9) as u64), probe)?
     };
     eprintln!(
         "sim-plant: stopped after {} steps ({:.3} s simulated), {} frames, {} late steps caught up, \
@@ -155,7 +135,7 @@ fn real_main(args: Args) -> Result<()> {
 fn replay_main(cfg: &PlantConfig, file: &std::path::Path, lockstep: bool) -> Result<()> {
     use sim_plant::replay;
     if lockstep {
-        let o = replay::run_lockstep(&cfg.ipc, file, &STOP)?;
+        let o = replay::run_lockstep(&cfg.ipc, file, shutdown::flag())?;
         println!("{}", o.line());
         if o.identical != o.replayed {
             anyhow::bail!(
@@ -165,7 +145,7 @@ fn replay_main(cfg: &PlantConfig, file: &std::path::Path, lockstep: bool) -> Res
             );
         }
     } else {
-        let o = replay::run_realtime(&cfg.ipc, file, &STOP)?;
+        let o = replay::run_realtime(&cfg.ipc, file, shutdown::flag())?;
         println!(
             "replayed {} features and {} ground-truth samples over {:.3} s",
             o.features,
