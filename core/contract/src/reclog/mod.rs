@@ -345,33 +345,12 @@ impl Item {
     }
 }
 
-const CRC_TABLE: [u32; 256] = {
-    let mut t = [0u32; 256];
-    let mut i = 0;
-    while i < 256 {
-        let mut c = i as u32;
-        let mut k = 0;
-        while k < 8 {
-            c = if c & 1 != 0 {
-                0xEDB8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-            k += 1;
-        }
-        t[i] = c;
-        i += 1;
-    }
-    t
-};
-
-/// CRC-32 (IEEE 802.3, as zlib's `crc32`) continued from `crc` (start with 0).
+/// CRC-32 (IEEE 802.3, as zlib's `crc32`) continued from `crc` (start with 0), computed by
+/// `crc32fast` (table-driven or SIMD, whichever the CPU has; the same values).
 pub fn crc32(crc: u32, bytes: &[u8]) -> u32 {
-    let mut c = !crc;
-    for &b in bytes {
-        c = CRC_TABLE[((c ^ b as u32) & 0xff) as usize] ^ (c >> 8);
-    }
-    !c
+    let mut h = crc32fast::Hasher::new_with_initial(crc);
+    h.update(bytes);
+    h.finalize()
 }
 
 /// The checksum of a record: CRC-32 over its kind (4 bytes), receipt time (8 bytes) and

@@ -131,6 +131,54 @@ fn kinds_and_sizes_are_those_of_docs_ipc_md_section_8() {
 fn crc32_matches_the_standard_check_value() {
     assert_eq!(crc32(0, b"123456789"), 0xCBF4_3926);
     assert_eq!(crc32(crc32(0, b"1234"), b"56789"), 0xCBF4_3926);
+    assert_eq!(crc32(0, b""), 0);
+}
+
+/// The bitwise definition of the CRC (reflected polynomial 0xEDB88320), as the format was
+/// first written with, against `crc32` on every length up to 300 bytes and in two pieces: the
+/// library computing it cannot change a checksum.
+#[test]
+fn crc32_equals_the_bitwise_definition() {
+    fn bitwise(bytes: &[u8]) -> u32 {
+        let mut c = !0u32;
+        for &b in bytes {
+            c ^= b as u32;
+            for _ in 0..8 {
+                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+        }
+        !c
+    }
+    let data: Vec<u8> = (0..300u32).map(|i| (i * 7919 % 251) as u8).collect();
+    for n in 0..=data.len() {
+        assert_eq!(crc32(0, &data[..n]), bitwise(&data[..n]), "length {n}");
+        let (a, b) = data[..n].split_at(n / 3);
+        assert_eq!(crc32(crc32(0, a), b), bitwise(&data[..n]), "length {n} in two pieces");
+    }
+}
+
+/// The recording kept as the fuzz seed (`fuzz/seeds/recording-short-session.hel`, written by an
+/// earlier build's recorder) still reads, every record's checksum verified, with a clean end;
+/// and writing its records again under its header gives the same bytes.
+#[test]
+fn the_committed_seed_recording_decodes_and_is_rewritten_byte_for_byte() {
+    let seed = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fuzz/seeds/recording-short-session.hel");
+    let rec = read_all(&seed).unwrap();
+    assert!(rec.ending.is_clean(), "{}", rec.ending.describe());
+    let Some(Item::End(end)) = rec.records.last().map(|r| r.item) else {
+        panic!("no end mark");
+    };
+    assert_eq!(end.records as usize, rec.records.len() - 1);
+    assert!(rec.records.iter().any(|r| matches!(r.item, Item::Features(_))));
+    assert!(rec.records.iter().any(|r| matches!(r.item, Item::Command(_))));
+    let p = tmp("seed-again.hel");
+    let mut w = LogWriter::create(&p, &rec.header).unwrap();
+    for r in &rec.records[..rec.records.len() - 1] {
+        w.push(r);
+    }
+    w.finish(end.end_time_ns, end.dropped).unwrap();
+    assert_eq!(std::fs::read(&p).unwrap(), std::fs::read(&seed).unwrap());
 }
 
 #[test]
