@@ -27,6 +27,7 @@ use handeye_contract::ipc::{
 };
 use handeye_contract::latency::new_histogram;
 use iceoryx2::prelude::*;
+use std::os::fd::BorrowedFd;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Barrier};
 use std::time::Duration;
@@ -100,8 +101,13 @@ fn parse() -> Opts {
 }
 
 fn pin(cpu: i64) {
-    if cpu >= 0 && !core_affinity::set_for_current(core_affinity::CoreId { id: cpu as usize }) {
-        eprintln!("iox_pingpong: warning: cannot pin to CPU {cpu}");
+    if cpu < 0 {
+        return;
+    }
+    let mut set = rustix::thread::CpuSet::new();
+    set.set(cpu as usize);
+    if let Err(e) = rustix::thread::sched_setaffinity(None, &set) {
+        eprintln!("iox_pingpong: warning: cannot pin to CPU {cpu}: {e}");
     }
 }
 
@@ -109,6 +115,7 @@ fn fifo(priority: i32) {
     if priority <= 0 {
         return;
     }
+    // libc: rustix has no wrapper of pthread_setschedparam (scheduling policies).
     let param = libc::sched_param {
         sched_priority: priority,
     };
@@ -151,10 +158,11 @@ fn pong(o: Opts, ready: Arc<Barrier>, stop: Arc<AtomicBool>) {
     } else {
         None
     };
-    // SAFETY: the descriptor stays valid while the listener lives (to the end of this function).
+    // SAFETY: the descriptor stays valid while the listener lives (to the end of this function,
+    // which the borrow does not outlive).
     let fd = listener
         .as_ref()
-        .map(|l| unsafe { l.file_descriptor().native_handle() });
+        .map(|l| unsafe { BorrowedFd::borrow_raw(l.file_descriptor().native_handle()) });
     ready.wait();
     let mut seq = 0u64;
     while !stop.load(Ordering::Relaxed) {
@@ -206,9 +214,9 @@ fn main() {
         .map_err(|e| eprintln!("iox_pingpong: warning: /dev/cpu_dma_latency not held: {e}"))
         .ok();
     if o.lock {
-        // SAFETY: mlockall has no memory-safety preconditions.
-        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-            eprintln!("iox_pingpong: warning: mlockall failed; memory not locked");
+        use rustix::mm::MlockAllFlags;
+        if let Err(e) = rustix::mm::mlockall(MlockAllFlags::CURRENT | MlockAllFlags::FUTURE) {
+            eprintln!("iox_pingpong: warning: mlockall failed ({e}); memory not locked");
         }
     }
     let ready = Arc::new(Barrier::new(2));

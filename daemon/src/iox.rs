@@ -14,6 +14,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use std::io;
+use std::os::fd::BorrowedFd;
 
 /// CLOCK_MONOTONIC: `clock_nanosleep(TIMER_ABSTIME)`, a spin-loop hint, [`Backoff`].
 #[derive(Debug, Clone, Copy, Default)]
@@ -64,7 +65,10 @@ pub struct FrameListener {
 
 impl FrameEvent for FrameListener {
     fn wait(&mut self, timeout_ns: u64) -> io::Result<()> {
-        if poll_readable(self.fd, timeout_ns)? {
+        // SAFETY: `fd` is the listener's descriptor, open while `self.listener` lives, and the
+        // borrow ends with this call.
+        let fd = unsafe { BorrowedFd::borrow_raw(self.fd) };
+        if poll_readable(fd, timeout_ns)? {
             // Drain the notifications; the sample itself is taken by the loop.
             let _ = self.listener.try_wait(|_| {});
         }

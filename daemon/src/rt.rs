@@ -40,28 +40,24 @@ pub struct ProcessRt {
 }
 
 fn lock_memory() -> Result<(), String> {
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: getrlimit writes into a valid rlimit.
-    let have_limit = unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut lim) } == 0;
-    if have_limit && lim.rlim_cur != libc::RLIM_INFINITY && !has_capability(CAP_IPC_LOCK) {
-        return Err(format!(
-            "rt.lock_memory: memory not locked: RLIMIT_MEMLOCK is {} KiB and CAP_IPC_LOCK is not \
-             held, and locking all future memory under a finite limit would make later \
-             allocations fail (set LimitMEMLOCK=infinity or grant CAP_IPC_LOCK)",
-            lim.rlim_cur / 1024
-        ));
+    let lim = rustix::process::getrlimit(rustix::process::Resource::Memlock);
+    if let Some(cur) = lim.current {
+        if !has_capability(CAP_IPC_LOCK) {
+            return Err(format!(
+                "rt.lock_memory: memory not locked: RLIMIT_MEMLOCK is {} KiB and CAP_IPC_LOCK is \
+                 not held, and locking all future memory under a finite limit would make later \
+                 allocations fail (set LimitMEMLOCK=infinity or grant CAP_IPC_LOCK)",
+                cur / 1024
+            ));
+        }
     }
-    // SAFETY: mlockall has no memory-safety preconditions.
-    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-        return Err(format!(
+    use rustix::mm::MlockAllFlags;
+    rustix::mm::mlockall(MlockAllFlags::CURRENT | MlockAllFlags::FUTURE).map_err(|e| {
+        format!(
             "rt.lock_memory: mlockall(MCL_CURRENT | MCL_FUTURE) failed: {}; memory not locked",
-            std::io::Error::last_os_error()
-        ));
-    }
-    Ok(())
+            std::io::Error::from(e)
+        )
+    })
 }
 
 fn hold_dma_latency() -> Result<File, String> {
@@ -111,10 +107,8 @@ pub fn keep_off_servo_cpu(p: &RtParams) {
     let Some(servo) = p.cpu else {
         return;
     };
-    let allowed = core_affinity::get_core_ids().unwrap_or_default();
-    let others: Vec<usize> = allowed
-        .iter()
-        .map(|c| c.id)
+    let others: Vec<usize> = allowed_cpus()
+        .into_iter()
         .filter(|&id| id != servo)
         .collect();
     if others.is_empty() {
@@ -124,22 +118,34 @@ pub fn keep_off_servo_cpu(p: &RtParams) {
         ));
         return;
     }
-    // SAFETY: cpu_set_t is plain data; CPU_ZERO/CPU_SET only write into it; sched_setaffinity
-    // reads it.
-    let r = unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_ZERO(&mut set);
-        for id in &others {
-            libc::CPU_SET(*id, &mut set);
-        }
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-    };
-    if r != 0 {
+    if let Err(e) = set_affinity(&others) {
         warn(&format!(
-            "rt.cpu {servo}: cannot move the other threads off CPU {servo}: {}",
-            std::io::Error::last_os_error()
+            "rt.cpu {servo}: cannot move the other threads off CPU {servo}: {e}"
         ));
     }
+}
+
+/// The CPUs the calling thread may run on (empty if the kernel does not say).
+fn allowed_cpus() -> Vec<usize> {
+    match rustix::thread::sched_getaffinity(None) {
+        Ok(set) => (0..rustix::thread::CpuSet::MAX_CPU)
+            .filter(|&i| set.is_set(i))
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
+/// Restricts the calling thread to `cpus` (each below `CpuSet::MAX_CPU`, as every CPU index the
+/// config accepts is).
+fn set_affinity(cpus: &[usize]) -> std::io::Result<()> {
+    let mut set = rustix::thread::CpuSet::new();
+    for &id in cpus {
+        if id >= rustix::thread::CpuSet::MAX_CPU {
+            return Err(std::io::Error::from(rustix::io::Errno::INVAL));
+        }
+        set.set(id);
+    }
+    Ok(rustix::thread::sched_setaffinity(None, &set)?)
 }
 
 /// The servo thread's measures in force.
@@ -201,17 +207,19 @@ pub fn setup_servo_thread(p: &RtParams) -> ThreadRt {
         cpu: -1,
     };
     if let Some(cpu) = p.cpu {
-        if core_affinity::set_for_current(core_affinity::CoreId { id: cpu }) {
-            out.flags |= rt_flags::PINNED;
-            out.cpu = cpu as i32;
-        } else {
-            warn(&format!(
-                "rt.cpu {cpu}: cannot pin the servo thread to CPU {cpu} ({}); it runs unpinned",
-                std::io::Error::last_os_error()
-            ));
+        match set_affinity(&[cpu]) {
+            Ok(()) => {
+                out.flags |= rt_flags::PINNED;
+                out.cpu = cpu as i32;
+            }
+            Err(e) => warn(&format!(
+                "rt.cpu {cpu}: cannot pin the servo thread to CPU {cpu} ({e}); it runs unpinned"
+            )),
         }
     }
     if p.priority > 0 {
+        // libc, not rustix: rustix has no wrapper of pthread_setschedparam or
+        // sched_setscheduler (scheduling policies), so this one call stays hand-written.
         let param = libc::sched_param {
             sched_priority: p.priority as libc::c_int,
         };
@@ -271,8 +279,7 @@ mod tests {
     use super::*;
 
     fn page_size() -> usize {
-        // SAFETY: sysconf has no preconditions.
-        unsafe { libc::sysconf(libc::_SC_PAGESIZE) as usize }
+        rustix::param::page_size()
     }
 
     /// Pages of `[lo, hi)` that are resident (mincore), and how many pages that is.
@@ -280,6 +287,7 @@ mod tests {
         let page = page_size();
         let n = (hi - lo) / page;
         let mut vec = vec![0u8; n];
+        // libc: rustix has no mincore.
         // SAFETY: [lo, hi) lies inside this thread's mapped stack; vec has one byte per page.
         let r = unsafe { libc::mincore(lo as *mut libc::c_void, hi - lo, vec.as_mut_ptr()) };
         assert_eq!(r, 0, "mincore: {}", std::io::Error::last_os_error());
@@ -305,9 +313,10 @@ mod tests {
                 let lo = (hi - (BYTES - 96 * 1024)).next_multiple_of(page);
                 // SAFETY: [lo, hi) is unused stack of this thread, below every live frame.
                 unsafe {
-                    let p = lo as *mut libc::c_void;
-                    assert_eq!(libc::madvise(p, hi - lo, libc::MADV_NOHUGEPAGE), 0);
-                    assert_eq!(libc::madvise(p, hi - lo, libc::MADV_DONTNEED), 0);
+                    use rustix::mm::{madvise, Advice};
+                    let p = lo as *mut std::ffi::c_void;
+                    madvise(p, hi - lo, Advice::LinuxNoHugepage).unwrap();
+                    madvise(p, hi - lo, Advice::LinuxDontNeed).unwrap();
                 }
                 let (before, pages) = resident(lo, hi);
                 assert_eq!(before, 0, "{before} of {pages} pages resident before");

@@ -295,7 +295,7 @@ mod tests {
     fn errors_read_plainly() {
         let e = HardwareError::Io {
             what: "reading the encoder",
-            source: std::io::Error::from_raw_os_error(libc::EIO),
+            source: std::io::Error::other("encoder did not answer"),
         };
         assert!(e.to_string().starts_with("reading the encoder: "), "{e}");
         assert_eq!(HardwareError::Missing("no camera").to_string(), "no camera");

@@ -5,10 +5,13 @@
 //! The real-time loops of both processes sleep to absolute deadlines with [`sleep_until_ns`]
 //! (`clock_nanosleep(TIMER_ABSTIME)`), and the daemon's frame-event wait sleeps on a descriptor
 //! with [`poll_readable`] (`ppoll`); these are the only wrappers of those calls, so that both
-//! loops handle interruptions the same way. None of them allocates.
+//! loops handle interruptions the same way. None of them allocates. The system calls go through
+//! `rustix` (raw system calls on Linux, the vDSO for the clock), not hand-written `libc` calls.
 
+use rustix::event::{PollFd, PollFlags};
+use rustix::time::{ClockId, Timespec};
 use std::io;
-use std::os::fd::RawFd;
+use std::os::fd::BorrowedFd;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Nanoseconds in a second.
@@ -32,20 +35,15 @@ impl Clock for MonotonicClock {
 
 /// Reads CLOCK_MONOTONIC in nanoseconds (no allocation, vDSO call).
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: ts is a valid, writable timespec.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    let ts = rustix::time::clock_gettime(ClockId::Monotonic);
     ts.tv_sec as u64 * NS_PER_S + ts.tv_nsec as u64
 }
 
 /// `ns` nanoseconds as a `timespec` (a CLOCK_MONOTONIC instant, or a duration).
-pub fn timespec(ns: u64) -> libc::timespec {
-    libc::timespec {
-        tv_sec: (ns / NS_PER_S) as libc::time_t,
-        tv_nsec: (ns % NS_PER_S) as libc::c_long,
+pub fn timespec(ns: u64) -> Timespec {
+    Timespec {
+        tv_sec: (ns / NS_PER_S) as i64,
+        tv_nsec: (ns % NS_PER_S) as i64,
     }
 }
 
@@ -60,20 +58,10 @@ pub fn timespec(ns: u64) -> libc::timespec {
 pub fn sleep_until_ns(deadline_ns: u64) -> io::Result<()> {
     let ts = timespec(deadline_ns);
     loop {
-        // SAFETY: ts is a valid timespec; the remaining-time pointer may be null with
-        // TIMER_ABSTIME.
-        let rc = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        };
-        match rc {
-            0 => return Ok(()),
-            libc::EINTR => continue,
-            e => return Err(io::Error::from_raw_os_error(e)),
+        match rustix::thread::clock_nanosleep_absolute(ClockId::Monotonic, &ts) {
+            Ok(()) => return Ok(()),
+            Err(rustix::io::Errno::INTR) => continue,
+            Err(e) => return Err(e.into()),
         }
     }
 }
@@ -81,27 +69,16 @@ pub fn sleep_until_ns(deadline_ns: u64) -> io::Result<()> {
 /// Sleeps until descriptor `fd` is readable or `timeout_ns` has passed (`ppoll`, no signal
 /// mask). Returns whether it is readable; an interruption by a signal (`EINTR`) returns
 /// `Ok(false)`, since callers re-check their condition and wait again. A descriptor that is not
-/// open is `EBADF`; other errors are returned as they are.
-pub fn poll_readable(fd: RawFd, timeout_ns: u64) -> io::Result<bool> {
+/// open (`POLLNVAL`) is `EBADF`; other errors are returned as they are.
+pub fn poll_readable(fd: BorrowedFd<'_>, timeout_ns: u64) -> io::Result<bool> {
     let ts = timespec(timeout_ns);
-    let mut pfd = libc::pollfd {
-        fd,
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    // SAFETY: one valid pollfd, a valid timespec, a null signal mask.
-    let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-    if r > 0 && pfd.revents & libc::POLLNVAL != 0 {
-        return Err(io::Error::from_raw_os_error(libc::EBADF));
-    }
-    if r >= 0 {
-        return Ok(r > 0);
-    }
-    let e = io::Error::last_os_error();
-    if e.raw_os_error() == Some(libc::EINTR) {
-        Ok(false)
-    } else {
-        Err(e)
+    let mut fds = [PollFd::from_borrowed_fd(fd, PollFlags::IN)];
+    match rustix::event::poll(&mut fds, Some(&ts)) {
+        Ok(0) => Ok(false),
+        Ok(_) if fds[0].revents().contains(PollFlags::NVAL) => Err(rustix::io::Errno::BADF.into()),
+        Ok(_) => Ok(true),
+        Err(rustix::io::Errno::INTR) => Ok(false),
+        Err(e) => Err(e.into()),
     }
 }
 
@@ -137,6 +114,7 @@ impl Clock for MockClock {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::os::fd::AsFd;
 
     #[test]
     fn timespec_splits_seconds_and_nanoseconds() {
@@ -157,22 +135,20 @@ mod tests {
 
     #[test]
     fn poll_readable_sees_data_and_times_out_without_it() {
-        let mut fds = [0; 2];
-        // SAFETY: pipe writes two descriptors into the array.
-        assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+        let (rd, wr) = rustix::pipe::pipe().unwrap();
         let t0 = monotonic_ns();
-        assert!(!poll_readable(fds[0], 1_000_000).unwrap());
+        assert!(!poll_readable(rd.as_fd(), 1_000_000).unwrap());
         assert!(monotonic_ns() - t0 >= 1_000_000);
-        // SAFETY: one byte from a valid buffer into the pipe's write end.
-        assert_eq!(unsafe { libc::write(fds[1], [1u8].as_ptr().cast(), 1) }, 1);
-        assert!(poll_readable(fds[0], NS_PER_S).unwrap());
-        // SAFETY: closing the descriptors this test opened.
-        unsafe {
-            libc::close(fds[0]);
-            libc::close(fds[1]);
-        }
+        assert_eq!(rustix::io::write(&wr, &[1u8]).unwrap(), 1);
+        assert!(poll_readable(rd.as_fd(), NS_PER_S).unwrap());
         // A descriptor that is not open (far above any limit, so no other test's) is an error.
-        let e = poll_readable(1 << 30, 0).unwrap_err();
-        assert_eq!(e.raw_os_error(), Some(libc::EBADF));
+        // SAFETY: ppoll only passes the number to the kernel, which reports it as not open; no
+        // I/O is done on it and the borrow ends with the call.
+        let closed = unsafe { BorrowedFd::borrow_raw(1 << 30) };
+        let e = poll_readable(closed, 0).unwrap_err();
+        assert_eq!(
+            e.raw_os_error(),
+            Some(rustix::io::Errno::BADF.raw_os_error())
+        );
     }
 }

@@ -104,6 +104,8 @@ pub struct ReportParams {
 
 /// Number of CPUs configured on this machine (the valid `rt.cpu` indices are below it).
 pub fn cpu_count() -> usize {
+    // libc: rustix has no sysconf, and std's available_parallelism counts the allowed CPUs,
+    // not the configured ones.
     // SAFETY: sysconf has no memory-safety preconditions.
     let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) };
     if n < 1 {
