@@ -1,14 +1,15 @@
 //! The `sim-plant` and `handeyed` child processes that `demo` and `scenario run` start: found
-//! next to `handeyectl`, stopped with SIGTERM (then SIGKILL) and reaped when dropped.
+//! next to `handeyectl`, and held in `core::process::Children`, which stops them with SIGTERM
+//! (then SIGKILL) and reaps them when dropped, never signalling one already reaped.
 
 use anyhow::{anyhow, bail, Context};
+use handeye_contract::process::{self, Child};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
 
 /// Child processes by name.
 #[derive(Default)]
-pub struct Children(Vec<(String, Child)>);
+pub struct Children(process::Children);
 
 impl Children {
     /// Starts the sibling binary `bin` with `args`; its stderr goes to `log` (a file created
@@ -22,16 +23,14 @@ impl Children {
             cmd.stdout(Stdio::null()).stderr(f);
         }
         let child = cmd.spawn().with_context(|| format!("starting {bin}"))?;
-        self.0.push((bin.to_string(), child));
+        self.0.push(Child::new(bin, child));
         Ok(())
     }
 
     /// Fails if a child has exited.
     pub fn check(&mut self) -> anyhow::Result<()> {
-        for (name, c) in self.0.iter_mut() {
-            if let Ok(Some(st)) = c.try_wait() {
-                bail!("{name} exited early with {st} (see its log or stderr)");
-            }
+        if let Some((name, st)) = self.0.first_exited() {
+            bail!("{name} exited early with {st} (see its log or stderr)");
         }
         Ok(())
     }
@@ -39,26 +38,8 @@ impl Children {
 
 impl Drop for Children {
     fn drop(&mut self) {
-        for (_, c) in self.0.iter_mut() {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-        }
-        let deadline = Instant::now() + Duration::from_secs(5);
-        for (name, c) in self.0.iter_mut() {
-            loop {
-                match c.try_wait() {
-                    Ok(Some(_)) => break,
-                    Ok(None) if Instant::now() < deadline => {
-                        std::thread::sleep(Duration::from_millis(10))
-                    }
-                    _ => {
-                        eprintln!("handeyectl: {name} did not stop on SIGTERM; killing it");
-                        let _ = c.kill();
-                        let _ = c.wait();
-                        break;
-                    }
-                }
-            }
+        for name in self.0.stop_all() {
+            eprintln!("handeyectl: {name} did not stop on SIGTERM; killed it");
         }
     }
 }

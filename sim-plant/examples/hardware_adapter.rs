@@ -30,13 +30,13 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use handeye_config::{Check, RawIpc};
 use handeye_contract::ipc::{FeatureSample, GroundTruth};
+use handeye_contract::shutdown;
 use handeye_contract::vec3::V3;
 use sim_plant::arm::{Arm, ArmLimits};
 use sim_plant::hardware::{feature_sample, ArmSide, CameraSide, HardwareError, Rig};
 use sim_plant::run::{run_rig, LoopParams};
 use sim_plant::watchdog::Watchdog;
 use std::process::ExitCode;
-use handeye_contract::shutdown;
 
 /// Control-cycle rate of the loop, Hz: the rate at which the newest command is applied.
 const CONTROL_RATE_HZ: f64 = 1000.0;

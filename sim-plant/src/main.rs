@@ -10,10 +10,10 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use handeye_config::plant::PlantConfig;
 use handeye_config::{ConfigError, IpcOverrides};
+use handeye_contract::shutdown;
 use sim_plant::run;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use handeye_contract::shutdown;
 
 /// Simulated eye-in-hand plant: a translating arm, a mounted camera and a moving stick.
 #[derive(Debug, Parser)]
@@ -112,7 +112,12 @@ fn real_main(args: Args) -> Result<()> {
         let probe = args
             .answer_probe
             .then(|| (1e9 / cfg.camera.rate_hz).round() as u64);
-        run::run(&cfg, shutdown::flag(), args.duration.map(|d| (d * 1e9) as u64), probe)?
+        run::run(
+            &cfg,
+            shutdown::flag(),
+            args.duration.map(|d| (d * 1e9) as u64),
+            probe,
+        )?
     };
     eprintln!(
         "sim-plant: stopped after {} steps ({:.3} s simulated), {} frames, {} late steps caught up, \

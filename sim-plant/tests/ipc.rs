@@ -5,20 +5,9 @@
 use handeye_contract::ipc::{
     self, qos, service, validity, Command, CommandMode, FeatureSample, GroundTruth, IpcSettings,
 };
-use std::process::{Child, Command as Process, Stdio};
+use handeye_contract::process::{Child, Signal};
+use std::process::{Command as Process, Stdio};
 use std::time::{Duration, Instant};
-
-/// Kills the child on panic so that a failing test does not leave a plant running.
-struct Guard(Option<Child>);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
 
 #[test]
 fn serves_features_obeys_commands_and_stops_on_sigterm() {
@@ -37,7 +26,8 @@ fn serves_features_obeys_commands_and_stops_on_sigterm() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut guard = Guard(Some(child));
+    // Stopped and reaped on drop, so that a failing test does not leave a plant running.
+    let mut child = Child::new("sim-plant", child);
 
     let node = settings.node("simplant-itest").unwrap();
     let features =
@@ -119,12 +109,13 @@ fn serves_features_obeys_commands_and_stops_on_sigterm() {
     assert!(rest.hand_pos[0] > 0.0);
 
     // SIGTERM: clean exit 0.
-    let mut child = guard.0.take().unwrap();
-    // SAFETY: plain kill(2) on our own child.
-    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    assert!(
+        child.signal(Signal::TERM).unwrap(),
+        "sim-plant exited before SIGTERM"
+    );
     let status = child.wait().unwrap();
     let mut err = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    std::io::Read::read_to_string(child.inner_mut().stderr.as_mut().unwrap(), &mut err).unwrap();
     assert!(status.success(), "{status:?}: {err}");
     assert!(err.contains("sim-plant: serving on prefix"), "{err}");
     drop((feature_sub, truth_sub, command_pub));

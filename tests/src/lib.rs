@@ -12,8 +12,9 @@
 //! real-time defaults (SCHED_FIFO 80 pinned to CPU 1) use [`Instance::realtime`], which runs
 //! them one at a time (see [`RT_SERIAL`]).
 
+use handeye_contract::process::{Child, Children, Signal};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
@@ -100,7 +101,7 @@ pub struct Instance {
     /// Scratch directory for configs and outputs.
     pub dir: PathBuf,
     bins: PathBuf,
-    children: Vec<(String, Child)>,
+    children: Children,
     /// Some for [`Instance::realtime`]: daemons keep their `[rt]` defaults. Dropped after the
     /// processes are stopped ([`Drop`] runs before the fields are dropped).
     realtime: Option<MutexGuard<'static, ()>>,
@@ -137,7 +138,7 @@ impl Instance {
             iox_root,
             dir,
             bins: bin_dir(),
-            children: Vec::new(),
+            children: Children::default(),
             realtime,
         }
     }
@@ -186,8 +187,7 @@ impl Instance {
             .stderr(log)
             .spawn()
             .unwrap_or_else(|e| panic!("starting {bin}: {e}"));
-        self.children.push((bin.into(), child));
-        self.children.len() - 1
+        self.children.push(Child::new(bin, child))
     }
 
     /// Starts `sim-plant` with the given config text (empty: defaults).
@@ -227,8 +227,7 @@ impl Instance {
             .stderr(log)
             .spawn()
             .unwrap_or_else(|e| panic!("starting {name} ({:?}): {e}", program.as_ref()));
-        self.children.push((name.into(), child));
-        self.children.len() - 1
+        self.children.push(Child::new(name, child))
     }
 
     /// Starts `handeyed` like [`Instance::start_daemon`], with extra environment variables.
@@ -284,38 +283,33 @@ impl Instance {
 
     /// Process id of a started process.
     pub fn os_pid(&self, pid: Pid) -> u32 {
-        self.children[pid].1.id()
+        self.children.get(pid).id()
     }
 
-    /// Sends `sig` to a started process.
-    pub fn signal(&mut self, pid: Pid, sig: i32) {
-        let id = self.children[pid].1.id() as i32;
-        // SAFETY: kill(2) on our own child.
-        unsafe { libc::kill(id, sig) };
+    /// Sends `sig` to a started process, unless it has already exited (then nothing is sent:
+    /// its id may belong to another process by now).
+    pub fn signal(&mut self, pid: Pid, sig: Signal) {
+        let c = self.children.get_mut(pid);
+        c.signal(sig)
+            .unwrap_or_else(|e| panic!("signalling {}: {e}", c.name()));
     }
 
     /// Waits (bounded) for a started process to exit and returns its exit code.
     pub fn wait_exit(&mut self, pid: Pid, guard: Duration) -> Option<i32> {
-        let start = Instant::now();
-        loop {
-            if let Ok(Some(st)) = self.children[pid].1.try_wait() {
-                return st.code();
-            }
-            if start.elapsed() > guard {
-                return None;
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        match self.children.get_mut(pid).wait_timeout(guard) {
+            Ok(Some(st)) => st.code(),
+            _ => None,
         }
     }
 
     /// True while the process runs.
     pub fn running(&mut self, pid: Pid) -> bool {
-        matches!(self.children[pid].1.try_wait(), Ok(None))
+        matches!(self.children.get_mut(pid).try_wait(), Ok(None))
     }
 
     /// The stderr log of a started process.
     pub fn log(&self, pid: Pid) -> String {
-        let name = &self.children[pid].0;
+        let name = self.children.get(pid).name();
         std::fs::read_to_string(self.dir.join(format!("{name}-{pid}.log"))).unwrap_or_default()
     }
 
@@ -378,26 +372,9 @@ impl Instance {
 
 impl Drop for Instance {
     fn drop(&mut self) {
-        for (_, c) in self.children.iter_mut() {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-        }
-        let deadline = Instant::now() + Duration::from_secs(5);
-        for (_, c) in self.children.iter_mut() {
-            loop {
-                match c.try_wait() {
-                    Ok(Some(_)) => break,
-                    Ok(None) if Instant::now() < deadline => {
-                        std::thread::sleep(Duration::from_millis(20))
-                    }
-                    _ => {
-                        let _ = c.kill();
-                        let _ = c.wait();
-                        break;
-                    }
-                }
-            }
-        }
+        // SIGTERM, then SIGKILL after 5 s; each process reaped (before the real-time guard is
+        // released, since Drop runs before the fields drop).
+        self.children.stop_all();
         if !std::thread::panicking() {
             let _ = std::fs::remove_dir_all(&self.dir);
         }

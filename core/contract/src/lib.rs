@@ -7,7 +7,9 @@
 //! - [`lockstep`]: the virtual time line shared by lockstep plant, daemon and driver;
 //! - [`reclog`]: the recording format;
 //! - [`latency`]: the latency histograms, their allocation-free recording and the report format;
-//! - [`clock`] and [`vec3`]: CLOCK_MONOTONIC time and the `[f64; 3]` helpers the wire uses.
+//! - [`clock`] and [`vec3`]: CLOCK_MONOTONIC time and the `[f64; 3]` helpers the wire uses;
+//! - [`shutdown`] and [`process`]: the process plumbing every binary shares (the SIGTERM/SIGINT
+//!   flag, child processes stopped and reaped safely).
 //!
 //! This crate depends on no other handeye crate: the dependencies of the workspace point from
 //! configuration to algorithms to this contract, never back (`docs/architecture.md`).
@@ -19,6 +21,7 @@ pub mod clock;
 pub mod ipc;
 pub mod latency;
 pub mod lockstep;
+pub mod process;
 pub mod reclog;
 pub mod request;
 pub mod shutdown;

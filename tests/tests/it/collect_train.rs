@@ -1,6 +1,7 @@
 //! The learning pipeline through the real processes: collect random-motion samples from the
 //! plant, train a network on them, and load it in the daemon.
 
+use handeye_contract::process::Child;
 use handeye_tests::{bin_dir, Instance};
 use std::process::Command;
 use std::time::Duration;
@@ -108,16 +109,15 @@ fn collect_interrupted_keeps_whole_rows() {
         ]
         .map(String::from),
     );
-    let mut child = Command::new(bin_dir().join("handeyectl"))
+    let child = Command::new(bin_dir().join("handeyectl"))
         .args(&all)
         .spawn()
         .unwrap();
+    let mut child = Child::new("handeyectl collect", child);
     inst.wait_status("collecting", Duration::from_secs(30), |s| {
         s["collected"].as_u64().unwrap_or(0) > 20
     });
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
-    child.wait().unwrap();
+    child.kill().unwrap();
     let rows = handeye_train::samples::load(&csv).expect("whole rows only");
     assert!(!rows.is_empty());
     let _ = inst.ctl(&["stop"]);

@@ -1,6 +1,7 @@
 //! Faults of the vertical slice: the plant's feature stream stops, the plant dies, the daemon
 //! dies. Each ends with the arm at rest or tracking again, never moving on stale data.
 
+use handeye_contract::process::Signal;
 use handeye_tests::{num, Instance};
 use std::time::Duration;
 
@@ -18,7 +19,7 @@ fn plant_killed_daemon_rests_reports_it_and_picks_up_a_new_plant() {
     inst.wait_status("tracking", Duration::from_secs(30), |s| {
         s["mode"] == "track"
     });
-    inst.signal(plant, libc::SIGKILL);
+    inst.signal(plant, Signal::KILL);
     inst.wait_exit(plant, Duration::from_secs(5));
     let s = inst.wait_status("rest after plant loss", Duration::from_secs(10), |s| {
         s["mode"] == "rest"
@@ -100,7 +101,7 @@ fn daemon_killed_plant_watchdog_brings_arm_to_rest() {
         );
         std::thread::sleep(Duration::from_millis(5));
     }
-    inst.signal(daemon, libc::SIGKILL);
+    inst.signal(daemon, Signal::KILL);
     inst.wait_exit(daemon, Duration::from_secs(5));
     let start = std::time::Instant::now();
     loop {
@@ -129,7 +130,7 @@ fn sigterm_brings_the_arm_to_rest_and_exits_zero() {
     inst.wait_status("tracking", Duration::from_secs(30), |s| {
         s["mode"] == "track"
     });
-    inst.signal(daemon, libc::SIGTERM);
+    inst.signal(daemon, Signal::TERM);
     assert_eq!(
         inst.wait_exit(daemon, Duration::from_secs(10)),
         Some(0),

@@ -8,6 +8,7 @@
 //! use creates, from PyPI) the venv `target/py`. If that fails the test fails and says how to
 //! make the venv: it never skips.
 
+use handeye_contract::process::Signal;
 use handeye_contract::vec3;
 use handeye_tests::{num, repo_root, Instance, Pid};
 use std::path::{Path, PathBuf};
@@ -167,7 +168,7 @@ fn wait_connected(inst: &mut Instance, plant: Pid) {
 
 /// SIGTERM, then the exit code must be 0.
 fn stop(inst: &mut Instance, pid: Pid, what: &str) {
-    inst.signal(pid, libc::SIGTERM);
+    inst.signal(pid, Signal::TERM);
     let code = inst.wait_exit(pid, Duration::from_secs(10));
     let log = inst.log(pid);
     assert_eq!(code, Some(0), "{what} on SIGTERM; log:\n{log}");
@@ -346,7 +347,7 @@ fn python_plant_collects_trains_and_tracks() {
 
     // 5. The daemon dies: the Python plant's watchdog brakes the arm to rest, no coasting.
     assert!(inst.running(daemon));
-    inst.signal(daemon, libc::SIGKILL);
+    inst.signal(daemon, Signal::KILL);
     inst.wait_exit(daemon, Duration::from_secs(5));
     let start = Instant::now();
     let g = loop {

@@ -5,6 +5,7 @@
 //! that need the `[rt]` defaults, which use `Instance::realtime` and so run one at a time.
 
 use handeye_contract::latency::parse_log;
+use handeye_contract::process::Signal;
 use handeye_tests::{num, Instance};
 use std::time::Duration;
 
@@ -157,7 +158,7 @@ fn sigterm_writes_the_final_report() {
     inst.wait_report("a full interval", Duration::from_secs(30), |r| {
         count(r, "since_start", "wakeup") > 0
     });
-    inst.signal(d, libc::SIGTERM);
+    inst.signal(d, Signal::TERM);
     assert_eq!(
         inst.wait_exit(d, Duration::from_secs(20)),
         Some(0),
@@ -252,9 +253,9 @@ fn a_stall_is_one_late_wake_up_skipping_many_deadlines() {
     let before = inst.wait_report("a first interval", Duration::from_secs(30), |r| {
         r["since_start"]["cycles"].as_u64().unwrap_or(0) > 0
     });
-    inst.signal(d, libc::SIGSTOP);
+    inst.signal(d, Signal::STOP);
     std::thread::sleep(Duration::from_millis(300));
-    inst.signal(d, libc::SIGCONT);
+    inst.signal(d, Signal::CONT);
     let after = inst.wait_report("the stall reported", Duration::from_secs(30), |r| {
         scope(r, "deadline_misses") >= scope(&before, "deadline_misses") + 250
     });

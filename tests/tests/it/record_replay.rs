@@ -5,6 +5,7 @@
 //! a SIGKILLed recorder leaves a readable file, and bad files are refused naming file, offset
 //! and reason.
 
+use handeye_contract::process::Signal;
 use handeye_tests::{bin_dir, num, Instance, Pid};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -112,7 +113,7 @@ fn u(v: &serde_json::Value) -> u64 {
 }
 
 fn stop(inst: &mut Instance, pid: Pid, what: &str) {
-    inst.signal(pid, libc::SIGTERM);
+    inst.signal(pid, Signal::TERM);
     assert_eq!(
         inst.wait_exit(pid, Duration::from_secs(20)),
         Some(0),
@@ -241,7 +242,7 @@ fn a_sigkilled_recorder_leaves_a_readable_file() {
     let file = inst.dir.join("killed.hel");
     let rec = start_recorder(&mut inst, &file, &[]);
     std::thread::sleep(Duration::from_millis(1500));
-    inst.signal(rec, libc::SIGKILL);
+    inst.signal(rec, Signal::KILL);
     inst.wait_exit(rec, Duration::from_secs(10));
 
     let s = summary(&inst, &file);

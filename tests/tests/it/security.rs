@@ -24,8 +24,7 @@ fn shared_memory_and_files_are_owner_only_except_the_global_management_segment()
     rig.wait("tracking", Duration::from_secs(60), |s| {
         s.mode == Mode::Track as u32
     });
-    // SAFETY: geteuid(2) has no preconditions.
-    let me = unsafe { libc::geteuid() };
+    let me = rustix::process::geteuid().as_raw();
     let files = rig.iox_files();
     let (mut segments, mut global) = (0, 0);
     let mut bad = Vec::new();

@@ -2,6 +2,7 @@
 //! `$NOTIFY_SOCKET` (and `$WATCHDOG_USEC`) sends READY=1 once serving, STATUS= lines, WATCHDOG=1
 //! pings while its loop runs, STOPPING=1 on SIGTERM and no ping after it, and exits 0.
 
+use handeye_contract::process::Signal;
 use handeye_tests::Instance;
 use std::os::unix::net::UnixDatagram;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -100,7 +101,7 @@ fn notify_ready_status_watchdog_then_stopping_and_exit_zero() {
     // The daemon answers as READY=1 promised.
     assert!(inst.status().is_some());
 
-    inst.signal(daemon, libc::SIGTERM);
+    inst.signal(daemon, Signal::TERM);
     let code = inst.wait_exit(daemon, Duration::from_secs(20));
     // Everything sent before the exit has been read by now.
     std::thread::sleep(Duration::from_millis(200));
@@ -136,7 +137,7 @@ fn abstract_socket_without_watchdog_gets_ready_and_no_pings() {
     std::thread::sleep(Duration::from_millis(500));
     let msgs = reader.snapshot();
     assert_eq!(count(&msgs, "WATCHDOG=1"), 0, "{msgs:?}");
-    inst.signal(daemon, libc::SIGTERM);
+    inst.signal(daemon, Signal::TERM);
     assert_eq!(
         inst.wait_exit(daemon, Duration::from_secs(20)),
         Some(0),

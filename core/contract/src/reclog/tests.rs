@@ -144,7 +144,11 @@ fn crc32_equals_the_bitwise_definition() {
         for &b in bytes {
             c ^= b as u32;
             for _ in 0..8 {
-                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+                c = if c & 1 != 0 {
+                    0xEDB8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
             }
         }
         !c
@@ -153,7 +157,11 @@ fn crc32_equals_the_bitwise_definition() {
     for n in 0..=data.len() {
         assert_eq!(crc32(0, &data[..n]), bitwise(&data[..n]), "length {n}");
         let (a, b) = data[..n].split_at(n / 3);
-        assert_eq!(crc32(crc32(0, a), b), bitwise(&data[..n]), "length {n} in two pieces");
+        assert_eq!(
+            crc32(crc32(0, a), b),
+            bitwise(&data[..n]),
+            "length {n} in two pieces"
+        );
     }
 }
 
@@ -162,16 +170,22 @@ fn crc32_equals_the_bitwise_definition() {
 /// and writing its records again under its header gives the same bytes.
 #[test]
 fn the_committed_seed_recording_decodes_and_is_rewritten_byte_for_byte() {
-    let seed = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../fuzz/seeds/recording-short-session.hel");
+    let seed =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/recording-short-session.hel");
     let rec = read_all(&seed).unwrap();
     assert!(rec.ending.is_clean(), "{}", rec.ending.describe());
     let Some(Item::End(end)) = rec.records.last().map(|r| r.item) else {
         panic!("no end mark");
     };
     assert_eq!(end.records as usize, rec.records.len() - 1);
-    assert!(rec.records.iter().any(|r| matches!(r.item, Item::Features(_))));
-    assert!(rec.records.iter().any(|r| matches!(r.item, Item::Command(_))));
+    assert!(rec
+        .records
+        .iter()
+        .any(|r| matches!(r.item, Item::Features(_))));
+    assert!(rec
+        .records
+        .iter()
+        .any(|r| matches!(r.item, Item::Command(_))));
     let p = tmp("seed-again.hel");
     let mut w = LogWriter::create(&p, &rec.header).unwrap();
     for r in &rec.records[..rec.records.len() - 1] {

@@ -8,9 +8,9 @@ use super::*;
 #[test]
 fn signals_during_collect_keep_whole_rows() {
     for (victim, sig) in [
-        ("client", libc::SIGTERM),
-        ("daemon", libc::SIGTERM),
-        ("daemon", libc::SIGKILL),
+        ("client", Signal::TERM),
+        ("daemon", Signal::TERM),
+        ("daemon", Signal::KILL),
     ] {
         let mut inst = Instance::new("collectsig");
         let daemon = inst.start_daemon(
@@ -38,17 +38,20 @@ fn signals_during_collect_keep_whole_rows() {
             ]
             .map(String::from),
         );
-        let mut child = Command::new(bin_dir().join("handeyectl"))
+        let child = Command::new(bin_dir().join("handeyectl"))
             .args(&args)
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
+        let mut child = process::Child::new("handeyectl collect", child);
         inst.wait_status("collecting", Duration::from_secs(30), |s| {
             s["collected"].as_u64().unwrap_or(0) > 20
         });
         if victim == "client" {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(child.id() as i32, sig) };
+            assert!(
+                child.signal(sig).unwrap(),
+                "the client exited before {sig:?}"
+            );
         } else {
             inst.signal(daemon, sig);
         }
@@ -60,15 +63,19 @@ fn signals_during_collect_keep_whole_rows() {
             }
             assert!(
                 start.elapsed() < Duration::from_secs(60),
-                "hang guard: collect client still running after {sig} to the {victim}"
+                "hang guard: collect client still running after {sig:?} to the {victim}"
             );
             std::thread::sleep(Duration::from_millis(20));
         };
         let text = std::fs::read_to_string(&csv).unwrap();
-        assert!(text.ends_with('\n'), "{victim}/{sig}: torn last row");
+        assert!(text.ends_with('\n'), "{victim}/{sig:?}: torn last row");
         let rows = handeye_train::samples::load(&csv)
-            .unwrap_or_else(|e| panic!("{victim}/{sig}: whole rows only: {e}"));
-        assert!(rows.len() > 20, "{victim}/{sig}: {} rows kept", rows.len());
+            .unwrap_or_else(|e| panic!("{victim}/{sig:?}: whole rows only: {e}"));
+        assert!(
+            rows.len() > 20,
+            "{victim}/{sig:?}: {} rows kept",
+            rows.len()
+        );
         assert_eq!(rows.len(), text.lines().count() - 1);
         let _ = status;
         if victim == "client" {

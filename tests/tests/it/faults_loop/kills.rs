@@ -261,7 +261,7 @@ fn client_killed_mid_request_leaves_the_daemon_unaffected() {
         let before = rig.wait("tracking", Duration::from_secs(60), |s| {
             s.mode == ipc::Mode::Track as u32
         });
-        let mut child = Command::new(&exe)
+        let child = Command::new(&exe)
             .args([
                 "--ignored",
                 "--exact",
@@ -273,6 +273,7 @@ fn client_killed_mid_request_leaves_the_daemon_unaffected() {
             .stderr(std::process::Stdio::null())
             .spawn()
             .expect("helper client");
+        let mut child = process::Child::new("helper client", child);
         // Let it send hundreds of requests, then kill it wherever it is.
         std::thread::sleep(Duration::from_millis(300 + 70 * i as u64));
         // The helper loops until killed: had it exited (say, its test name not found), this
@@ -281,9 +282,7 @@ fn client_killed_mid_request_leaves_the_daemon_unaffected() {
             child.try_wait().expect("helper status").is_none(),
             "the helper client exited before it was killed"
         );
-        // SAFETY: kill(2) on our own child.
-        unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
-        child.wait().expect("reap helper");
+        child.kill().expect("kill and reap the helper");
         // The daemon removes the dead client's node by itself (checked before this test opens
         // the control service again, which would clean up as a side effect).
         rig.wait_no_dead_nodes(&format!("client kill {i}"), Duration::from_secs(30));

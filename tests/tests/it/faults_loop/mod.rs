@@ -23,6 +23,7 @@ use handeye_contract::ipc::{
     self, qos, result, service, GroundTruth, IoxService, IpcSettings, Request, RequestKind,
     Response, Status,
 };
+use handeye_contract::process::{self, Signal};
 use handeye_tests::{bin_dir, Instance, Pid};
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
@@ -113,7 +114,7 @@ impl Rig {
 
     /// SIGKILLs a started process and reaps it (an unreaped zombie still holds its node's lock).
     pub fn kill(&mut self, pid: Pid) {
-        self.inst.signal(pid, libc::SIGKILL);
+        self.inst.signal(pid, Signal::KILL);
         self.inst.wait_exit(pid, Duration::from_secs(10));
         assert!(!self.inst.running(pid), "process survived SIGKILL");
         // Statuses a killed daemon published before it died are not news.
