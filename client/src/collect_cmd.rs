@@ -40,7 +40,7 @@ pub fn run(conn_args: &ConnArgs, args: &CollectArgs) -> anyhow::Result<()> {
         .subscriber_builder()
         .buffer_size(qos::SAMPLE_BUFFER)
         .create()
-        .map_err(|e| anyhow!("sample subscriber: {e:?}"))?;
+        .context("sample subscriber")?;
     let mut writer = SampleWriter::create(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let resp = conn.request(Request {

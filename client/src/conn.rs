@@ -2,7 +2,7 @@
 //! request and waits for the answer with a deadline, so that a missing daemon is reported
 //! plainly within the timeout instead of hanging.
 
-use anyhow::{anyhow, bail};
+use anyhow::{bail, Context};
 use handeye_config::IpcOverrides;
 use handeye_contract::ipc::{service, IpcSettings, Request, Response};
 use iceoryx2::prelude::*;
@@ -66,9 +66,9 @@ impl Conn {
             .service_builder(&name)
             .request_response::<Request, Response>()
             .open()
-            .map_err(|e| {
-                anyhow!(
-                    "no handeyed is running under prefix {:?} (service {:?}: {e:?})",
+            .with_context(|| {
+                format!(
+                    "no handeyed is running under prefix {:?} (service {:?})",
                     settings.service_prefix,
                     settings.service_name(service::CONTROL)
                 )
@@ -76,7 +76,7 @@ impl Conn {
         let client = svc
             .client_builder()
             .create()
-            .map_err(|e| anyhow!("cannot create a control client: {e:?}"))?;
+            .context("cannot create a control client")?;
         Ok(Self {
             settings,
             node,
@@ -90,13 +90,15 @@ impl Conn {
         let pending = self
             .client
             .send_copy(req)
-            .map_err(|e| anyhow!("cannot send the request: {e:?}"))?;
+            .context("cannot send the request")?;
         let start = Instant::now();
         loop {
             match pending.receive() {
                 Ok(Some(resp)) => return Ok(*resp.payload()),
                 Ok(None) => {}
-                Err(e) => bail!("receiving the response failed: {e:?}"),
+                Err(e) => {
+                    return Err(anyhow::Error::new(e).context("receiving the response failed"))
+                }
             }
             if start.elapsed() > self.timeout {
                 bail!(

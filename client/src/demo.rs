@@ -5,7 +5,7 @@
 
 use crate::conn::{result_message, Conn, ConnArgs};
 use crate::procs::Children;
-use anyhow::{anyhow, bail, Context};
+use anyhow::{bail, Context};
 use handeye_contract::ipc::{
     self, qos, result, service, Command, FeatureSample, GroundTruth, Mode, Request, RequestKind,
 };
@@ -105,7 +105,7 @@ pub fn run(conn_args: &ConnArgs, args: &DemoArgs) -> anyhow::Result<()> {
         .subscriber_builder()
         .buffer_size(qos::LATEST_BUFFER)
         .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
+        .context("ground-truth subscriber")?;
     let f_svc = ipc::open_stream::<FeatureSample>(
         &conn.node,
         &conn.settings,
@@ -116,7 +116,7 @@ pub fn run(conn_args: &ConnArgs, args: &DemoArgs) -> anyhow::Result<()> {
         .subscriber_builder()
         .buffer_size(qos::LATEST_BUFFER)
         .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
+        .context("feature subscriber")?;
     let c_svc = ipc::open_stream::<Command>(
         &conn.node,
         &conn.settings,
@@ -127,7 +127,7 @@ pub fn run(conn_args: &ConnArgs, args: &DemoArgs) -> anyhow::Result<()> {
         .subscriber_builder()
         .buffer_size(qos::LATEST_BUFFER)
         .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
+        .context("command subscriber")?;
 
     let r = conn.request(Request {
         kind: RequestKind::SetTarget as u32,

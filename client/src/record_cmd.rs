@@ -52,12 +52,7 @@ fn subscriber<T: core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'st
     svc.subscriber_builder()
         .buffer_size(qos::OBSERVER_BUFFER)
         .create()
-        .map_err(|e| {
-            anyhow!(
-                "cannot subscribe to {}: {e:?}",
-                settings.service_name(suffix)
-            )
-        })
+        .with_context(|| format!("cannot subscribe to {}", settings.service_name(suffix)))
 }
 
 /// Drains `sub`, handing each sample to `out` stamped with its receipt time; returns how many.
@@ -81,7 +76,7 @@ fn drain<T: core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy>(
                 *counts += 1;
             }
             Ok(None) => break,
-            Err(e) => bail!("receiving failed: {e:?}"),
+            Err(e) => return Err(anyhow::Error::new(e).context("receiving failed")),
         }
     }
     Ok(())

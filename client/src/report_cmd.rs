@@ -7,7 +7,7 @@
 
 use crate::conn::ConnArgs;
 use crate::plot;
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use handeye_contract::ipc::{
     self, histogram, report_kind, report_log, report_result, IoxService, ReportRequest,
     ReportResponse, ReportScope, HISTOGRAMS,
@@ -45,16 +45,16 @@ impl ReportConn {
     fn open(args: &ConnArgs) -> Result<Self> {
         let settings = args.settings()?;
         let node = settings.node(&format!("handeyectl_report_{}", std::process::id()))?;
-        let svc = ipc::open_report(&node, &settings, false).map_err(|e| {
-            anyhow!(
-                "no handeyed is running under prefix {:?} ({e})",
+        let svc = ipc::open_report(&node, &settings, false).with_context(|| {
+            format!(
+                "no handeyed is running under prefix {:?}",
                 settings.service_prefix
             )
         })?;
         let client = svc
             .client_builder()
             .create()
-            .map_err(|e| anyhow!("cannot create a report client: {e:?}"))?;
+            .context("cannot create a report client")?;
         Ok(Self {
             prefix: settings.service_prefix.clone(),
             _node: node,
@@ -67,13 +67,13 @@ impl ReportConn {
         let pending = self
             .client
             .send_copy(req)
-            .map_err(|e| anyhow!("cannot send the report request: {e:?}"))?;
+            .context("cannot send the report request")?;
         let start = Instant::now();
         loop {
             match pending.receive() {
                 Ok(Some(r)) => return Ok(*r.payload()),
                 Ok(None) => {}
-                Err(e) => bail!("receiving the report failed: {e:?}"),
+                Err(e) => return Err(anyhow::Error::new(e).context("receiving the report failed")),
             }
             if start.elapsed() > self.timeout {
                 bail!(
@@ -188,7 +188,7 @@ pub fn run(conn: &ConnArgs, a: &ReportArgs) -> Result<()> {
     }
     if let Some(path) = &a.plot {
         let log = c.log(report_log::TOTALS)?;
-        let intervals = parse_log(&log).map_err(|e| anyhow!(e))?;
+        let intervals = parse_log(&log).context("reading the daemon's interval log")?;
         let svg = plot::percentile_svg(&intervals, "handeyed latency since start");
         std::fs::write(path, svg).with_context(|| format!("writing {}", path.display()))?;
         if !a.json {

@@ -82,18 +82,18 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
     let server = control
         .server_builder()
         .create()
-        .map_err(|e| anyhow::anyhow!("control server: {e:?}"))?;
+        .context("control server")?;
     let status_svc =
         ipc::open_stream::<Status>(&node, &cfg.ipc, service::STATUS, qos::LATEST_BUFFER)?;
     let status_pub = status_svc
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow::anyhow!("status publisher: {e:?}"))?;
+        .context("status publisher")?;
     let sample_svc = ipc::open_sample_stream(&node, &cfg.ipc)?;
     let sample_pub = sample_svc
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow::anyhow!("sample publisher: {e:?}"))?;
+        .context("sample publisher")?;
     let mut newest = Status {
         contract_version: CONTRACT_VERSION,
         feature_age_us: u64::MAX,

@@ -4,6 +4,7 @@
 //! and [`open`], which creates them for the configured trigger on the servo thread's node.
 
 use crate::ports::{FrameEvent, ServoClock, ServoPorts, TickSource, WaitMode};
+use anyhow::Context;
 use handeye_config::daemon::{DaemonConfig, Trigger};
 use handeye_contract::clock::{monotonic_ns, poll_readable, sleep_until_ns};
 use handeye_contract::ipc::{self, qos, service, Command, FeatureSample, IoxService, Tick};
@@ -102,11 +103,11 @@ pub fn open(node: &Node<IoxService>, cfg: &DaemonConfig) -> anyhow::Result<(IoxP
         .subscriber_builder()
         .buffer_size(qos::LATEST_BUFFER)
         .create()
-        .map_err(|e| anyhow::anyhow!("feature subscriber: {e:?}"))?;
+        .context("feature subscriber")?;
     let publisher = commands
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow::anyhow!("command publisher: {e:?}"))?;
+        .context("command publisher")?;
     let wait = match cfg.trigger {
         Trigger::FixedRate => WaitMode::FixedRate,
         Trigger::FramePoll => WaitMode::FramePoll,
@@ -114,7 +115,7 @@ pub fn open(node: &Node<IoxService>, cfg: &DaemonConfig) -> anyhow::Result<(IoxP
             let listener = ipc::open_frame_event(node, &cfg.ipc)?
                 .listener_builder()
                 .create()
-                .map_err(|e| anyhow::anyhow!("frame event listener: {e:?}"))?;
+                .context("frame event listener")?;
             // SAFETY: the descriptor stays valid while the listener lives; both are kept
             // together in FrameListener.
             let fd = unsafe { listener.file_descriptor().native_handle() };
@@ -125,7 +126,7 @@ pub fn open(node: &Node<IoxService>, cfg: &DaemonConfig) -> anyhow::Result<(IoxP
                 .subscriber_builder()
                 .buffer_size(qos::OBSERVER_BUFFER)
                 .create()
-                .map_err(|e| anyhow::anyhow!("lockstep tick subscriber: {e:?}"))?,
+                .context("lockstep tick subscriber")?,
         )),
     };
     Ok((IoxPorts { sub, publisher }, wait))

@@ -106,16 +106,13 @@ fn answer(
 pub fn run(cfg: &DaemonConfig, peer: LoopPeer, ready: Arc<AtomicBool>) -> anyhow::Result<()> {
     let node = cfg.ipc.node("handeyed_report").context("report node")?;
     let report = ipc::open_report(&node, &cfg.ipc, true)?;
-    let server = report
-        .server_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("report server: {e:?}"))?;
+    let server = report.server_builder().create().context("report server")?;
     let latency = ipc::open_latency_stream(&node, &cfg.ipc)?;
     let plant_sub = latency
         .subscriber_builder()
         .buffer_size(ipc::qos::LATENCY_BUFFER)
         .create()
-        .map_err(|e| anyhow::anyhow!("plant latency subscriber: {e:?}"))?;
+        .context("plant latency subscriber")?;
     let mut acc = Accumulator::new(cfg.report.log_intervals, monotonic_ns());
     let mut snaps: [Option<Snapshot>; 2] = [None, None];
     let mut next_id = 0u64;
@@ -140,8 +137,9 @@ pub fn run(cfg: &DaemonConfig, peer: LoopPeer, ready: Arc<AtomicBool>) -> anyhow
             if let Err(e) = acc.add_plant_report(&s) {
                 if !warned {
                     crate::rt::warn(&format!(
-                        "ignoring a malformed plant_latency report ({e}); further ones are \
-                         ignored silently"
+                        "ignoring a malformed plant_latency report ({:#}); further ones are \
+                         ignored silently",
+                        anyhow::Error::new(e)
                     ));
                     warned = true;
                 }

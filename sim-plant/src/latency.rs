@@ -9,7 +9,7 @@
 //! in `recv` would make every hand-off of the loop take the channel's waker lock and wake it with
 //! a syscall. With nobody blocked, the loop's `try_send`/`try_recv` are a few atomic operations.
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use crossbeam_channel::TryRecvError;
 use handeye_contract::ipc::{self, Command, IpcSettings, PlantLatency, BLOB_CAPACITY};
 use handeye_contract::latency::{encode, new_histogram, rotor, Hist, Rotor, RotorPeer};
@@ -180,7 +180,7 @@ pub fn spawn_reporter(
             let publisher = svc
                 .publisher_builder()
                 .create()
-                .map_err(|e| anyhow!("cannot create the plant-latency publisher: {e:?}"))?;
+                .context("cannot create the plant-latency publisher")?;
             let mut reporter = Reporter::new(peer);
             loop {
                 // Connect to a new subscriber (a restarted daemon) promptly, not only at the next

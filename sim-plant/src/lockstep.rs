@@ -16,7 +16,7 @@
 
 use crate::run::RunStats;
 use crate::sim::Plant;
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use handeye_config::plant::PlantConfig;
 use handeye_contract::clock::{monotonic_ns, Clock};
 use handeye_contract::ipc::{
@@ -51,12 +51,11 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
     }
     let settings = &cfg.ipc;
     let node = settings.node("sim-plant")?;
-    let publisher = |e: String| anyhow!(e);
     let feature_pub =
         ipc::open_stream::<FeatureSample>(&node, settings, service::FEATURES, qos::LATEST_BUFFER)?
             .publisher_builder()
             .create()
-            .map_err(|e| publisher(format!("cannot create the features publisher: {e:?}")))?;
+            .context("cannot create the features publisher")?;
     let truth_pub = ipc::open_stream::<GroundTruth>(
         &node,
         settings,
@@ -65,18 +64,18 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
     )?
     .publisher_builder()
     .create()
-    .map_err(|e| publisher(format!("cannot create the ground-truth publisher: {e:?}")))?;
+    .context("cannot create the ground-truth publisher")?;
     let command_sub =
         ipc::open_stream::<Command>(&node, settings, service::COMMANDS, qos::LATEST_BUFFER)?
             .subscriber_builder()
             .buffer_size(qos::OBSERVER_BUFFER)
             .create()
-            .map_err(|e| publisher(format!("cannot create the commands subscriber: {e:?}")))?;
+            .context("cannot create the commands subscriber")?;
     let tick_pub =
         ipc::open_stream::<Tick>(&node, settings, service::LOCKSTEP_TICK, qos::LATEST_BUFFER)?
             .publisher_builder()
             .create()
-            .map_err(|e| publisher(format!("cannot create the tick publisher: {e:?}")))?;
+            .context("cannot create the tick publisher")?;
     let permit_sub = ipc::open_stream::<Permit>(
         &node,
         settings,
@@ -86,12 +85,12 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
     .subscriber_builder()
     .buffer_size(qos::LATEST_BUFFER)
     .create()
-    .map_err(|e| publisher(format!("cannot create the permit subscriber: {e:?}")))?;
+    .context("cannot create the permit subscriber")?;
     let done_pub =
         ipc::open_stream::<Permit>(&node, settings, service::LOCKSTEP_DONE, qos::LATEST_BUFFER)?
             .publisher_builder()
             .create()
-            .map_err(|e| publisher(format!("cannot create the done publisher: {e:?}")))?;
+            .context("cannot create the done publisher")?;
 
     let mut plant = Plant::new(cfg);
     let period = cfg.physics.period_ns();
@@ -128,9 +127,7 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
                 step: k,
                 time_ns: t,
             };
-            tick_pub
-                .send_copy(tick)
-                .map_err(|e| anyhow!("cannot publish a tick: {e:?}"))?;
+            tick_pub.send_copy(tick).context("cannot publish a tick")?;
             let mut sent_at = monotonic_ns();
             backoff.reset();
             loop {
@@ -159,12 +156,12 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
         if let Some(gt) = plant.step(&SimClock(t), command.as_ref()) {
             truth_pub
                 .send_copy(gt)
-                .map_err(|e| anyhow!("cannot publish ground truth: {e:?}"))?;
+                .context("cannot publish ground truth")?;
         }
         while let Some(f) = plant.pop_due() {
             feature_pub
                 .send_copy(f)
-                .map_err(|e| anyhow!("cannot publish a feature sample: {e:?}"))?;
+                .context("cannot publish a feature sample")?;
         }
         k += 1;
         // 4. Progress.
@@ -174,7 +171,7 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
                     until_step: k,
                     time_ns: step_time_ns(k, period),
                 })
-                .map_err(|e| anyhow!("cannot publish lockstep progress: {e:?}"))?;
+                .context("cannot publish lockstep progress")?;
         }
     }
     Ok(RunStats {

@@ -18,7 +18,7 @@
 //! target in force, a Stop while no target is set, or a collect run (refused) leave no trace in
 //! the commands. The daemon must run the recorded session's configuration and network.
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use handeye_contract::clock::monotonic_ns;
 use handeye_contract::ipc::{
     self, qos, result, service, Command, CommandMode, FeatureSample, GroundTruth, IpcSettings,
@@ -212,14 +212,16 @@ type ControlClient = iceoryx2::port::client::Client<ipc::IoxService, Request, ()
 fn request(client: &ControlClient, req: Request, timeout: Duration) -> Result<Option<Response>> {
     let pending = client
         .send_copy(req)
-        .map_err(|e| anyhow!("cannot send a control request: {e:?}"))?;
+        .context("cannot send a control request")?;
     let start = monotonic_ns();
     let mut backoff = Backoff::new();
     loop {
         match pending.receive() {
             Ok(Some(r)) => return Ok(Some(*r.payload())),
             Ok(None) => {}
-            Err(e) => bail!("receiving a control response failed: {e:?}"),
+            Err(e) => {
+                return Err(anyhow::Error::new(e).context("receiving a control response failed"))
+            }
         }
         if monotonic_ns() - start > timeout.as_nanos() as u64 {
             return Ok(None);
@@ -249,23 +251,23 @@ pub fn run_lockstep(
     let feature_pub = features_svc
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow!("cannot create the features publisher: {e:?}"))?;
+        .context("cannot create the features publisher")?;
     let tick_svc =
         ipc::open_stream::<Tick>(&node, settings, service::LOCKSTEP_TICK, qos::LATEST_BUFFER)?;
     let tick_pub = tick_svc
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow!("cannot create the tick publisher: {e:?}"))?;
+        .context("cannot create the tick publisher")?;
     let command_sub =
         ipc::open_stream::<Command>(&node, settings, service::COMMANDS, qos::OBSERVER_BUFFER)?
             .subscriber_builder()
             .buffer_size(qos::OBSERVER_BUFFER)
             .create()
-            .map_err(|e| anyhow!("cannot create the commands subscriber: {e:?}"))?;
+            .context("cannot create the commands subscriber")?;
     let client = ipc::open_control(&node, settings)?
         .client_builder()
         .create()
-        .map_err(|e| anyhow!("cannot create a control client: {e:?}"))?;
+        .context("cannot create a control client")?;
 
     // The daemon: answering, subscribed to features and ticks, and not free-running.
     let prefix = &settings.service_prefix;
@@ -379,16 +381,14 @@ pub fn run_lockstep(
         if let Some(f) = input {
             feature_pub
                 .send_copy(*f)
-                .map_err(|e| anyhow!("cannot publish a feature sample: {e:?}"))?;
+                .context("cannot publish a feature sample")?;
         }
         // (3) The tick, (4) its answer.
         let tick = Tick {
             step: i as u64,
             time_ns: want.send_time_ns,
         };
-        tick_pub
-            .send_copy(tick)
-            .map_err(|e| anyhow!("cannot publish a tick: {e:?}"))?;
+        tick_pub.send_copy(tick).context("cannot publish a tick")?;
         let started = monotonic_ns();
         let mut sent_at = started;
         backoff.reset();
@@ -472,7 +472,7 @@ pub fn run_realtime(
     let feature_pub = features_svc
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow!("cannot create the features publisher: {e:?}"))?;
+        .context("cannot create the features publisher")?;
     let truth_pub = ipc::open_stream::<GroundTruth>(
         &node,
         settings,
@@ -481,11 +481,11 @@ pub fn run_realtime(
     )?
     .publisher_builder()
     .create()
-    .map_err(|e| anyhow!("cannot create the ground-truth publisher: {e:?}"))?;
+    .context("cannot create the ground-truth publisher")?;
     let notifier = ipc::open_frame_event(&node, settings)?
         .notifier_builder()
         .create()
-        .map_err(|e| anyhow!("cannot create the frame-event notifier: {e:?}"))?;
+        .context("cannot create the frame-event notifier")?;
     // Give a daemon started alongside a moment to subscribe (not required).
     let wait_until = monotonic_ns() + 5_000_000_000;
     while features_svc.dynamic_config().number_of_subscribers() == 0
@@ -527,7 +527,7 @@ pub fn run_realtime(
                 f.capture_time_ns = shift(f.capture_time_ns, by);
                 feature_pub
                     .send_copy(f)
-                    .map_err(|e| anyhow!("cannot publish a feature sample: {e:?}"))?;
+                    .context("cannot publish a feature sample")?;
                 let _ = notifier.notify();
                 out.features += 1;
             }
@@ -535,7 +535,7 @@ pub fn run_realtime(
                 g.time_ns = shift(g.time_ns, by);
                 truth_pub
                     .send_copy(g)
-                    .map_err(|e| anyhow!("cannot publish ground truth: {e:?}"))?;
+                    .context("cannot publish ground truth")?;
                 out.ground_truth += 1;
             }
             _ => {}

@@ -242,7 +242,7 @@ impl Wire for Ports {
     fn ground_truth(&mut self, gt: &GroundTruth) -> Result<()> {
         self.truth_pub
             .send_copy(*gt)
-            .map_err(|e| anyhow!("cannot publish ground truth: {e:?}"))?;
+            .context("cannot publish ground truth")?;
         Ok(())
     }
 
@@ -251,7 +251,7 @@ impl Wire for Ports {
         let published = monotonic_ns();
         self.feature_pub
             .send_copy(*f)
-            .map_err(|e| anyhow!("cannot publish a feature sample: {e:?}"))?;
+            .context("cannot publish a feature sample")?;
         // A daemon that waits for frames wakes now; without listeners this is a no-op.
         let _ = self.frame_notifier.notify();
         if let Some(probe) = self.probe.as_mut().filter(|p| p.armed()) {
@@ -336,20 +336,20 @@ where
     let feature_pub = features
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow!("cannot create the features publisher: {e:?}"))?;
+        .context("cannot create the features publisher")?;
     let truth_pub = truth
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow!("cannot create the ground-truth publisher: {e:?}"))?;
+        .context("cannot create the ground-truth publisher")?;
     let command_sub = commands
         .subscriber_builder()
         .buffer_size(qos::LATEST_BUFFER)
         .create()
-        .map_err(|e| anyhow!("cannot create the commands subscriber: {e:?}"))?;
+        .context("cannot create the commands subscriber")?;
     let frame_notifier = ipc::open_frame_event(&node, settings)?
         .notifier_builder()
         .create()
-        .map_err(|e| anyhow!("cannot create the frame-event notifier: {e:?}"))?;
+        .context("cannot create the frame-event notifier")?;
     let (e2e, e2e_peer) = E2e::new(monotonic_ns());
     let reporter = crate::latency::spawn_reporter(settings.clone(), e2e_peer)?;
     let mut ports = Ports {

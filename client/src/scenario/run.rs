@@ -14,7 +14,7 @@ use super::svg::{Plot, Series, PALETTE};
 use crate::conn::{Conn, ConnArgs};
 use crate::metrics::{self, Metrics, Row};
 use crate::procs::Children;
-use anyhow::{anyhow, bail, Context};
+use anyhow::{bail, Context};
 use handeye_contract::ipc::{
     self, qos, result, service, validity, Command, CommandMode, FeatureSample, GroundTruth, Permit,
     Request, RequestKind,
@@ -87,7 +87,7 @@ impl Observer {
                 .subscriber_builder()
                 .buffer_size(qos::OBSERVER_BUFFER)
                 .create()
-                .map_err(|e| anyhow!("{suffix} subscriber: {e:?}"))
+                .with_context(|| format!("{suffix} subscriber"))
         }
         Ok(Self {
             gt: sub(conn, service::GROUND_TRUTH)?,
@@ -196,7 +196,7 @@ fn drive_lockstep(
     )?
     .publisher_builder()
     .create()
-    .map_err(|e| anyhow!("permit publisher: {e:?}"))?;
+    .context("permit publisher")?;
     let done_sub = ipc::open_stream::<Permit>(
         &conn.node,
         &conn.settings,
@@ -206,7 +206,7 @@ fn drive_lockstep(
     .subscriber_builder()
     .buffer_size(qos::LATEST_BUFFER)
     .create()
-    .map_err(|e| anyhow!("done subscriber: {e:?}"))?;
+    .context("done subscriber")?;
     let target_step = |time: f64| (time / dt - 1e-9).ceil().max(0.0) as u64;
     let mut next_target = 0usize;
     let mut done = 0u64;
@@ -229,7 +229,7 @@ fn drive_lockstep(
         };
         permit_pub
             .send_copy(permit)
-            .map_err(|e| anyhow!("cannot publish a permit: {e:?}"))?;
+            .context("cannot publish a permit")?;
         let mut sent = Instant::now();
         let waiting = Instant::now();
         let mut backoff = Backoff::new();

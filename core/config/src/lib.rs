@@ -163,8 +163,14 @@ impl RawIpc {
             iceoryx2_prefix: self.iceoryx2_prefix.clone(),
             iceoryx2_root: self.iceoryx2_root.clone(),
         };
-        s.iceoryx2_config()
-            .map_err(|e| c.err("ipc", e.to_string()))?;
+        s.iceoryx2_config().map_err(|e| {
+            // The reason is the error's source (iceoryx2's own error), kept apart by IpcError.
+            let reason = match std::error::Error::source(&e) {
+                Some(why) => format!("{e}: {why}"),
+                None => e.to_string(),
+            };
+            c.err("ipc", reason)
+        })?;
         Ok(s)
     }
 }

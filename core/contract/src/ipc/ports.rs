@@ -25,30 +25,68 @@ impl Default for IpcSettings {
     }
 }
 
-/// Errors while setting up IPC.
+/// Errors while setting up IPC. Each keeps iceoryx2's own error as its source, so that a
+/// binary printing the chain (`{:#}` with anyhow) shows what iceoryx2 said.
 #[derive(Debug, thiserror::Error)]
 pub enum IpcError {
     /// A configured name is not acceptable to iceoryx2.
-    #[error("invalid iceoryx2 name {value:?} for {what}: {reason}")]
+    #[error("invalid iceoryx2 name {value:?} for {what}")]
     InvalidName {
         /// Which setting.
         what: &'static str,
         /// Offending value.
         value: String,
-        /// Why.
-        reason: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: NameError,
     },
     /// iceoryx2 refused to create the node.
-    #[error("cannot create iceoryx2 node: {0}")]
-    Node(String),
-    /// iceoryx2 refused to create or open a service or port.
-    #[error("cannot open service {service:?}: {reason}")]
+    #[error("cannot create iceoryx2 node")]
+    Node(#[source] iceoryx2::node::NodeCreationFailure),
+    /// iceoryx2 refused to create or open a service.
+    #[error("cannot open service {service:?}")]
     Service {
         /// Full service name.
         service: String,
         /// iceoryx2's reason.
-        reason: String,
+        #[source]
+        source: ServiceError,
     },
+}
+
+/// iceoryx2's reason for refusing a name (the source of [`IpcError::InvalidName`]).
+#[derive(Debug, thiserror::Error)]
+pub enum NameError {
+    /// A file, path or node name.
+    #[error(transparent)]
+    Semantic(#[from] SemanticStringError),
+    /// A service name.
+    #[error(transparent)]
+    Service(#[from] iceoryx2::service::service_name::ServiceNameError),
+}
+
+/// iceoryx2's reason for refusing to open or create a service (the source of
+/// [`IpcError::Service`]), one variant per kind of service the contract opens.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// A publish-subscribe service (open or create).
+    #[error(transparent)]
+    PublishSubscribe(
+        #[from] iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError,
+    ),
+    /// A request-response service (open or create).
+    #[error(transparent)]
+    RequestResponse(
+        #[from] iceoryx2::service::builder::request_response::RequestResponseOpenOrCreateError,
+    ),
+    /// A request-response service that must exist (open only).
+    #[error(transparent)]
+    RequestResponseOpen(
+        #[from] iceoryx2::service::builder::request_response::RequestResponseOpenError,
+    ),
+    /// An event service (open or create).
+    #[error(transparent)]
+    Event(#[from] iceoryx2::service::builder::event::EventOpenOrCreateError),
 }
 
 impl IpcSettings {
@@ -64,10 +102,10 @@ impl IpcSettings {
             self.iceoryx2_prefix
                 .as_str()
                 .try_into()
-                .map_err(|e| IpcError::InvalidName {
+                .map_err(|e: SemanticStringError| IpcError::InvalidName {
                     what: "ipc.iceoryx2_prefix",
                     value: self.iceoryx2_prefix.clone(),
-                    reason: format!("{e:?}"),
+                    source: e.into(),
                 })?;
         if !self.iceoryx2_root.is_empty() {
             let mut root = self.iceoryx2_root.clone();
@@ -75,13 +113,13 @@ impl IpcSettings {
                 root.push('/');
             }
             let path: iceoryx2::prelude::Path =
-                root.as_str()
-                    .try_into()
-                    .map_err(|e| IpcError::InvalidName {
+                root.as_str().try_into().map_err(|e: SemanticStringError| {
+                    IpcError::InvalidName {
                         what: "ipc.iceoryx2_root",
                         value: self.iceoryx2_root.clone(),
-                        reason: format!("{e:?}"),
-                    })?;
+                        source: e.into(),
+                    }
+                })?;
             cfg.global.set_root_path(&path);
         }
         Ok(cfg)
@@ -90,27 +128,33 @@ impl IpcSettings {
     /// Creates an `ipc::Service` node for this instance with signal handling left to the caller.
     pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, IpcError> {
         let cfg = self.iceoryx2_config()?;
-        let node_name: NodeName = name.try_into().map_err(|e| IpcError::InvalidName {
-            what: "node name",
-            value: name.into(),
-            reason: format!("{e:?}"),
-        })?;
+        let node_name: NodeName =
+            name.try_into()
+                .map_err(|e: SemanticStringError| IpcError::InvalidName {
+                    what: "node name",
+                    value: name.into(),
+                    source: e.into(),
+                })?;
         NodeBuilder::new()
             .config(&cfg)
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| IpcError::Node(format!("{e:?}")))
+            .map_err(IpcError::Node)
     }
 
     /// Parses the full name of service `suffix`.
     pub fn iox_service_name(&self, suffix: &str) -> Result<ServiceName, IpcError> {
         let full = self.service_name(suffix);
-        full.as_str().try_into().map_err(|e| IpcError::InvalidName {
-            what: "ipc.service_prefix",
-            value: full.clone(),
-            reason: format!("{e:?}"),
-        })
+        full.as_str()
+            .try_into()
+            .map_err(
+                |e: iceoryx2::service::service_name::ServiceNameError| IpcError::InvalidName {
+                    what: "ipc.service_prefix",
+                    value: full.clone(),
+                    source: e.into(),
+                },
+            )
     }
 }
 
@@ -175,7 +219,7 @@ pub fn open_stream<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
         .open_or_create()
         .map_err(|e| IpcError::Service {
             service: settings.service_name(suffix),
-            reason: format!("{e:?}"),
+            source: e.into(),
         })
 }
 
@@ -201,7 +245,7 @@ pub fn open_control(
         .open_or_create()
         .map_err(|e| IpcError::Service {
             service: settings.service_name(service::CONTROL),
-            reason: format!("{e:?}"),
+            source: e.into(),
         })
 }
 
@@ -233,7 +277,7 @@ pub fn open_sample_stream(
         .open_or_create()
         .map_err(|e| IpcError::Service {
             service: settings.service_name(service::SAMPLES),
-            reason: format!("{e:?}"),
+            source: e.into(),
         })
 }
 
@@ -259,7 +303,7 @@ pub fn open_latency_stream(
         .open_or_create()
         .map_err(|e| IpcError::Service {
             service: settings.service_name(service::PLANT_LATENCY),
-            reason: format!("{e:?}"),
+            source: e.into(),
         })
 }
 
@@ -277,7 +321,7 @@ pub fn open_frame_event(
         .open_or_create()
         .map_err(|e| IpcError::Service {
             service: settings.service_name(service::FRAME_EVENT),
-            reason: format!("{e:?}"),
+            source: e.into(),
         })
 }
 
@@ -306,13 +350,13 @@ pub fn open_report(
         .max_response_buffer_size(1)
         .max_nodes(qos::MAX_NODES);
     let r = if create {
-        b.open_or_create().map_err(|e| format!("{e:?}"))
+        b.open_or_create().map_err(ServiceError::from)
     } else {
-        b.open().map_err(|e| format!("{e:?}"))
+        b.open().map_err(ServiceError::from)
     };
-    r.map_err(|reason| IpcError::Service {
+    r.map_err(|source| IpcError::Service {
         service: settings.service_name(service::REPORT),
-        reason,
+        source,
     })
 }
 

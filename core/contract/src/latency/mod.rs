@@ -118,11 +118,35 @@ pub fn encode(h: &Hist) -> Vec<u8> {
     out
 }
 
+/// Errors decoding histograms, plant reports and interval logs; hdrhistogram's and base64's
+/// own errors are kept as sources.
+#[derive(Debug, thiserror::Error)]
+pub enum HistogramError {
+    /// The bytes are not a histogram in a standard HdrHistogram encoding.
+    #[error("not an HdrHistogram encoding")]
+    Decode(#[source] hdrhistogram::serialization::DeserializeError),
+    /// A plant report states more bytes than its blob holds.
+    #[error("length {len} exceeds {BLOB_CAPACITY}")]
+    TooLong {
+        /// The stated length.
+        len: usize,
+    },
+    /// A line of an interval log does not parse.
+    #[error("interval log: unparsable entry at byte {offset}")]
+    LogEntry {
+        /// Byte offset of the entry in the log.
+        offset: usize,
+    },
+    /// An interval's histogram is not valid base64.
+    #[error("interval log: base64")]
+    Base64(#[source] base64::DecodeError),
+}
+
 /// Decodes a histogram in any standard HdrHistogram encoding (V2, V2 compressed).
-pub fn decode(bytes: &[u8]) -> Result<Hist, String> {
+pub fn decode(bytes: &[u8]) -> Result<Hist, HistogramError> {
     Deserializer::new()
         .deserialize::<u64, _>(&mut &bytes[..])
-        .map_err(|e| format!("{e:?}"))
+        .map_err(HistogramError::Decode)
 }
 
 #[cfg(test)]

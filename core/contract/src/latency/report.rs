@@ -101,10 +101,10 @@ impl Accumulator {
     }
 
     /// Decodes and adds a [`PlantLatency`] report.
-    pub fn add_plant_report(&mut self, r: &PlantLatency) -> Result<(), String> {
+    pub fn add_plant_report(&mut self, r: &PlantLatency) -> Result<(), HistogramError> {
         let len = r.len as usize;
         if len > BLOB_CAPACITY {
-            return Err(format!("length {len} exceeds {BLOB_CAPACITY}"));
+            return Err(HistogramError::TooLong { len });
         }
         let h = decode(&r.data[..len])?;
         self.add_plant(&h);
@@ -280,15 +280,21 @@ pub struct LogInterval {
 }
 
 /// Reads every interval of an HdrHistogram interval log.
-pub fn parse_log(bytes: &[u8]) -> Result<Vec<LogInterval>, String> {
+pub fn parse_log(bytes: &[u8]) -> Result<Vec<LogInterval>, HistogramError> {
     use base64::Engine as _;
-    use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+    use hdrhistogram::serialization::interval_log::{
+        IntervalLogIterator, LogEntry, LogIteratorError,
+    };
     let mut out = Vec::new();
     for e in IntervalLogIterator::new(bytes) {
-        if let LogEntry::Interval(i) = e.map_err(|e| format!("interval log: {e:?}"))? {
+        // hdrhistogram's LogIteratorError is no std error; its one variant is kept as a field.
+        let e = e.map_err(
+            |LogIteratorError::ParseError { offset }| HistogramError::LogEntry { offset },
+        )?;
+        if let LogEntry::Interval(i) = e {
             let raw = base64::engine::general_purpose::STANDARD
                 .decode(i.encoded_histogram())
-                .map_err(|e| format!("interval log: base64: {e}"))?;
+                .map_err(HistogramError::Base64)?;
             out.push(LogInterval {
                 tag: i.tag().map(|t| t.as_str().to_string()).unwrap_or_default(),
                 start: i.start_timestamp(),
