@@ -64,14 +64,12 @@ fn main() -> ExitCode {
         }
     };
     if let Some(w) = &args.weights {
-        cfg.weights = match w.as_str() {
-            "builtin" => WeightsSource::Builtin,
-            "none" => WeightsSource::None,
-            "" => {
-                eprintln!("handeyed: error: --weights: empty; use \"builtin\", \"none\" or a path");
+        cfg.weights = match WeightsSource::parse(w) {
+            Ok(w) => w,
+            Err(why) => {
+                eprintln!("handeyed: error: --weights: {why}");
                 return ExitCode::from(2);
             }
-            p => WeightsSource::File(p.into()),
         };
     }
     let net = match load_network(&cfg) {

@@ -5,7 +5,7 @@
 //! configurations, validated by their own validators.
 
 use crate::metrics::MetricParams;
-use handeye_config::daemon::{DaemonConfig, RawDaemonConfig, WeightsSource};
+use handeye_config::daemon::{DaemonConfig, RawDaemonConfig, ServoTrigger, WeightsSource};
 use handeye_config::plant::{PlantConfig, RawPlantConfig};
 use handeye_config::{parse_toml, Check, ConfigError};
 use handeye_control::mapping::ControllerKind;
@@ -186,17 +186,16 @@ impl Scenario {
             .map_err(|e| nested(e, file, "plant"))?;
         // The daemon: the controller override, the oracle's plant file, absolute paths.
         if let Some(k) = controller {
-            raw.daemon.mapping.controller = k.name().into();
+            raw.daemon.mapping.controller = k;
         }
-        let kind = ControllerKind::parse(&raw.daemon.mapping.controller);
-        if kind.is_some_and(|k| k.calibrated()) && raw.daemon.mapping.oracle_plant.is_empty() {
+        let kind = raw.daemon.mapping.controller;
+        if kind.calibrated() && raw.daemon.mapping.oracle_plant.is_empty() {
             raw.daemon.mapping.oracle_plant = plant_file.display().to_string();
         } else if !raw.daemon.mapping.oracle_plant.is_empty() {
             raw.daemon.mapping.oracle_plant = absolute(&raw.daemon.mapping.oracle_plant);
         }
-        let w = raw.daemon.mapping.weights.clone();
-        if !matches!(w.as_str(), "builtin" | "none" | "") {
-            raw.daemon.mapping.weights = absolute(&w);
+        if let WeightsSource::File(p) = &mut raw.daemon.mapping.weights {
+            *p = PathBuf::from(absolute(&p.to_string_lossy()));
         }
         let daemon = raw
             .daemon
@@ -269,7 +268,7 @@ impl Scenario {
         if lockstep {
             // Timing does not matter on the simulated clock, and a SCHED_FIFO thread waiting
             // for ticks would only take CPU time from the plant on a small machine.
-            raw.servo.trigger = "lockstep".into();
+            raw.servo.trigger = ServoTrigger::Lockstep;
             // A frame-mode scenario's frame_wait means nothing in lockstep (and is refused).
             raw.servo.frame_wait = None;
             raw.rt.priority = 0;

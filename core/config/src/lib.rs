@@ -41,12 +41,76 @@ pub enum ConfigError {
     },
 }
 
-/// Parses TOML text into a raw document; `file` names it in errors.
+/// Parses TOML text into a raw document; `file` names it in errors. A value the raw document
+/// refuses (a wrong type, or a string that is none of an enum's accepted values) is reported
+/// with its dotted key, e.g. "key `servo.trigger`: ... unknown variant `sometimes`, expected one
+/// of `fixed-rate`, `frame`, `lockstep`".
 pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, file: &str) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|e| ConfigError::Parse {
-        file: file.into(),
-        reason: e.to_string().trim_end().replace('\n', "\n  "),
+    toml::from_str(text).map_err(|e| {
+        let msg = e.to_string().trim_end().replace('\n', "\n  ");
+        let key = e.span().and_then(|span| key_at(text, span));
+        ConfigError::Parse {
+            file: file.into(),
+            reason: match key {
+                Some(k) => format!("key `{k}`: {msg}"),
+                None => msg,
+            },
+        }
     })
+}
+
+/// The dotted key whose value (or key) spans `span` in the TOML `text`, when the text parses as
+/// TOML at all (e.g. `mapping.controller`, `targets[2].time_s`).
+fn key_at(text: &str, span: std::ops::Range<usize>) -> Option<String> {
+    use toml::de::{DeTable, DeValue};
+    let within = |outer: std::ops::Range<usize>| outer.start <= span.start && span.end <= outer.end;
+    fn walk_value(
+        v: &DeValue<'_>,
+        path: &mut String,
+        within: &dyn Fn(std::ops::Range<usize>) -> bool,
+    ) -> bool {
+        match v {
+            DeValue::Table(t) => walk_table(t, path, within),
+            DeValue::Array(a) => {
+                let len = path.len();
+                for (i, item) in a.iter().enumerate() {
+                    path.push_str(&format!("[{i}]"));
+                    if walk_value(item.get_ref(), path, within)
+                        || (!matches!(item.get_ref(), DeValue::Table(_)) && within(item.span()))
+                    {
+                        return true;
+                    }
+                    path.truncate(len);
+                }
+                false
+            }
+            _ => false,
+        }
+    }
+    fn walk_table(
+        t: &DeTable<'_>,
+        path: &mut String,
+        within: &dyn Fn(std::ops::Range<usize>) -> bool,
+    ) -> bool {
+        for (k, v) in t.iter() {
+            let len = path.len();
+            if !path.is_empty() {
+                path.push('.');
+            }
+            path.push_str(k.get_ref());
+            if within(k.span()) || walk_value(v.get_ref(), path, within) {
+                return true;
+            }
+            if !matches!(v.get_ref(), DeValue::Table(_) | DeValue::Array(_)) && within(v.span()) {
+                return true;
+            }
+            path.truncate(len);
+        }
+        false
+    }
+    let doc = DeTable::parse(text).ok()?;
+    let mut path = String::new();
+    walk_table(doc.get_ref(), &mut path, &within).then_some(path)
 }
 
 /// Reads a TOML file into a raw document.

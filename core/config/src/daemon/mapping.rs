@@ -20,18 +20,7 @@ pub fn validate_mapping(
     c: &Check,
     max_accel: f64,
 ) -> Result<MappingSettings, ConfigError> {
-    let controller = ControllerKind::parse(&m.controller).ok_or_else(|| {
-        c.err(
-            "mapping.controller",
-            format!(
-                "unknown controller {:?}; use one of {}",
-                m.controller,
-                ControllerKind::ALL
-                    .map(|k| format!("\"{}\"", k.name()))
-                    .join(", ")
-            ),
-        )
-    })?;
+    let controller = m.controller;
     let oracle_plant = (!m.oracle_plant.is_empty()).then(|| PathBuf::from(&m.oracle_plant));
     if controller.calibrated() && oracle_plant.is_none() {
         return Err(c.err(

@@ -45,32 +45,24 @@ impl Trigger {
 
     /// From `servo.trigger` and `servo.frame_wait`. `frame_wait` applies to frame mode only
     /// (default `"event"` there); given with another trigger it is refused rather than ignored.
-    fn parse(c: &Check, trigger: &str, frame_wait: Option<&str>) -> Result<Self, ConfigError> {
-        let frame = match trigger {
-            "fixed-rate" => Some(Self::FixedRate),
-            "lockstep" => Some(Self::Lockstep),
-            "frame" => None,
-            other => {
-                return Err(c.err(
-                    "servo.trigger",
-                    format!("{other:?}: use \"fixed-rate\", \"frame\" or \"lockstep\""),
-                ))
-            }
-        };
-        match (frame, frame_wait) {
-            (Some(t), None) => Ok(t),
-            (Some(_), Some(w)) => Err(c.err(
+    fn from_raw(
+        c: &Check,
+        trigger: ServoTrigger,
+        frame_wait: Option<FrameWait>,
+    ) -> Result<Self, ConfigError> {
+        match (trigger, frame_wait) {
+            (ServoTrigger::FixedRate, None) => Ok(Self::FixedRate),
+            (ServoTrigger::Lockstep, None) => Ok(Self::Lockstep),
+            (ServoTrigger::Frame, None | Some(FrameWait::Event)) => Ok(Self::FrameEvent),
+            (ServoTrigger::Frame, Some(FrameWait::Poll)) => Ok(Self::FramePoll),
+            (t @ (ServoTrigger::FixedRate | ServoTrigger::Lockstep), Some(w)) => Err(c.err(
                 "servo.frame_wait",
                 format!(
-                    "{w:?} applies only to servo.trigger = \"frame\", but the trigger is \
-                     {trigger:?}: remove frame_wait, or set trigger = \"frame\""
+                    "{:?} applies only to servo.trigger = \"frame\", but the trigger is \
+                     {:?}: remove frame_wait, or set trigger = \"frame\"",
+                    w.name(),
+                    t.name()
                 ),
-            )),
-            (None, None | Some("event")) => Ok(Self::FrameEvent),
-            (None, Some("poll")) => Ok(Self::FramePoll),
-            (None, Some(other)) => Err(c.err(
-                "servo.frame_wait",
-                format!("{other:?}: use \"event\" or \"poll\""),
             )),
         }
     }
@@ -116,17 +108,6 @@ pub fn cpu_count() -> usize {
 }
 
 pub use handeye_control::exploration::CollectParams;
-
-/// Where the network comes from.
-#[derive(Debug, Clone, PartialEq)]
-pub enum WeightsSource {
-    /// The default network compiled into the binary.
-    Builtin,
-    /// No network: tracking is refused, collecting works.
-    None,
-    /// A weights file.
-    File(PathBuf),
-}
 
 /// The validated daemon configuration.
 #[derive(Debug, Clone, PartialEq)]
@@ -249,17 +230,7 @@ impl RawDaemonConfig {
                 ),
             ));
         }
-        let weights = match self.mapping.weights.as_str() {
-            "builtin" => WeightsSource::Builtin,
-            "none" => WeightsSource::None,
-            "" => {
-                return Err(c.err(
-                    "mapping.weights",
-                    "empty; use \"builtin\", \"none\" or a path",
-                ))
-            }
-            p => WeightsSource::File(PathBuf::from(p)),
-        };
+        let weights = self.mapping.weights.clone();
         let mapping = mapping::validate_mapping(&self.mapping, &c, max_accel)?;
         let f = &self.features;
         let target_min = c.vec3("features.target_min", f.target_min, -100.0, 100.0)?;
@@ -301,7 +272,7 @@ impl RawDaemonConfig {
                 k.max_samples
             },
         };
-        let trigger = Trigger::parse(&c, &self.servo.trigger, self.servo.frame_wait.as_deref())?;
+        let trigger = Trigger::from_raw(&c, self.servo.trigger, self.servo.frame_wait)?;
         let r = &self.rt;
         if r.priority > 99 {
             return Err(c.err(

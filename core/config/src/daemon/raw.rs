@@ -4,7 +4,9 @@
 
 use super::RawIpc;
 use handeye_control::generator::GeneratorParams;
-use serde::{Deserialize, Serialize};
+use handeye_control::mapping::ControllerKind;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::path::PathBuf;
 
 /// The whole raw document.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
@@ -41,11 +43,105 @@ pub struct RawServo {
     /// Rate of the status topic, Hz.
     pub status_rate_hz: f64,
     /// What starts a cycle: "fixed-rate", "frame" or "lockstep".
-    pub trigger: String,
+    pub trigger: ServoTrigger,
     /// In frame mode only, how a new frame is noticed: "event" (when absent) or "poll". Refused
     /// with another trigger.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub frame_wait: Option<String>,
+    pub frame_wait: Option<FrameWait>,
+}
+
+/// `servo.trigger` as written. Validation combines it with `servo.frame_wait` into the loop's
+/// [`super::Trigger`], refusing a `frame_wait` with another trigger.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ServoTrigger {
+    /// `"fixed-rate"`: absolute deadlines every period.
+    #[default]
+    FixedRate,
+    /// `"frame"`: a new feature sample (the period is a watchdog).
+    Frame,
+    /// `"lockstep"`: one cycle per tick of a lockstep plant.
+    Lockstep,
+}
+
+impl ServoTrigger {
+    /// The config spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::FixedRate => "fixed-rate",
+            Self::Frame => "frame",
+            Self::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// `servo.frame_wait` as written: how frame mode notices a new frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrameWait {
+    /// `"event"`: sleep on the plant's `frame_event` notification (the default in frame mode).
+    Event,
+    /// `"poll"`: busy-poll the feature subscriber.
+    Poll,
+}
+
+impl FrameWait {
+    /// The config spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Event => "event",
+            Self::Poll => "poll",
+        }
+    }
+}
+
+/// Where the network comes from (`mapping.weights`, and `handeyed --weights`): `"builtin"`,
+/// `"none"`, or any other non-empty string, a path. Read and written as that one string.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum WeightsSource {
+    /// `"builtin"`: the default network compiled into the binary.
+    Builtin,
+    /// `"none"`: no network; tracking is refused, collecting works.
+    None,
+    /// A weights file.
+    File(PathBuf),
+}
+
+impl WeightsSource {
+    /// The accepted values, for messages.
+    pub const ACCEPTED: &'static str = "use \"builtin\", \"none\" or a path";
+
+    /// Parses the config spelling; an empty string is refused.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "builtin" => Self::Builtin,
+            "none" => Self::None,
+            "" => return Err(format!("empty; {}", Self::ACCEPTED)),
+            p => Self::File(PathBuf::from(p)),
+        })
+    }
+
+    /// The config spelling (a path as written, lossily if it is not UTF-8).
+    pub fn spelling(&self) -> std::borrow::Cow<'_, str> {
+        match self {
+            Self::Builtin => "builtin".into(),
+            Self::None => "none".into(),
+            Self::File(p) => p.to_string_lossy(),
+        }
+    }
+}
+
+impl Serialize for WeightsSource {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.spelling())
+    }
+}
+
+impl<'de> Deserialize<'de> for WeightsSource {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        Self::parse(&s).map_err(serde::de::Error::custom)
+    }
 }
 
 impl Default for RawServo {
@@ -54,7 +150,7 @@ impl Default for RawServo {
             rate_hz: 1000.0,
             max_feature_age_ms: 50.0,
             status_rate_hz: 20.0,
-            trigger: "fixed-rate".into(),
+            trigger: ServoTrigger::FixedRate,
             frame_wait: None,
         }
     }
@@ -176,11 +272,11 @@ impl Default for RawLimits {
 pub struct RawMapping {
     /// Weights file; "builtin" = the default network compiled into the binary; "none" = no
     /// network (the daemon can then only collect).
-    pub weights: String,
+    pub weights: WeightsSource,
     /// Subtract f(s, 0, 0) so that a network bias cannot hold the error off zero.
     pub cancel_bias: bool,
     /// "network" | "jacobian-oracle" | "broyden" | "dynamic-broyden" | "p-ibvs".
-    pub controller: String,
+    pub controller: ControllerKind,
     /// Plant config the calibrated controllers (jacobian-oracle, p-ibvs) read; "" = none.
     pub oracle_plant: String,
     /// Broyden step α ∈ (0, 1].
@@ -211,11 +307,9 @@ impl Default for RawMapping {
         let r = handeye_control::mapping::dynamic_broyden::RlsParams::default();
         let p = handeye_control::mapping::p_ibvs::PIbvsParams::default();
         Self {
-            weights: "builtin".into(),
+            weights: WeightsSource::Builtin,
             cancel_bias: true,
-            controller: handeye_control::mapping::ControllerKind::Network
-                .name()
-                .into(),
+            controller: ControllerKind::Network,
             oracle_plant: String::new(),
             broyden_step: b.step,
             broyden_min_motion_m: b.min_motion_m,

@@ -122,6 +122,92 @@ fn each_trigger_gives_its_wait_mode() {
     }
 }
 
+/// A value none of an enum key's spellings is refused while parsing, naming the file, the
+/// dotted key and every accepted value.
+#[test]
+fn bad_enum_values_name_file_key_and_accepted_values() {
+    for (text, key, accepted) in [
+        (
+            "[servo]\ntrigger = \"sometimes\"\n",
+            "servo.trigger",
+            &["`fixed-rate`", "`frame`", "`lockstep`"][..],
+        ),
+        (
+            "[servo]\ntrigger = \"frame\"\nframe_wait = \"spin\"\n",
+            "servo.frame_wait",
+            &["`event`", "`poll`"],
+        ),
+        (
+            "[mapping]\ncontroller = \"magic\"\n",
+            "mapping.controller",
+            &[
+                "`network`",
+                "`jacobian-oracle`",
+                "`broyden`",
+                "`dynamic-broyden`",
+                "`p-ibvs`",
+            ],
+        ),
+        (
+            "[mapping]\nweights = \"\"\n",
+            "mapping.weights",
+            &["\"builtin\"", "\"none\"", "a path"],
+        ),
+        ("[mapping]\nweights = 3\n", "mapping.weights", &["string"]),
+    ] {
+        match load(text).unwrap_err() {
+            ConfigError::Parse { file, reason } => {
+                assert_eq!(file, "d.toml");
+                assert!(reason.starts_with(&format!("key `{key}`: ")), "{reason}");
+                for a in accepted {
+                    assert!(reason.contains(a), "{text}: {a} not in {reason}");
+                }
+            }
+            other => panic!("{text}: {other}"),
+        }
+    }
+}
+
+#[test]
+fn the_enum_keys_take_each_spelling_and_write_it_back() {
+    for k in handeye_control::mapping::ControllerKind::ALL {
+        let text = format!(
+            "[mapping]\ncontroller = \"{}\"\noracle_plant = \"p.toml\"\n",
+            k.name()
+        );
+        let raw: RawDaemonConfig = crate::parse_toml(&text, "d.toml").unwrap();
+        assert_eq!(raw.mapping.controller, k);
+        let back = toml::to_string(&raw).unwrap();
+        assert!(
+            back.contains(&format!("controller = \"{}\"", k.name())),
+            "{back}"
+        );
+    }
+    for (w, want) in [
+        ("builtin", WeightsSource::Builtin),
+        ("none", WeightsSource::None),
+        ("/x/w.json", WeightsSource::File("/x/w.json".into())),
+    ] {
+        let text = format!("[mapping]\nweights = \"{w}\"\n");
+        let raw: RawDaemonConfig = crate::parse_toml(&text, "d.toml").unwrap();
+        assert_eq!(raw.mapping.weights, want);
+        assert!(toml::to_string(&raw)
+            .unwrap()
+            .contains(&format!("weights = \"{w}\"")));
+    }
+    let raw: RawDaemonConfig = crate::parse_toml(
+        "[servo]\ntrigger = \"frame\"\nframe_wait = \"poll\"\n",
+        "d.toml",
+    )
+    .unwrap();
+    assert_eq!(
+        (raw.servo.trigger, raw.servo.frame_wait),
+        (ServoTrigger::Frame, Some(FrameWait::Poll))
+    );
+    let back = toml::to_string(&raw).unwrap();
+    assert!(back.contains("trigger = \"frame\"") && back.contains("frame_wait = \"poll\""));
+}
+
 #[test]
 fn frame_wait_without_frame_trigger_is_refused_naming_file_key_and_reason() {
     for (trigger, wait) in [

@@ -33,8 +33,12 @@ use oracle::Oracle;
 use p_ibvs::{PIbvs, PIbvsParams};
 use std::path::PathBuf;
 
-/// Which controller maps the plan to the hand (`mapping.controller`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+/// Which controller maps the plan to the hand (`mapping.controller`). Read and written by
+/// serde as its config spelling ([`ControllerKind::name`]).
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
 pub enum ControllerKind {
     /// The paper's neural network.
     #[default]
@@ -206,6 +210,12 @@ mod tests {
             assert_eq!(ControllerKind::parse(k.name()), Some(k));
         }
         assert_eq!(ControllerKind::parse("magic"), None);
+        // serde's spelling is the same.
+        for k in ControllerKind::ALL {
+            let json = serde_json::to_string(&k).unwrap();
+            assert_eq!(json, format!("\"{}\"", k.name()));
+            assert_eq!(serde_json::from_str::<ControllerKind>(&json).unwrap(), k);
+        }
         assert!(ControllerKind::JacobianOracle
             .label()
             .contains("calibrated"));
