@@ -6,6 +6,9 @@
 pub mod daemon;
 pub mod plant;
 
+#[cfg(test)]
+mod key_docs;
+
 use handeye_contract::ipc::IpcSettings;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
