@@ -4,7 +4,7 @@
 //! JSON; `plot` writes SVG curves of the features and target, the feature error and the
 //! commanded acceleration.
 
-use crate::scenario::svg::{Plot, Series, PALETTE};
+use crate::plot::lines::{Plot, Series, PALETTE};
 use anyhow::Context;
 use handeye_contract::ipc::{validity, CommandMode};
 use handeye_contract::reclog::{kind, Ending, Item, LogReader};

@@ -189,7 +189,7 @@ pub fn run(conn: &ConnArgs, a: &ReportArgs) -> Result<()> {
     if let Some(path) = &a.plot {
         let log = c.log(report_log::TOTALS)?;
         let intervals = parse_log(&log).context("reading the daemon's interval log")?;
-        let svg = plot::percentile_svg(&intervals, "handeyed latency since start");
+        let svg = plot::percentile::percentile_svg(&intervals, "handeyed latency since start");
         std::fs::write(path, svg).with_context(|| format!("writing {}", path.display()))?;
         if !a.json {
             println!("plot written to {}", path.display());

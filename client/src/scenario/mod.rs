@@ -7,7 +7,6 @@
 pub mod compare;
 pub mod file;
 pub mod run;
-pub mod svg;
 
 use crate::conn::ConnArgs;
 use handeye_control::mapping::ControllerKind;

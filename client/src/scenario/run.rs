@@ -10,9 +10,9 @@
 //! chunks; the run is then deterministic and faster than real time.
 
 use super::file::Scenario;
-use super::svg::{Plot, Series, PALETTE};
 use crate::conn::{Conn, ConnArgs};
 use crate::metrics::{self, Metrics, Row};
+use crate::plot::lines::{Plot, Series, PALETTE};
 use crate::procs::Children;
 use anyhow::{bail, Context};
 use handeye_contract::ipc::{

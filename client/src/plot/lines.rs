@@ -1,7 +1,8 @@
-//! Hand-written SVG line plots (no plotting dependency): one axes box, a linear time axis, a
-//! linear or log10 value axis, solid or dashed series and a legend.
+//! Line plots (scenario runs, `handeyectl log plot`): one axes box, a linear time axis, a linear
+//! or log10 value axis, solid or dashed series and a legend; drawn with the shared primitives of
+//! [`super`].
 
-use std::fmt::Write;
+use super::{esc, fmt_tick, nice_step, ticks, Axes, Svg};
 
 /// One line.
 #[derive(Debug, Clone)]
@@ -47,37 +48,6 @@ const R: f64 = 240.0;
 const T: f64 = 40.0;
 const B: f64 = 50.0;
 
-fn nice_step(span: f64, target: f64) -> f64 {
-    let raw = span / target;
-    let mag = 10f64.powf(raw.log10().floor());
-    let n = raw / mag;
-    let k = if n < 1.5 {
-        1.0
-    } else if n < 3.0 {
-        2.0
-    } else if n < 7.0 {
-        5.0
-    } else {
-        10.0
-    };
-    k * mag
-}
-
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-}
-
-fn fmt_tick(v: f64, step: f64) -> String {
-    if step >= 1.0 {
-        format!("{v:.0}")
-    } else {
-        let d = (-step.log10().floor()) as usize;
-        format!("{v:.d$}")
-    }
-}
-
 impl Plot {
     /// Renders the SVG document. Series longer than 2000 points are thinned by stride.
     pub fn render(&self) -> String {
@@ -114,133 +84,74 @@ impl Plot {
             y0 -= pad;
             y1 += pad;
         }
-        let px = |x: f64| L + (x - x0) / (x1 - x0) * (W - L - R);
-        let py = |y: f64| T + (1.0 - (y - y0) / (y1 - y0)) * (H - T - B);
-        let mut o = String::new();
-        let _ = writeln!(
-            o,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#
-        );
-        let _ = writeln!(o, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
-        let _ = writeln!(
-            o,
-            r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{}</text>"#,
-            (L + W - R) / 2.0,
-            esc(&self.title)
+        let a = Axes {
+            left: L,
+            top: T,
+            width: W - L - R,
+            height: H - T - B,
+            x: (x0, x1),
+            y: (y0, y1),
+        };
+        let mut o = Svg::new(W, H, 12);
+        o.text(
+            L + a.width / 2.0,
+            22.0,
+            "middle",
+            r#" font-size="15""#,
+            &self.title,
         );
         // Grid and ticks.
         let xs = nice_step(x1 - x0, 8.0);
-        let mut x = (x0 / xs).ceil() * xs;
-        while x <= x1 + 1e-9 {
-            let xp = px(x);
-            let _ = writeln!(
-                o,
-                "<line x1=\"{xp:.1}\" y1=\"{T}\" x2=\"{xp:.1}\" y2=\"{}\" stroke=\"#ddd\"/><text x=\"{xp:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>",
-                H - B,
-                H - B + 16.0,
-                fmt_tick(x, xs)
-            );
-            x += xs;
+        for x in ticks(x0, x1, xs) {
+            o.vgrid(&a, a.px(x), &fmt_tick(x, xs), H - B + 16.0);
         }
         if self.log_y {
             let mut d = y0;
             while d <= y1 + 1e-9 {
-                let yp = py(d);
-                let _ = writeln!(
-                    o,
-                    "<line x1=\"{L}\" y1=\"{yp:.1}\" x2=\"{}\" y2=\"{yp:.1}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">1e{}</text>",
-                    W - R,
-                    L - 6.0,
-                    yp + 4.0,
-                    d as i64
-                );
+                o.hgrid(&a, a.py(d), &format!("1e{}", d as i64));
                 d += if y1 - y0 > 12.0 { 2.0 } else { 1.0 };
             }
         } else {
             let ys = nice_step(y1 - y0, 6.0);
-            let mut y = (y0 / ys).ceil() * ys;
-            while y <= y1 + 1e-12 {
-                let yp = py(y);
-                let _ = writeln!(
-                    o,
-                    "<line x1=\"{L}\" y1=\"{yp:.1}\" x2=\"{}\" y2=\"{yp:.1}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>",
-                    W - R,
-                    L - 6.0,
-                    yp + 4.0,
-                    fmt_tick(y, ys)
-                );
-                y += ys;
+            for y in ticks(y0, y1, ys) {
+                o.hgrid(&a, a.py(y), &fmt_tick(y, ys));
             }
         }
-        let _ = writeln!(
-            o,
-            "<rect x=\"{L}\" y=\"{T}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#333\"/>",
-            W - L - R,
-            H - T - B
-        );
-        let _ = writeln!(
-            o,
-            r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
-            (L + W - R) / 2.0,
-            H - 10.0,
-            esc(&self.x_label)
-        );
-        let _ = writeln!(
-            o,
-            r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">{}</text>"#,
-            (T + H - B) / 2.0,
-            (T + H - B) / 2.0,
-            esc(&self.y_label)
-        );
+        o.frame(&a, "#333");
+        o.axis_labels(&a, &self.x_label, H - 10.0, &self.y_label, 18.0);
         for (mx, label) in &self.markers {
             if *mx >= x0 && *mx <= x1 {
-                let xp = px(*mx);
-                let _ = writeln!(
-                    o,
+                let xp = a.px(*mx);
+                o.raw(&format!(
                     "<line x1=\"{xp:.1}\" y1=\"{T}\" x2=\"{xp:.1}\" y2=\"{}\" stroke=\"#888\" stroke-dasharray=\"2,3\"/><text x=\"{:.1}\" y=\"{}\" fill=\"#555\">{}</text>",
                     H - B,
                     xp + 3.0,
                     T + 12.0,
                     esc(label)
-                );
+                ));
             }
         }
         // Lines.
         for (k, s) in self.series.iter().enumerate() {
             let stride = s.points.len().div_ceil(2000).max(1);
-            let mut d = String::new();
-            let mut pen = false;
-            for (i, &(x, y)) in s.points.iter().enumerate() {
-                if i % stride != 0 && i + 1 != s.points.len() {
-                    continue;
-                }
-                if !(x.is_finite() && ok(y)) {
-                    pen = false;
-                    continue;
-                }
-                let _ = write!(
-                    d,
-                    "{}{:.1},{:.1} ",
-                    if pen { "L" } else { "M" },
-                    px(x),
-                    py(ty(y))
-                );
-                pen = true;
-            }
+            let n = s.points.len();
+            let pts = s
+                .points
+                .iter()
+                .enumerate()
+                .filter(|&(i, _)| i % stride == 0 || i + 1 == n)
+                .map(|(_, &(x, y))| (x.is_finite() && ok(y)).then(|| (a.px(x), a.py(ty(y)))));
             let dash = if s.dashed {
                 r#" stroke-dasharray="6,4""#
             } else {
                 ""
             };
-            let _ = writeln!(
-                o,
-                r#"<path d="{}" fill="none" stroke="{}" stroke-width="1.4"{dash}/>"#,
-                d.trim_end(),
-                s.color
+            o.path(
+                pts,
+                &format!(r#"stroke="{}" stroke-width="1.4"{dash}"#, s.color),
             );
             let ly = T + 10.0 + 18.0 * k as f64;
-            let _ = writeln!(
-                o,
+            o.raw(&format!(
                 r#"<line x1="{}" y1="{ly}" x2="{}" y2="{ly}" stroke="{}" stroke-width="2"{dash}/><text x="{}" y="{}">{}</text>"#,
                 W - R + 12.0,
                 W - R + 40.0,
@@ -248,10 +159,9 @@ impl Plot {
                 W - R + 46.0,
                 ly + 4.0,
                 esc(&s.label)
-            );
+            ));
         }
-        o.push_str("</svg>\n");
-        o
+        o.finish()
     }
 }
 
