@@ -136,21 +136,21 @@ impl RawSubs {
             match self.commands.receive() {
                 Ok(Some(c)) => raw.take(Item::Command(*c))?,
                 Ok(None) => break,
-                Err(e) => bail!("receiving commands failed: {e:?}"),
+                Err(e) => return Err(anyhow::Error::new(e).context("receiving commands failed")),
             }
         }
         for _ in 0..4 * qos::OBSERVER_BUFFER {
             match self.features.receive() {
                 Ok(Some(f)) => raw.take(Item::Features(*f))?,
                 Ok(None) => break,
-                Err(e) => bail!("receiving features failed: {e:?}"),
+                Err(e) => return Err(anyhow::Error::new(e).context("receiving features failed")),
             }
         }
         for _ in 0..4 * qos::OBSERVER_BUFFER {
             match self.truth.receive() {
                 Ok(Some(g)) => raw.take(Item::GroundTruth(*g))?,
                 Ok(None) => break,
-                Err(e) => bail!("receiving ground truth failed: {e:?}"),
+                Err(e) => return Err(anyhow::Error::new(e).context("receiving ground truth failed")),
             }
         }
         Ok(())
@@ -175,7 +175,7 @@ pub fn run(conn_args: &ConnArgs, args: &CollectArgs) -> anyhow::Result<()> {
         .subscriber_builder()
         .buffer_size(qos::SAMPLE_BUFFER)
         .create()
-        .map_err(|e| anyhow!("sample subscriber: {e:?}"))?;
+        .context("sample subscriber")?;
     let subs = RawSubs {
         features: subscriber(&conn.node, &conn.settings, service::FEATURES)?,
         commands: subscriber(&conn.node, &conn.settings, service::COMMANDS)?,

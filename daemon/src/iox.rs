@@ -4,6 +4,7 @@
 //! and [`open`], which creates them for the configured trigger on the servo thread's node.
 
 use crate::ports::{FrameEvent, ServoClock, ServoPorts, TickSource, WaitMode};
+use anyhow::Context;
 use handeye_config::daemon::{DaemonConfig, Trigger};
 use handeye_contract::clock::{monotonic_ns, poll_readable, sleep_until_ns};
 use handeye_contract::ipc::{self, qos, service, Command, FeatureSample, IoxService, Tick};
@@ -14,6 +15,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use std::io;
+use std::os::fd::BorrowedFd;
 
 /// CLOCK_MONOTONIC: `clock_nanosleep(TIMER_ABSTIME)`, a spin-loop hint, [`Backoff`].
 #[derive(Debug, Clone, Copy, Default)]
@@ -64,7 +66,10 @@ pub struct FrameListener {
 
 impl FrameEvent for FrameListener {
     fn wait(&mut self, timeout_ns: u64) -> io::Result<()> {
-        if poll_readable(self.fd, timeout_ns)? {
+        // SAFETY: `fd` is the listener's descriptor, open while `self.listener` lives, and the
+        // borrow ends with this call.
+        let fd = unsafe { BorrowedFd::borrow_raw(self.fd) };
+        if poll_readable(fd, timeout_ns)? {
             // Drain the notifications; the sample itself is taken by the loop.
             let _ = self.listener.try_wait(|_| {});
         }
@@ -98,11 +103,11 @@ pub fn open(node: &Node<IoxService>, cfg: &DaemonConfig) -> anyhow::Result<(IoxP
         .subscriber_builder()
         .buffer_size(qos::LATEST_BUFFER)
         .create()
-        .map_err(|e| anyhow::anyhow!("feature subscriber: {e:?}"))?;
+        .context("feature subscriber")?;
     let publisher = commands
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow::anyhow!("command publisher: {e:?}"))?;
+        .context("command publisher")?;
     let wait = match cfg.trigger {
         Trigger::FixedRate => WaitMode::FixedRate,
         Trigger::FramePoll => WaitMode::FramePoll,
@@ -110,7 +115,7 @@ pub fn open(node: &Node<IoxService>, cfg: &DaemonConfig) -> anyhow::Result<(IoxP
             let listener = ipc::open_frame_event(node, &cfg.ipc)?
                 .listener_builder()
                 .create()
-                .map_err(|e| anyhow::anyhow!("frame event listener: {e:?}"))?;
+                .context("frame event listener")?;
             // SAFETY: the descriptor stays valid while the listener lives; both are kept
             // together in FrameListener.
             let fd = unsafe { listener.file_descriptor().native_handle() };
@@ -121,7 +126,7 @@ pub fn open(node: &Node<IoxService>, cfg: &DaemonConfig) -> anyhow::Result<(IoxP
                 .subscriber_builder()
                 .buffer_size(qos::OBSERVER_BUFFER)
                 .create()
-                .map_err(|e| anyhow::anyhow!("lockstep tick subscriber: {e:?}"))?,
+                .context("lockstep tick subscriber")?,
         )),
     };
     Ok((IoxPorts { sub, publisher }, wait))

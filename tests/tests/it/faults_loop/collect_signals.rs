@@ -10,10 +10,10 @@ use super::*;
 #[test]
 fn signals_during_collect_keep_whole_rows() {
     for (victim, sig, labels, before) in [
-        ("client", libc::SIGTERM, "causal", 20),
-        ("daemon", libc::SIGTERM, "causal", 20),
-        ("daemon", libc::SIGKILL, "causal", 20),
-        ("client", libc::SIGTERM, "smoothed", 150),
+        ("client", Signal::TERM, "causal", 20),
+        ("daemon", Signal::TERM, "causal", 20),
+        ("daemon", Signal::KILL, "causal", 20),
+        ("client", Signal::TERM, "smoothed", 150),
     ] {
         let mut inst = Instance::new("collectsig");
         let daemon = inst.start_daemon(
@@ -43,17 +43,20 @@ fn signals_during_collect_keep_whole_rows() {
             ]
             .map(String::from),
         );
-        let mut child = Command::new(bin_dir().join("handeyectl"))
+        let child = Command::new(bin_dir().join("handeyectl"))
             .args(&args)
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
+        let mut child = process::Child::new("handeyectl collect", child);
         inst.wait_status("collecting", Duration::from_secs(30), |s| {
             s["collected"].as_u64().unwrap_or(0) > before
         });
         if victim == "client" {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(child.id() as i32, sig) };
+            assert!(
+                child.signal(sig).unwrap(),
+                "the client exited before {sig:?}"
+            );
         } else {
             inst.signal(daemon, sig);
         }
@@ -65,23 +68,23 @@ fn signals_during_collect_keep_whole_rows() {
             }
             assert!(
                 start.elapsed() < Duration::from_secs(60),
-                "hang guard: collect client still running after {sig} to the {victim}"
+                "hang guard: collect client still running after {sig:?} to the {victim}"
             );
             std::thread::sleep(Duration::from_millis(20));
         };
         let text = std::fs::read_to_string(&csv).unwrap();
-        assert!(text.ends_with('\n'), "{victim}/{sig}: torn last row");
+        assert!(text.ends_with('\n'), "{victim}/{sig:?}: torn last row");
         let rows = handeye_train::samples::load(&csv)
-            .unwrap_or_else(|e| panic!("{victim}/{sig}: whole rows only: {e}"));
+            .unwrap_or_else(|e| panic!("{victim}/{sig:?}: whole rows only: {e}"));
         assert!(
             rows.len() > 20,
-            "{victim}/{sig}/{labels}: {} rows kept",
+            "{victim}/{sig:?}/{labels}: {} rows kept",
             rows.len()
         );
         assert_eq!(rows.len(), text.lines().count() - 1);
         // The raw recording reads back whatever stopped the run.
         let raw = handeye_contract::reclog::read_all(&inst.dir.join("samples.csv.raw"))
-            .unwrap_or_else(|e| panic!("{victim}/{sig}/{labels}: raw recording: {e}"));
+            .unwrap_or_else(|e| panic!("{victim}/{sig:?}/{labels}: raw recording: {e}"));
         assert!(raw.records.len() > rows.len());
         let _ = status;
         if victim == "client" {
