@@ -130,7 +130,7 @@ fn report_has_every_histogram_writes_hdr_log_and_plot_and_resets() {
         .any(|i| i.tag == "period" && !i.hist.is_empty()));
     let plot = std::fs::read_to_string(&svg).unwrap();
     assert!(
-        plot.starts_with("<svg") && plot.contains("polyline"),
+        plot.starts_with("<svg") && plot.contains("<path d=\"M"),
         "{plot}"
     );
 
