@@ -91,8 +91,8 @@ fov_half_width = {fov_half_width}
 min_depth = {min_depth}
 # Simulated camera failure: no frames after this simulation time, s (0 = never).
 stop_after_s = {stop_after_s}
-# Published units: \"normalised\" (focal length 1) or \"pixels\" (x = focal_px·x + cx,
-# y = focal_px·y + cy, z = focal_px·z: origin at the image corner, z the stick in pixels).
+# Published units: \"normalised\" (focal length 1) or \"pixels\" (x = focal_px·x + cx, and
+# likewise y with cy, z = focal_px·z: origin at the image corner, z the stick in pixels).
 units = {units}
 # Focal length, px, and principal point [cx, cy], px: the pixel grid of units and quantise.
 focal_px = {focal_px}
@@ -130,7 +130,7 @@ start_delay_s = {start_delay_s}
 # Velocity of the constant-velocity motions, m/s.
 velocity = {velocity}
 # Sinusoidal motion, per axis i, τ = t − start_delay_s:
-# offset_i = amplitude_i·(sin(2π·frequency_hz_i·τ + phase_i) − sin(phase_i)) + drift_i·τ.
+# offset_i(τ) = amplitude_i·(sin(2π·frequency_hz_i·τ + phase_i) − sin(phase_i)) + drift_i·τ.
 # frequency_hz: one value, or [fx, fy, fz]; phase_deg in degrees; drift in m/s (a helix).
 amplitude = {amplitude}
 frequency_hz = {frequency_hz}
