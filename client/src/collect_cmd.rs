@@ -150,7 +150,9 @@ impl RawSubs {
             match self.truth.receive() {
                 Ok(Some(g)) => raw.take(Item::GroundTruth(*g))?,
                 Ok(None) => break,
-                Err(e) => return Err(anyhow::Error::new(e).context("receiving ground truth failed")),
+                Err(e) => {
+                    return Err(anyhow::Error::new(e).context("receiving ground truth failed"))
+                }
             }
         }
         Ok(())
