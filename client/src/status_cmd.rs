@@ -1,6 +1,6 @@
 //! `handeyectl status`: one status snapshot, as text or JSON.
 
-use handeye_contract::ipc::{rest_reason, rt_flags, trigger, Mode, Status};
+use handeye_contract::ipc::{explain, rest_reason, rt_flags, trigger, Mode, Status};
 use serde_json::json;
 
 /// The JSON object for a status snapshot.
@@ -22,6 +22,18 @@ pub fn to_json(s: &Status) -> serde_json::Value {
         "plant_connected": s.plant_connected == 1,
         "feature_age_us": if s.feature_age_us == u64::MAX { serde_json::Value::Null } else { json!(s.feature_age_us) },
         "rejected_features": s.rejected_features,
+        "rejected_by_reason": explain::REJECTION_NAMES.iter().zip(s.rejected_by_reason)
+            .map(|(k, n)| (k.to_string(), json!(n))).collect::<serde_json::Map<_, _>>(),
+        "why": explain::rest(s),
+        "estimator": {
+            "frame_interval_us": s.frame_interval_us,
+            "camera_latency_us": s.camera_latency_us,
+            "freshness_limit_us": s.freshness_limit_us,
+            "prediction_sigma": s.prediction_sigma,
+            "feature_noise": s.feature_noise,
+            "bridging": s.bridging == 1,
+            "unit_scale": s.unit_scale,
+        },
         "dropped_samples": s.dropped,
         "faults": s.faults,
         "last_accel": s.last_accel,
@@ -81,10 +93,10 @@ fn rt_text(s: &Status) -> String {
 /// Human-readable lines.
 pub fn to_text(s: &Status) -> String {
     let mut out = String::new();
-    let reason = if s.mode == Mode::Rest as u32 {
-        format!(" ({})", rest_reason::name(s.rest_reason))
-    } else {
-        String::new()
+    let reason = match explain::rest(s) {
+        Some(why) => format!(" ({why})"),
+        None if s.bridging == 1 => " (bridging missing frames on the prediction)".into(),
+        None => String::new(),
     };
     out += &format!("mode             {}{}\n", Mode::name(s.mode), reason);
     if s.target_set == 1 {
@@ -109,7 +121,18 @@ pub fn to_text(s: &Status) -> String {
     }
     out += &format!("cycles           {}\n", s.cycles);
     out += &format!("deadline misses  {}\n", s.deadline_misses);
-    out += &format!("rejected feats   {}\n", s.rejected_features);
+    out += &format!("rejected feats   {}\n", explain::rejections(s));
+    out += &format!("camera           {}\n", explain::camera(s));
+    out += &format!(
+        "estimator        noise [{:.2e}, {:.2e}, {:.2e}], freshness limit {:.1} ms, \
+         prediction sigma {:.2e}, unit scale {}\n",
+        s.feature_noise[0],
+        s.feature_noise[1],
+        s.feature_noise[2],
+        s.freshness_limit_us as f64 / 1000.0,
+        s.prediction_sigma,
+        s.unit_scale
+    );
     out += &format!("dropped samples  {}\n", s.dropped);
     out += &format!("trigger          {}\n", trigger::name(s.trigger));
     out += &format!("real-time        {}\n", rt_text(s));

@@ -45,7 +45,10 @@ pub struct Systemd {
 fn status_line(s: &Status, cfg: &DaemonConfig) -> String {
     let mode = ipc::Mode::name(s.mode);
     let what = if s.mode == ipc::Mode::Rest as u32 {
-        format!("{mode} ({})", ipc::rest_reason::name(s.rest_reason))
+        format!(
+            "{mode} ({})",
+            ipc::explain::rest(s).unwrap_or_else(|| ipc::rest_reason::name(s.rest_reason).into())
+        )
     } else {
         format!("{mode}, error {:.2e}", s.error)
     };
@@ -102,6 +105,7 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
     let mut last_pub = std::time::Instant::now();
     let status_period = Duration::from_nanos(cfg.status_period_ns);
     let mut announced = false;
+    let mut logged_rest = ipc::rest_reason::NONE;
     // Dead peers' iceoryx2 resources (a SIGKILLed plant or client) are removed about once a
     // second, not only when some process next creates a node (docs/operations.md).
     let mut last_cleanup = std::time::Instant::now();
@@ -130,6 +134,23 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
                 1e9 / cfg.period_ns as f64
             );
             announced = true;
+        }
+        // Once per rest episode: why the arm rests, when it is not what a client asked for.
+        let resting = newest.mode == ipc::Mode::Rest as u32;
+        let unasked = matches!(
+            newest.rest_reason,
+            ipc::rest_reason::FEATURE_STALE
+                | ipc::rest_reason::UNCERTAIN
+                | ipc::rest_reason::FEATURE_INVALID
+                | ipc::rest_reason::FAULT
+        );
+        if resting && unasked && newest.rest_reason != logged_rest && newest.target_set == 1 {
+            if let Some(why) = ipc::explain::rest(&newest) {
+                eprintln!("handeyed: resting: {why}");
+            }
+            logged_rest = newest.rest_reason;
+        } else if !resting {
+            logged_rest = ipc::rest_reason::NONE;
         }
         if let Some(n) = &sd.notifier {
             let serving = announced

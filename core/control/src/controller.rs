@@ -7,14 +7,14 @@
 //! applied between ticks with [`Controller::set_target`], [`Controller::stop`] and
 //! [`Controller::start_collect`].
 
-use crate::estimator::{Estimator, Gate, Rejection};
+use crate::estimator::{EstimatorParams, FeatureFilter, FrameGate, FrameTiming, Gate, Rejection};
 use crate::exploration::{CollectParams, Exploration};
 use crate::generator::{GeneratorParams, Regime, VelocityGenerator};
 use crate::mapping::{InverseMapping, Observation};
 use handeye_contract::ipc::{
     rest_reason, validity, CommandMode, FeatureSample, Mode, Status, TrainingSample,
 };
-use handeye_contract::vec3::{clamp_norm, is_finite, norm, sub, V3};
+use handeye_contract::vec3::{clamp_norm, is_finite, norm, scale, sub, V3};
 
 /// The controller's parameters (`handeye-config` builds them from the daemon's config).
 #[derive(Debug, Clone, PartialEq)]
@@ -27,8 +27,20 @@ pub struct ControllerParams {
     pub max_accel: f64,
     /// m/s.
     pub max_speed: f64,
-    /// ns.
+    /// Hard cap on the newest frame's age, ns (the derived freshness limit never exceeds it).
     pub max_feature_age_ns: u64,
+    /// How long missing frames are bridged on the filter's prediction, ns.
+    pub max_dropout_ns: u64,
+    /// The loop rests once the predicted feature's standard deviation exceeds this.
+    pub max_uncertainty: f64,
+    /// Gain of the feed-forward of the estimated disturbance acceleration (0: none, 1: full).
+    pub feedforward: f64,
+    /// Time constant of the low-pass on the fed-forward disturbance, s.
+    pub feedforward_time_s: f64,
+    /// The feature filter.
+    pub estimator: EstimatorParams,
+    /// Feature units per normalised image unit (reported in the status).
+    pub unit_scale: f64,
     /// Subtract f(s, 0, 0).
     pub cancel_bias: bool,
     /// Sample gate.
@@ -83,7 +95,19 @@ struct Collect {
 pub struct Controller<M: InverseMapping> {
     p: ControllerParams,
     mapping: Option<M>,
-    est: Estimator,
+    gate: FrameGate,
+    filter: FeatureFilter,
+    timing: FrameTiming,
+    /// The last frame's command came from the mapping's own observe (p-IBVS, exploration): held
+    /// until the next frame, and not known to the filter.
+    observed: bool,
+    /// The planned feature acceleration of this tick, before limiting (0 when not planned).
+    planned: V3,
+    sigma: f64,
+    bridging: bool,
+    rejections: [u64; 5],
+    /// The disturbance fed forward: the filter's, low-passed.
+    ff: V3,
     gen: VelocityGenerator,
     target: Option<V3>,
     stopped: bool,
@@ -122,7 +146,15 @@ impl<M: InverseMapping> Controller<M> {
         };
         Self {
             gen: VelocityGenerator::new(p.generator),
-            est: Estimator::new(gate),
+            gate: FrameGate::new(gate),
+            filter: FeatureFilter::new(p.estimator),
+            timing: FrameTiming::new(p.max_feature_age_ns, p.max_dropout_ns),
+            observed: false,
+            planned: [0.0; 3],
+            sigma: 0.0,
+            bridging: false,
+            rejections: [0; 5],
+            ff: [0.0; 3],
             p,
             mapping,
             target: None,
@@ -155,6 +187,12 @@ impl<M: InverseMapping> Controller<M> {
     /// True when a mapping is loaded (tracking possible).
     pub fn has_mapping(&self) -> bool {
         self.mapping.is_some()
+    }
+
+    /// The newest frame may be this old before the loop rests; frames older on arrival are
+    /// rejected as old (derived from the measured camera, capped by the configuration).
+    pub fn freshness_limit_ns(&self) -> u64 {
+        self.timing.limit_ns()
     }
 
     /// Parameters.
@@ -204,21 +242,26 @@ impl<M: InverseMapping> Controller<M> {
     }
 
     fn ingest(&mut self, f: &FeatureSample, now_ns: u64) -> (bool, Option<Rejection>) {
-        // A repeated `seq` is rejected and counted like a reordered one: the daemon's subscriber
-        // only hands over newly received samples, so a repeat means the plant sent it twice.
-        let mut check = self.est.check(f, now_ns);
-        if check == Err(Rejection::Reordered) && self.is_stale(now_ns) {
+        // A repeated `seq` is rejected and counted as out of order: the daemon's subscriber only
+        // hands over newly received samples, so a repeat means the plant sent it twice.
+        let limit = self.timing.limit_ns();
+        let mut check = self.gate.check(f, now_ns, limit);
+        if check == Err(Rejection::OutOfOrder) && self.is_stale(now_ns) {
             // A restarted plant counts from 1 again: accept once the old stream is stale.
-            self.est.reset_all();
-            check = self.est.check(f, now_ns);
+            self.gate.reset();
+            self.timing.restart();
+            check = self.gate.check(f, now_ns, limit);
         }
         if let Err(r) = check {
             self.rejected += 1;
+            self.rejections[r.index()] += 1;
             return (false, Some(r));
         }
+        self.gate.pass(f);
+        self.timing.frame(f.capture_time_ns, now_ns);
         self.last_frame_ns = Some(f.capture_time_ns);
         if f.valid != validity::VALID {
-            self.est.skip_invalid(f);
+            self.filter.reset();
             self.last_valid = false;
             return (false, None);
         }
@@ -231,7 +274,7 @@ impl<M: InverseMapping> Controller<M> {
     fn is_stale(&self, now_ns: u64) -> bool {
         match self.last_frame_ns {
             None => true,
-            Some(t) => now_ns.saturating_sub(t) > self.p.max_feature_age_ns,
+            Some(t) => now_ns.saturating_sub(t) > self.timing.limit_ns(),
         }
     }
 
@@ -281,15 +324,14 @@ impl<M: InverseMapping> Controller<M> {
         }
         let stale = self.is_stale(now_ns);
         let mut sample = None;
+        self.planned = [0.0; 3];
+        self.bridging = false;
         let accel = if stale || !self.last_valid {
-            if let (true, Some(f)) = (new_frame, newest) {
-                // Passed the gate but already too old to use: it still advances the sequence
-                // and capture-time guard, so that no frame captured before it is taken next.
-                self.est.skip_invalid(f);
-            }
-            self.est.reset();
+            self.filter.reset();
+            self.ff = [0.0; 3];
             self.gen.reset();
             self.feature_ok = false;
+            self.observed = false;
             if let Some(c) = self.collect.as_mut() {
                 c.filled = 0;
             }
@@ -299,23 +341,28 @@ impl<M: InverseMapping> Controller<M> {
                 rest_reason::FEATURE_INVALID
             })
         } else {
-            let est = if new_frame {
-                let f = newest.copied().unwrap_or_default();
-                let e = self.est.accept(&f);
-                self.feature = e.s;
-                self.feature_ok = true;
-                Some(e)
-            } else {
-                None
+            let frame = match (new_frame, newest) {
+                (true, Some(f)) => {
+                    let dt = if self.filter.frames() == 0 {
+                        0.0
+                    } else {
+                        f.capture_time_ns.saturating_sub(self.filter.time_ns()) as f64 * 1e-9
+                    };
+                    self.filter.update(f.capture_time_ns, f.feature);
+                    self.feature = f.feature;
+                    self.feature_ok = true;
+                    Some((f.feature, dt))
+                }
+                _ => None,
             };
             if self.collect.is_some() {
-                self.collect_step(now_ns, est.map(|e| (e.s, e.dt)), &mut sample)
+                self.collect_step(now_ns, frame, &mut sample)
             } else if let (Some(target), true) = (self.target, self.mapping.is_some()) {
-                match est {
-                    Some(e) if e.frames >= 2 => self.track(target, e.s, e.v, e.dt, e.frames),
-                    Some(_) => self.rest(rest_reason::WARMING_UP),
-                    None if self.mode == Mode::Track => self.held_accel,
-                    None => [0.0; 3],
+                if self.filter.frames() < 3 {
+                    self.ff = [0.0; 3];
+                    self.rest(rest_reason::WARMING_UP)
+                } else {
+                    self.track(target, now_ns, frame.is_some())
                 }
             } else {
                 self.rest(if self.stopped {
@@ -327,7 +374,21 @@ impl<M: InverseMapping> Controller<M> {
                 })
             }
         };
+        let raw = accel;
         let accel = self.limit(accel);
+        // The filter learns what feature acceleration was asked for: the plan, scaled as the
+        // command was by the limits (0 at rest, and when the mapping commanded by itself).
+        let u = if self.mode == Mode::Track && !self.observed {
+            let (n_raw, n_cmd) = (norm(raw), norm(accel));
+            if n_raw > n_cmd && n_raw > 0.0 {
+                scale(self.planned, n_cmd / n_raw)
+            } else {
+                self.planned
+            }
+        } else {
+            [0.0; 3]
+        };
+        self.filter.command(now_ns, if is_finite(u) { u } else { [0.0; 3] });
         let mode = match self.mode {
             Mode::Rest => CommandMode::Rest,
             Mode::Track => CommandMode::Track,
@@ -348,37 +409,84 @@ impl<M: InverseMapping> Controller<M> {
         }
     }
 
-    fn track(&mut self, target: V3, s: V3, v: V3, dt: f64, frames: u32) -> V3 {
-        let e = sub(s, target);
+    fn track(&mut self, target: V3, now_ns: u64, new_frame: bool) -> V3 {
         let hand_speed = norm(self.hand_vel);
         let cancel = self.p.cancel_bias;
-        let obs = Observation {
-            time_ns: self.feature_capture_ns,
-            s,
-            v,
-            first: frames <= 2,
-            hand_pos: self.history.at(self.feature_capture_ns),
-            hand_vel: self.hand_vel,
-            error: e,
-        };
         let Some(m) = self.mapping.as_mut() else {
             return self.rest(rest_reason::FAULT);
         };
-        // A mapping may command this frame itself (exploration, p-ibvs): regime 0.
-        let (a, regime) = match m.observe(&obs) {
-            Some(a) => (a, 0),
-            None => {
-                let plan = self.gen.plan(e, v, hand_speed, dt);
-                let mut a = m.map(s, v, plan.accel);
-                if cancel && m.has_bias() {
-                    let b = m.map(s, [0.0; 3], [0.0; 3]);
-                    a = sub(a, b);
+        if new_frame {
+            let post = self.filter.posterior();
+            // Online identification (Broyden) pairs the measured feature change with the hand's
+            // motion: it sees the frame itself, since the filter's state lags whatever the
+            // mapping gets wrong (and, while it commands by itself, all of its motion). The
+            // velocity is the filter's.
+            let s = self.feature;
+            let obs = Observation {
+                time_ns: self.feature_capture_ns,
+                s,
+                v: post.v,
+                first: self.filter.frames() <= 3,
+                hand_pos: self.history.at(self.feature_capture_ns),
+                hand_vel: self.hand_vel,
+                error: sub(s, target),
+            };
+            // A mapping may command this frame itself (exploration, p-ibvs): regime 0, held
+            // until the next frame.
+            match m.observe(&obs) {
+                Some(a) => {
+                    self.observed = true;
+                    return self.tracking(a, 0);
                 }
-                (a, plan.regime as u32)
+                None => self.observed = false,
             }
+        } else if self.observed {
+            return self.held_accel;
+        }
+        // Plan on the state predicted to this instant: latency compensated, and between frames
+        // on the prediction.
+        let pred = self.filter.predict(now_ns);
+        self.sigma = pred.sigma;
+        self.bridging = self
+            .timing
+            .overdue(now_ns.saturating_sub(self.feature_capture_ns));
+        if pred.sigma > self.p.max_uncertainty {
+            self.gen.reset();
+            return self.rest(rest_reason::UNCERTAIN);
+        }
+        let e = sub(pred.s, target);
+        let plan = self.gen.plan(e, pred.v, hand_speed, self.cycle_dt);
+        // Feed-forward of the disturbance (the object's own feature acceleration and what the
+        // mapping did not realise), low-passed so that this disturbance-observer loop stays
+        // slower than the servo loop whatever the mapping's error: docs/method.md §3.
+        let w = self.cycle_dt / (self.p.feedforward_time_s + self.cycle_dt);
+        for i in 0..3 {
+            self.ff[i] += w * (pred.d[i] - self.ff[i]);
+        }
+        // A trained or calibrated mapping's error is absorbed by the disturbance state and fed
+        // forward; an online estimate (Broyden) gets no feed-forward, and the filter is told
+        // its input is uncertain instead (docs/method.md §3).
+        let (gain, kappa) = if m.feedforward() {
+            (self.p.feedforward, 0.0)
+        } else {
+            (0.0, self.p.estimator.input_uncertainty)
         };
+        self.filter.set_input_uncertainty(kappa);
+        let wanted = sub(plan.accel, scale(self.ff, gain));
+        let mut a = m.map(pred.s, pred.v, wanted);
+        if cancel && m.has_bias() {
+            let b = m.map(pred.s, [0.0; 3], [0.0; 3]);
+            a = sub(a, b);
+        }
+        self.planned = wanted;
+        self.feature = pred.s;
+        self.tracking(a, plan.regime as u32)
+    }
+
+    fn tracking(&mut self, a: V3, regime: u32) -> V3 {
         if !is_finite(a) {
             self.faults += 1;
+            self.planned = [0.0; 3];
             return self.rest(rest_reason::FAULT);
         }
         self.mode = Mode::Track;
@@ -542,6 +650,19 @@ impl<M: InverseMapping> Controller<M> {
             rt_cpu: -1,
             trigger: 0,
             dropped: 0,
+            frame_interval_us: self.timing.interval_ns() / 1000,
+            camera_latency_us: self.timing.latency_ns() / 1000,
+            freshness_limit_us: self.timing.limit_ns() / 1000,
+            prediction_sigma: if self.mode == Mode::Track {
+                self.sigma
+            } else {
+                0.0
+            },
+            feature_noise: self.filter.noise(),
+            rejected_by_reason: self.rejections,
+            bridging: (self.mode == Mode::Track && self.bridging) as u32,
+            reserved5: 0,
+            unit_scale: self.p.unit_scale,
         }
     }
 

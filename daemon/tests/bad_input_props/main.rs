@@ -48,7 +48,7 @@ const FUTURE_TOLERANCE_NS: u64 = 1_000_000;
 struct Coverage {
     inputs: u64,
     /// Rejections by kind: non-finite, out of range, reordered, bad time.
-    rejected: [u64; 4],
+    rejected: [u64; 5],
     mapping_calls: u64,
     track_commands: u64,
     collect_commands: u64,
@@ -95,6 +95,7 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
             Req::Stop => ctl.stop(),
             Req::Collect(n, seed) => ctl.start_collect(n, seed),
         }
+        m.max_age_ns = ctl.freshness_limit_ns();
         let f = sample(st, &m, now, target, c.near);
         let expected = f.as_ref().and_then(|f| m.take(f, now));
         {
@@ -114,8 +115,9 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
             cov.rejected[match r {
                 Rejection::NonFinite => 0,
                 Rejection::OutOfRange => 1,
-                Rejection::Reordered => 2,
-                Rejection::BadTime => 3,
+                Rejection::OutOfOrder => 2,
+                Rejection::Future => 3,
+                Rejection::Old => 4,
             }] += 1;
         }
         match out.mode {
@@ -282,23 +284,30 @@ fn regression_repeated_seq_is_rejected_and_counted() {
     assert_eq!(out.rejected, None);
     let t1 = t0 + 1_000_000;
     let out = ctl.tick(t1, Some(&frame(7, t1, [0.3, 0.0, 0.1])));
-    assert_eq!(out.rejected, Some(Rejection::Reordered));
+    assert_eq!(out.rejected, Some(Rejection::OutOfOrder));
     assert_eq!(ctl.status().rejected_features, 1);
+    assert_eq!(ctl.status().rejected_by_reason, [0, 0, 0, 0, 1]);
 }
 
 /// Bug: a valid frame that passed the gate but was already older than the maximum age did not
-/// advance the capture-time guard, so a later frame captured before it was accepted.
+/// advance the capture-time guard, so a later frame captured before it was accepted. Since
+/// contract 5 such a frame is rejected as old, and so is anything captured before it; a frame
+/// captured before the last one taken is out of order.
 #[test]
 fn regression_stale_frame_advances_the_capture_time_guard() {
     let (cfg, mut ctl, _) = plain_controller();
     let now = 1_000_000_000_000u64;
     let old = now - 2 * cfg.max_feature_age_ns;
     let out = ctl.tick(now, Some(&frame(3, old, [0.0, 0.0, 0.1])));
-    assert_eq!(out.rejected, None);
-    // A newer seq captured before the accepted frame: bad time.
+    assert_eq!(out.rejected, Some(Rejection::Old));
     let out = ctl.tick(now + 1_000_000, Some(&frame(4, old - 1, [0.0, 0.0, 0.1])));
-    assert_eq!(out.rejected, Some(Rejection::BadTime));
-    assert_eq!(ctl.status().rejected_features, 1);
+    assert_eq!(out.rejected, Some(Rejection::Old));
+    let out = ctl.tick(now + 2_000_000, Some(&frame(5, now, [0.0, 0.0, 0.1])));
+    assert_eq!(out.rejected, None);
+    let out = ctl.tick(now + 3_000_000, Some(&frame(6, now - 1, [0.0, 0.0, 0.1])));
+    assert_eq!(out.rejected, Some(Rejection::OutOfOrder));
+    assert_eq!(ctl.status().rejected_features, 3);
+    assert_eq!(ctl.status().rejected_by_reason, [0, 0, 2, 0, 1]);
 }
 
 /// Bug: with the dead-reckoned hand speed above `limits.max_speed` (for instance right after a

@@ -11,6 +11,8 @@ pub(super) struct Model {
     /// Capture time of the newest frame taken (valid or invalid).
     pub(super) last_frame: Option<u64>,
     pub(super) rejected: u64,
+    /// The freshness limit in force (the controller derives it from the measured camera and
+    /// reports it; the model takes it from there).
     pub(super) max_age_ns: u64,
     pub(super) max_abs_xy: f64,
     pub(super) max_z: f64,
@@ -30,12 +32,10 @@ impl Model {
             (self.last_seq, self.last_time) = (0, 0);
         }
         let (last_seq, last_time) = (self.last_seq, self.last_time);
-        let outcome = if f.seq <= last_seq {
-            Some(Rejection::Reordered)
-        } else if f.capture_time_ns > now.saturating_add(FUTURE_TOLERANCE_NS)
-            || (last_time != 0 && f.capture_time_ns <= last_time)
-        {
-            Some(Rejection::BadTime)
+        let outcome = if f.seq <= last_seq || (last_time != 0 && f.capture_time_ns <= last_time) {
+            Some(Rejection::OutOfOrder)
+        } else if f.capture_time_ns > now.saturating_add(FUTURE_TOLERANCE_NS) {
+            Some(Rejection::Future)
         } else if f.valid == validity::VALID && !is_finite(f.feature) {
             Some(Rejection::NonFinite)
         } else if f.valid == validity::VALID
@@ -45,6 +45,9 @@ impl Model {
                 || f.feature[2] > self.max_z)
         {
             Some(Rejection::OutOfRange)
+        } else if now.saturating_sub(f.capture_time_ns) > self.max_age_ns {
+            // Older on arrival than the freshness limit in force.
+            Some(Rejection::Old)
         } else {
             None
         };

@@ -4,6 +4,7 @@
 //! d2 = 0.001, H = 40) and otherwise what `docs/method.md` argues for. Every key is documented in
 //! `config/README.md`.
 
+pub mod estimator;
 mod mapping;
 mod raw;
 pub use mapping::{load_mapping, validate_mapping, MappingError};
@@ -112,6 +113,10 @@ pub use handeye_control::exploration::CollectParams;
 /// The validated daemon configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DaemonConfig {
+    /// The feature estimator (`[estimator]`), in feature units.
+    pub estimator: estimator::EstimatorSettings,
+    /// Feature units per normalised image unit.
+    pub unit_scale: f64,
     /// The file it came from (or `<defaults>`).
     pub source: String,
     /// IPC instance.
@@ -254,6 +259,19 @@ impl RawDaemonConfig {
         }
         let max_abs_xy = c.positive("features.max_abs_xy", f.max_abs_xy, 1e6)?;
         let max_z = c.positive("features.max_z", f.max_z, 1e6)?;
+        // Feature-unit keys are written in normalised units; the scale makes them the plant's.
+        let unit_scale = estimator::unit_scale(&c, f.unit_scale)?;
+        let estimator = self.estimator.validate(&c, unit_scale, period_ns as f64 * 1e-9)?;
+        let (target_min, target_max) = (
+            target_min.map(|x| x * unit_scale),
+            target_max.map(|x| x * unit_scale),
+        );
+        let (max_abs_xy, max_z) = (max_abs_xy * unit_scale, max_z * unit_scale);
+        let mut generator = generator;
+        generator.d1 *= unit_scale;
+        generator.d2 *= unit_scale;
+        generator.max_feature_speed *= unit_scale;
+        generator.speed_ramp *= unit_scale;
         let k = &self.collect;
         let collect = CollectParams {
             half_extent: c.positive("collect.half_extent", k.half_extent, 10.0)?,
@@ -328,6 +346,8 @@ impl RawDaemonConfig {
             },
         };
         Ok(DaemonConfig {
+            estimator,
+            unit_scale,
             source: file.into(),
             ipc,
             period_ns,
@@ -399,6 +419,12 @@ impl From<&DaemonConfig> for ControllerParams {
             max_accel: c.max_accel,
             max_speed: c.max_speed,
             max_feature_age_ns: c.max_feature_age_ns,
+            max_dropout_ns: c.estimator.max_dropout_ns,
+            max_uncertainty: c.estimator.max_uncertainty,
+            feedforward: c.estimator.feedforward,
+            feedforward_time_s: c.estimator.feedforward_time_s,
+            estimator: c.estimator.filter,
+            unit_scale: c.unit_scale,
             cancel_bias: c.cancel_bias,
             max_abs_xy: c.max_abs_xy,
             max_z: c.max_z,

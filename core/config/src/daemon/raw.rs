@@ -24,6 +24,8 @@ pub struct RawDaemonConfig {
     pub mapping: RawMapping,
     /// `[features]`.
     pub features: RawFeatures,
+    /// `[estimator]`.
+    pub estimator: super::estimator::RawEstimator,
     /// `[collect]`.
     pub collect: RawCollect,
     /// `[rt]`.
@@ -38,7 +40,8 @@ pub struct RawDaemonConfig {
 pub struct RawServo {
     /// Loop rate, Hz.
     pub rate_hz: f64,
-    /// Newest feature older than this (ms) → arm to rest, plant reported lost.
+    /// Cap on the newest feature's age (ms); the freshness limit derived from the measured
+    /// camera never exceeds it.
     pub max_feature_age_ms: f64,
     /// Rate of the status topic, Hz.
     pub status_rate_hz: f64,
@@ -148,7 +151,7 @@ impl Default for RawServo {
     fn default() -> Self {
         Self {
             rate_hz: 1000.0,
-            max_feature_age_ms: 50.0,
+            max_feature_age_ms: 500.0,
             status_rate_hz: 20.0,
             trigger: ServoTrigger::FixedRate,
             frame_wait: None,
@@ -337,15 +340,20 @@ pub struct RawFeatures {
     pub max_abs_xy: f64,
     /// Incoming features with z outside (0, max_z] are rejected as corrupt.
     pub max_z: f64,
+    /// Feature units per normalised image unit: 1 for normalised features, the focal length in
+    /// pixels for pixel features. Every feature-unit key is written in normalised units and
+    /// multiplied by it.
+    pub unit_scale: f64,
 }
 
 impl Default for RawFeatures {
     fn default() -> Self {
         Self {
-            target_min: [-0.8, -0.8, 0.02],
-            target_max: [0.8, 0.8, 0.5],
+            target_min: [-2.0, -2.0, 0.02],
+            target_max: [2.0, 2.0, 0.5],
             max_abs_xy: 10.0,
             max_z: 10.0,
+            unit_scale: 1.0,
         }
     }
 }

@@ -8,6 +8,7 @@
 
 use iceoryx2::prelude::*;
 
+pub mod explain;
 mod ports;
 pub use ports::*;
 
@@ -15,7 +16,7 @@ pub use ports::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 4;
+pub const CONTRACT_VERSION: u32 = 5;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -310,8 +311,12 @@ pub mod rest_reason {
     pub const COLLECT_DONE: u32 = 6;
     /// The daemon is shutting down.
     pub const SHUTDOWN: u32 = 7;
-    /// Tracking, but waiting for a second valid frame to estimate the feature velocity.
+    /// Tracking, but waiting for a third valid frame to estimate the feature velocity and
+    /// acceleration.
     pub const WARMING_UP: u32 = 8;
+    /// Frames are missing and the feature predicted across the gap has grown too uncertain
+    /// (contract 5).
+    pub const UNCERTAIN: u32 = 9;
 
     /// Name used by the CLI and JSON.
     pub fn name(v: u32) -> &'static str {
@@ -325,6 +330,7 @@ pub mod rest_reason {
             COLLECT_DONE => "collect-done",
             SHUTDOWN => "shutdown",
             WARMING_UP => "warming-up",
+            UNCERTAIN => "prediction-uncertain",
             _ => "unknown",
         }
     }
@@ -385,6 +391,31 @@ pub struct Status {
     /// Training samples the servo loop dropped because the bounded queue to the sample
     /// publisher was full (status snapshots are superseded, not counted).
     pub dropped: u64,
+    // --- contract 5 ---
+    /// The camera's frame interval as measured from the capture times, microseconds (0: not
+    /// measured yet).
+    pub frame_interval_us: u64,
+    /// The camera's latency as measured (age of a frame when the loop first saw it),
+    /// microseconds (0: not measured yet).
+    pub camera_latency_us: u64,
+    /// The newest frame may be this old before the loop rests (latency + interval + the allowed
+    /// dropout, capped by `servo.max_feature_age_ms`), microseconds.
+    pub freshness_limit_us: u64,
+    /// Standard deviation of the feature predicted to the last command (largest axis), feature
+    /// units (0 when not tracking).
+    pub prediction_sigma: f64,
+    /// The measurement noise the estimator uses (measured when `estimator.adapt_noise`), per
+    /// axis, feature units.
+    pub feature_noise: [f64; 3],
+    /// Rejected frames by reason: non-finite, out of range, old (older on arrival than the
+    /// freshness limit), from the future, out of order. They sum to `rejected_features`.
+    pub rejected_by_reason: [u64; 5],
+    /// 1 while the loop tracks on the prediction because a frame is overdue (a dropout).
+    pub bridging: u32,
+    /// Reserved, 0.
+    pub reserved5: u32,
+    /// Feature units per normalised image unit (`features.unit_scale`; 1: normalised).
+    pub unit_scale: f64,
 }
 
 /// Bits of [`Status::rt_flags`]: which real-time measures are in force.

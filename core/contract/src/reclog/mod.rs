@@ -25,8 +25,13 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, Status, Tick, CONTRACT_VER
 
 /// Wire contract versions whose recorded payloads (`FeatureSample`, `Command`, `Status`,
 /// `GroundTruth`, `Tick`) have this build's layouts, and which the reader therefore accepts:
-/// version 4 changed only the latency reports, which are not recorded.
-pub const READABLE_CONTRACTS: &[u32] = &[3, 4];
+/// version 4 changed only the latency reports, which are not recorded; version 5 appended fields
+/// to `Status`, so a recording of 3 or 4 holds shorter `Status` payloads ([`STATUS_V4_SIZE`]
+/// bytes), read with the new fields zero.
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5];
+
+/// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
+pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us);
 use crossbeam_channel::{bounded, RecvTimeoutError, Sender, TrySendError};
 use std::fs::File;
 use std::io::{BufReader, Read, Write};
@@ -162,6 +167,17 @@ impl Le for f64 {
     }
 }
 
+impl Le for [u64; 5] {
+    fn put(&self, b: &mut [u8]) {
+        for (i, v) in self.iter().enumerate() {
+            v.put(&mut b[8 * i..]);
+        }
+    }
+    fn get(b: &[u8]) -> Self {
+        std::array::from_fn(|i| u64::get(&b[8 * i..]))
+    }
+}
+
 impl Le for [f64; 3] {
     fn put(&self, b: &mut [u8]) {
         for (i, v) in self.iter().enumerate() {
@@ -235,6 +251,15 @@ le_struct!(Status {
     rt_cpu,
     trigger,
     dropped,
+    frame_interval_us,
+    camera_latency_us,
+    freshness_limit_us,
+    prediction_sigma,
+    feature_noise,
+    rejected_by_reason,
+    bridging,
+    reserved5,
+    unit_scale,
 });
 le_struct!(GroundTruth {
     step,
@@ -336,7 +361,13 @@ impl Item {
         Some(match k {
             kind::FEATURES => Item::Features(Le::get(b)),
             kind::COMMAND => Item::Command(Le::get(b)),
-            kind::STATUS => Item::Status(Le::get(b)),
+            kind::STATUS => {
+                // An older, shorter Status: the appended fields read as zero.
+                let mut full = [0u8; size_of::<Status>()];
+                let n = b.len().min(full.len());
+                full[..n].copy_from_slice(&b[..n]);
+                Item::Status(Le::get(&full))
+            }
             kind::GROUND_TRUTH => Item::GroundTruth(Le::get(b)),
             kind::TICK => Item::Tick(Le::get(b)),
             kind::END => Item::End(Le::get(b)),

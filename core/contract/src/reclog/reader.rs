@@ -192,7 +192,10 @@ impl LogReader {
                 }
             }
             if let Some(ours) = payload_size(k) {
-                if size as usize != ours {
+                let older_status = k == kind::STATUS
+                    && contract_version < 5
+                    && size as usize == super::STATUS_V4_SIZE;
+                if size as usize != ours && !older_status {
                     return Err(corrupt(
                         off,
                         format!(

@@ -54,6 +54,15 @@ fn items() -> Vec<Item> {
         rt_cpu: -1,
         trigger: 3,
         dropped: 27,
+        frame_interval_us: 28,
+        camera_latency_us: 29,
+        freshness_limit_us: 30,
+        prediction_sigma: 31.0,
+        feature_noise: [32.0, 33.0, 34.0],
+        rejected_by_reason: [35, 36, 37, 38, 39],
+        bridging: 1,
+        reserved5: 0,
+        unit_scale: 40.0,
     };
     let g = GroundTruth {
         step: 1,
@@ -314,8 +323,8 @@ fn bad_files_give_errors_naming_file_offset_and_reason() {
     let e = err(&v);
     assert!(e.contains("contract version 2"), "{e}");
     let mut v = full.clone();
-    v[12] = 5;
-    assert!(err(&v).contains("contract version 5"));
+    v[12] = 6;
+    assert!(err(&v).contains("contract version 6"));
     // Version 3 recorded the same payload layouts (4 changed only the latency reports).
     let mut v = full.clone();
     v[12] = 3;

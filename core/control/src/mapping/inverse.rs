@@ -23,6 +23,15 @@ pub trait InverseMapping {
     fn has_bias(&self) -> bool {
         true
     }
+
+    /// True when the controller may feed the estimated disturbance forward
+    /// (`estimator.feedforward`). A mapping that identifies the Jacobian online from the hand's
+    /// motion and the feature change says false: with the feed-forward the hand cancels the
+    /// object's motion, the feature barely changes while the hand moves, and the estimate is
+    /// driven toward zero (`docs/method.md` §3).
+    fn feedforward(&self) -> bool {
+        true
+    }
 }
 
 /// What the controller knows at a new tracked frame, for [`InverseMapping::observe`].

@@ -198,6 +198,11 @@ impl InverseMapping for Mapping {
     fn has_bias(&self) -> bool {
         matches!(self, Self::Network(_))
     }
+
+    #[inline]
+    fn feedforward(&self) -> bool {
+        !matches!(self, Self::Broyden(_) | Self::DynamicBroyden(_))
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,145 @@
+use super::*;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const MS: u64 = 1_000_000;
+
+fn params(noise: f64, adapt: bool) -> EstimatorParams {
+    EstimatorParams {
+        noise: [noise; 3],
+        adapt_noise: adapt,
+        noise_window_s: 4.0,
+        noise_floor: 1e-7,
+        process_noise: 1e-5,
+        input_uncertainty: 0.3,
+        initial_velocity: 1.0,
+        initial_disturbance: 10.0,
+        input_capacity: 2048,
+    }
+}
+
+/// Standard normal by Box–Muller.
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+#[test]
+fn tracks_a_constant_acceleration_exactly_and_predicts_through_latency() {
+    let mut f = FeatureFilter::new(params(1e-6, false));
+    let truth = |t: f64| [0.1 + 0.2 * t + 0.15 * t * t, -0.3 * t, 0.1 - 0.05 * t * t];
+    for k in 0..200u64 {
+        let t = k * 20 * MS;
+        f.update(t, truth(t as f64 * 1e-9));
+    }
+    // 40 ms after the last capture (latency): the prediction is the trajectory.
+    let last = 199 * 20 * MS;
+    let p = f.predict(last + 40 * MS);
+    let want = truth((last + 40 * MS) as f64 * 1e-9);
+    for i in 0..3 {
+        assert!((p.s[i] - want[i]).abs() < 1e-6, "{:?} vs {want:?}", p.s);
+    }
+    assert!((p.d[0] - 0.3).abs() < 1e-3 && (p.d[2] + 0.1).abs() < 1e-3, "{:?}", p.d);
+    assert!((p.v[1] + 0.3).abs() < 1e-4, "{:?}", p.v);
+}
+
+#[test]
+fn replays_the_commanded_inputs_between_frames() {
+    // s'' = u: a double integrator driven by commands that change every millisecond, seen by a
+    // 50 Hz camera with 30 ms latency. The filter knows u, so d stays 0 and the prediction to
+    // "now" is exact although the newest frame is 30-50 ms old.
+    let mut f = FeatureFilter::new(params(1e-6, false));
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (mut s, mut v) = (0.0f64, 0.0f64);
+    let mut frames: Vec<(u64, f64)> = Vec::new();
+    let mut worst: f64 = 0.0;
+    for k in 0..3000u64 {
+        let now = k * MS;
+        if k % 20 == 0 {
+            frames.push((now, s));
+        }
+        while let Some(&(tc, z)) = frames.first() {
+            if tc + 30 * MS > now {
+                break;
+            }
+            f.update(tc, [z; 3]);
+            frames.remove(0);
+        }
+        if f.frames() >= 3 && k > 500 {
+            let p = f.predict(now);
+            worst = worst.max((p.s[0] - s).abs()).max((p.v[0] - v).abs() * 1e-2);
+        }
+        let u: f64 = rng.random_range(-1.0..1.0);
+        f.command(now, [u; 3]);
+        s += v * 1e-3 + 0.5 * u * 1e-6;
+        v += u * 1e-3;
+    }
+    assert!(worst < 1e-6, "prediction error {worst:e}");
+}
+
+#[test]
+fn smooths_noise_and_adapts_the_noise_to_what_the_camera_gives() {
+    for (true_noise, prior) in [(6e-4, 6e-4), (6e-4, 2e-4), (1e-4, 6e-4)] {
+        let mut f = FeatureFilter::new(params(prior, true));
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut sq, mut n) = (0.0, 0);
+        for k in 0..1500u64 {
+            let z = [0.1 + true_noise * gauss(&mut rng); 3];
+            f.update(k * 20 * MS, z);
+            if k > 500 {
+                sq += (f.posterior().s[0] - 0.1).powi(2);
+                n += 1;
+            }
+        }
+        let rms = (sq / n as f64).sqrt();
+        assert!(rms < 0.5 * true_noise, "static rms {rms:e} at noise {true_noise:e}");
+        let seen = f.noise()[0];
+        assert!(
+            (seen / true_noise - 1.0).abs() < 0.25,
+            "noise estimate {seen:e} for {true_noise:e} (prior {prior:e})"
+        );
+    }
+}
+
+#[test]
+fn an_ideal_camera_drives_the_noise_to_the_floor() {
+    let mut f = FeatureFilter::new(params(6e-4, true));
+    for k in 0..1000u64 {
+        let t = k as f64 * 0.01;
+        // Motion the model holds (constant acceleration): nothing of it is taken for noise.
+        // (An object whose acceleration changes faster than `process_noise` allows would be:
+        // docs/method.md §3.)
+        f.update(k * 10 * MS, [0.05 * t * t, 0.1, 0.1 + 0.01 * t]);
+    }
+    let n = f.noise();
+    assert!(n.iter().all(|&x| x < 1e-5), "{n:?}");
+    // And the prediction 1 s on is bounded in uncertainty by the model.
+    let p = f.predict(f.time_ns() + 1_000 * MS);
+    assert!(p.sigma.is_finite() && p.sigma > 0.0);
+}
+
+
+#[test]
+fn the_noise_estimate_holds_at_every_camera_rate() {
+    for (true_noise, rate) in [(6e-4, 50u64), (6e-4, 100), (1e-4, 30), (6e-4, 15)] {
+        let mut f = FeatureFilter::new(params(6e-4, true));
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut seen = Vec::new();
+        for k in 0..(rate * 60) {
+            f.update(k * 1000 * MS / rate, [0.1 + true_noise * gauss(&mut rng); 3]);
+            if k > rate * 5 {
+                seen.push(f.noise()[0] / true_noise);
+            }
+        }
+        seen.sort_by(f64::total_cmp);
+        let (p5, med, p95) = (
+            seen[seen.len() / 20],
+            seen[seen.len() / 2],
+            seen[seen.len() * 19 / 20],
+        );
+        assert!(
+            (0.75..1.3).contains(&med) && p5 > 0.4 && p95 < 2.0,
+            "{true_noise:e} at {rate} Hz: estimate/true median {med:.3}, p5 {p5:.3}, p95 {p95:.3}"
+        );
+    }
+}

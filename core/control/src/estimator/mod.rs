@@ -1,0 +1,23 @@
+//! The feature estimator: the gate that rejects corrupt frames, the measurement of the camera's
+//! frame interval and latency, and a Kalman filter of the feature position, velocity and
+//! disturbance acceleration that predicts the feature to the instant of each command.
+//!
+//! - [`gate`]: rejects a frame that is non-finite, out of range, from the future, out of order,
+//!   or already too old to use, and says why.
+//! - [`timing`]: the camera's frame interval and latency as measured from the frames, and the
+//!   freshness limit that follows from them.
+//! - [`inputs`]: the planned feature accelerations the controller has commanded, kept so that
+//!   the filter can replay them between a frame's capture and now.
+//! - [`kalman`]: the per-axis filter, state [s, v, d] with s'' = u + d.
+//!
+//! `docs/method.md` §3 gives the model, the reasons and how to choose the settings. Pure
+//! arithmetic: [`kalman::FeatureFilter::new`] allocates the input ring; nothing else does.
+
+pub mod gate;
+pub mod inputs;
+pub mod kalman;
+pub mod timing;
+
+pub use gate::{FrameGate, Gate, Rejection};
+pub use kalman::{EstimatorParams, FeatureFilter, Prediction};
+pub use timing::FrameTiming;
