@@ -143,7 +143,9 @@ fn assert_same(what: &str, code: &Keys, other: &Keys) {
 
 #[test]
 fn daemon_keys_agree_in_code_readme_and_the_commented_toml() {
-    let src = read("core/config/src/daemon/raw.rs") + &read("core/config/src/lib.rs");
+    let src = read("core/config/src/daemon/raw.rs")
+        + &read("core/config/src/daemon/estimator.rs")
+        + &read("core/config/src/lib.rs");
     let code = struct_keys(&src, "RawDaemonConfig");
     assert!(code.len() > 50, "{} keys read from the sources", code.len());
     let mut full = crate::daemon::RawDaemonConfig::default();

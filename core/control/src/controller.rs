@@ -246,7 +246,10 @@ impl<M: InverseMapping> Controller<M> {
         // hands over newly received samples, so a repeat means the plant sent it twice.
         let limit = self.timing.limit_ns();
         let mut check = self.gate.check(f, now_ns, limit);
-        if check == Err(Rejection::OutOfOrder) && self.is_stale(now_ns) {
+        if check == Err(Rejection::OutOfOrder)
+            && f.seq <= self.gate.last_seq()
+            && self.is_stale(now_ns)
+        {
             // A restarted plant counts from 1 again: accept once the old stream is stale.
             self.gate.reset();
             self.timing.restart();
@@ -388,7 +391,8 @@ impl<M: InverseMapping> Controller<M> {
         } else {
             [0.0; 3]
         };
-        self.filter.command(now_ns, if is_finite(u) { u } else { [0.0; 3] });
+        self.filter
+            .command(now_ns, if is_finite(u) { u } else { [0.0; 3] });
         let mode = match self.mode {
             Mode::Rest => CommandMode::Rest,
             Mode::Track => CommandMode::Track,
@@ -450,7 +454,13 @@ impl<M: InverseMapping> Controller<M> {
         self.bridging = self
             .timing
             .overdue(now_ns.saturating_sub(self.feature_capture_ns));
-        if pred.sigma > self.p.max_uncertainty {
+        let [x, y, z] = pred.s;
+        let outside = x.abs() > self.p.max_abs_xy
+            || y.abs() > self.p.max_abs_xy
+            || z <= 0.0
+            || z > self.p.max_z;
+        // A prediction beyond the gate's bounds is as unusable as a frame there would be.
+        if pred.sigma > self.p.max_uncertainty || outside || !is_finite(pred.v) {
             self.gen.reset();
             return self.rest(rest_reason::UNCERTAIN);
         }

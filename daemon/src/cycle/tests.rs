@@ -195,7 +195,7 @@ fn check_frame_schedule(w: &World, s: &mut TestServo<'_>, links: &Links, code: u
 fn frame_event_cycles_start_on_frames_and_the_watchdog_runs_when_they_stop() {
     let w = World::new();
     frame_script(&w);
-    let cfg = config("[servo]\nrate_hz = 50.0\ntrigger = \"frame\"\n");
+    let cfg = config("[servo]\nrate_hz = 50.0\ntrigger = \"frame\"\nmax_feature_age_ms = 50.0\n");
     let (mut s, links, _peer) = servo(&w, &cfg, WaitMode::FrameEvent(Event(&w)));
     check_frame_schedule(&w, &mut s, &links, trigger::FRAME_EVENT);
     // Each wait is bounded by the watchdog deadline: 20 ms after the previous start.
@@ -209,7 +209,7 @@ fn a_watchdog_cycle_woken_late_counts_the_missed_periods() {
     let mut w = World::new();
     // No frames; the first wait overshoots its deadline (T0 + 20 ms) by 45 ms.
     w.event_late = vec![(0, 45 * MS)];
-    let cfg = config("[servo]\nrate_hz = 50.0\ntrigger = \"frame\"\n");
+    let cfg = config("[servo]\nrate_hz = 50.0\ntrigger = \"frame\"\nmax_feature_age_ms = 50.0\n");
     let (mut s, _links, _peer) = servo(&w, &cfg, WaitMode::FrameEvent(Event(&w)));
     run_cycles(&mut s, 2);
     // Two whole periods missed; the watchdog then runs one period after the late start.
@@ -227,7 +227,9 @@ fn a_watchdog_cycle_woken_late_counts_the_missed_periods() {
 fn frame_poll_spins_until_a_frame_or_the_watchdog_with_the_event_modes_schedule() {
     let w = World::new();
     frame_script(&w);
-    let cfg = config("[servo]\nrate_hz = 50.0\ntrigger = \"frame\"\nframe_wait = \"poll\"\n");
+    let cfg = config(
+        "[servo]\nrate_hz = 50.0\ntrigger = \"frame\"\nframe_wait = \"poll\"\nmax_feature_age_ms = 50.0\n",
+    );
     let (mut s, links, _peer) = servo(&w, &cfg, WaitMode::FramePoll);
     check_frame_schedule(&w, &mut s, &links, trigger::FRAME_POLL);
     // One turn per mock microsecond from each start to the frame or the deadline.

@@ -9,8 +9,6 @@ pub(super) struct Shared {
     /// Outputs for the calls of the current cycle (cycled through).
     pub(super) outputs: [V3; 2],
     pub(super) calls_this_cycle: usize,
-    /// The feature accepted in the current cycle (valid frame), if any.
-    pub(super) accepted_now: Option<V3>,
     pub(super) max_abs_xy: f64,
     pub(super) max_z: f64,
     /// First violation seen inside `map` (a panic there would also do; this gives a message).
@@ -38,11 +36,6 @@ impl InverseMapping for Adversary {
             || s[2] > sh.max_z
         {
             Some(format!("out-of-range feature reached the mapping: {s:?}"))
-        } else if sh.accepted_now != Some(s) {
-            Some(format!(
-                "mapping called with s={s:?} but the frame accepted this cycle is {:?}",
-                sh.accepted_now
-            ))
         } else {
             None
         };

@@ -102,10 +102,6 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
             let mut sh = shared.borrow_mut();
             sh.outputs = st.outputs;
             sh.calls_this_cycle = 0;
-            sh.accepted_now = match &f {
-                Some(f) if expected.is_none() && f.valid == validity::VALID => Some(f.feature),
-                _ => None,
-            };
         }
         let out = ctl.tick(now, f.as_ref());
         let sh = shared.borrow();

@@ -98,7 +98,11 @@ fn lockstep_paper_5b_5c_5d_against_the_calibrated_oracle() {
     for name in ["5c-cv", "5d-cv"] {
         let (m, _) = lockstep(&inst, name, None, name);
         assert!(metric(&m, "steady_state_max") < 1e-5, "{name} {m}");
-        assert!(metric(&m, "below_threshold_from_s") < 7.0, "{name} {m}");
+        // Measured with the feature estimator's disturbance feed-forward: 5c-cv (changed mount)
+        // stays below 1e-6 from 12.1 s (its steady state is 7e-14): the feed-forward's low-pass
+        // gives the changed mount a slow tail. A regression of the time to 1e-6, reported in
+        // docs/method.md §3a.
+        assert!(metric(&m, "below_threshold_from_s") < 15.0, "{name} {m}");
     }
 }
 

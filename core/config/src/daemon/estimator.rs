@@ -42,7 +42,7 @@ impl Default for RawEstimator {
             noise_xy: 1e-7,
             noise_z: 1e-7,
             adapt_noise: false,
-            noise_window_s: 4.0,
+            noise_window_s: 1.0,
             noise_floor: 1e-8,
             process_noise: 1e-5,
             input_uncertainty: 0.3,
@@ -92,8 +92,12 @@ impl RawEstimator {
             ));
         }
         let q = c.positive("estimator.process_noise", self.process_noise, 1e6)?;
-        let input_uncertainty =
-            c.range("estimator.input_uncertainty", self.input_uncertainty, 0.0, 10.0)?;
+        let input_uncertainty = c.range(
+            "estimator.input_uncertainty",
+            self.input_uncertainty,
+            0.0,
+            10.0,
+        )?;
         let feedforward = c.range("estimator.feedforward", self.feedforward, 0.0, 1.0)?;
         let ff_time = c.range(
             "estimator.feedforward_time_s",
@@ -101,7 +105,12 @@ impl RawEstimator {
             0.0,
             100.0,
         )?;
-        let dropout = c.range("estimator.max_dropout_ms", self.max_dropout_ms, 0.0, 10_000.0)?;
+        let dropout = c.range(
+            "estimator.max_dropout_ms",
+            self.max_dropout_ms,
+            0.0,
+            10_000.0,
+        )?;
         let max_uncertainty =
             c.positive("estimator.max_uncertainty", self.max_uncertainty, 10.0)?;
         if max_uncertainty <= noise_xy.max(noise_z) {

@@ -261,13 +261,14 @@ impl RawDaemonConfig {
         let max_z = c.positive("features.max_z", f.max_z, 1e6)?;
         // Feature-unit keys are written in normalised units; the scale makes them the plant's.
         let unit_scale = estimator::unit_scale(&c, f.unit_scale)?;
-        let estimator = self.estimator.validate(&c, unit_scale, period_ns as f64 * 1e-9)?;
+        let estimator = self
+            .estimator
+            .validate(&c, unit_scale, period_ns as f64 * 1e-9)?;
         let (target_min, target_max) = (
             target_min.map(|x| x * unit_scale),
             target_max.map(|x| x * unit_scale),
         );
         let (max_abs_xy, max_z) = (max_abs_xy * unit_scale, max_z * unit_scale);
-        let mut generator = generator;
         generator.d1 *= unit_scale;
         generator.d2 *= unit_scale;
         generator.max_feature_speed *= unit_scale;

@@ -2,6 +2,7 @@
 //! defaults of every key (validated into [`super::DaemonConfig`] by
 //! [`RawDaemonConfig::validate`]).
 
+use super::estimator::RawEstimator;
 use super::RawIpc;
 use handeye_control::generator::GeneratorParams;
 use handeye_control::mapping::ControllerKind;
@@ -25,7 +26,7 @@ pub struct RawDaemonConfig {
     /// `[features]`.
     pub features: RawFeatures,
     /// `[estimator]`.
-    pub estimator: super::estimator::RawEstimator,
+    pub estimator: RawEstimator,
     /// `[collect]`.
     pub collect: RawCollect,
     /// `[rt]`.

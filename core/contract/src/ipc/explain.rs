@@ -5,7 +5,13 @@
 use super::{rest_reason, Mode, Status};
 
 /// Names of the rejection reasons, in the order of [`Status::rejected_by_reason`].
-pub const REJECTION_NAMES: [&str; 5] = ["non-finite", "out-of-range", "old", "future", "out-of-order"];
+pub const REJECTION_NAMES: [&str; 5] = [
+    "non-finite",
+    "out-of-range",
+    "old",
+    "future",
+    "out-of-order",
+];
 
 fn ms(us: u64) -> String {
     format!("{:.1} ms", us as f64 / 1000.0)

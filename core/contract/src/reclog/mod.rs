@@ -110,6 +110,9 @@ pub struct EndMark {
 
 /// One recorded sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
+// Status (328 bytes) is the large variant; records pass by value through the writer's bounded
+// channel, and boxing it would allocate per status record.
+#[allow(clippy::large_enum_variant)]
 pub enum Item {
     /// From `features`.
     Features(FeatureSample),

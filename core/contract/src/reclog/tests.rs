@@ -196,12 +196,30 @@ fn the_committed_seed_recording_decodes_and_is_rewritten_byte_for_byte() {
         .iter()
         .any(|r| matches!(r.item, Item::Command(_))));
     let p = tmp("seed-again.hel");
-    let mut w = LogWriter::create(&p, &rec.header).unwrap();
+    // An older contract's seed (shorter Status records) is rewritten in this build's layout,
+    // under this build's header.
+    let header = if rec.header.contract_version == CONTRACT_VERSION {
+        rec.header.clone()
+    } else {
+        Header::new(&rec.header.service_prefix, rec.header.start_time_ns)
+    };
+    let mut w = LogWriter::create(&p, &header).unwrap();
     for r in &rec.records[..rec.records.len() - 1] {
         w.push(r);
     }
     w.finish(end.end_time_ns, end.dropped).unwrap();
-    assert_eq!(std::fs::read(&p).unwrap(), std::fs::read(&seed).unwrap());
+    if rec.header.contract_version == CONTRACT_VERSION {
+        assert_eq!(std::fs::read(&p).unwrap(), std::fs::read(&seed).unwrap());
+    } else {
+        // It reads back to the same records.
+        let again = read_all(&p).unwrap();
+        assert_eq!(again.records.len(), rec.records.len());
+        assert!(again
+            .records
+            .iter()
+            .zip(&rec.records)
+            .all(|(a, b)| a.item == b.item));
+    }
 }
 
 #[test]

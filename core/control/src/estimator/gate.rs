@@ -150,28 +150,58 @@ mod tests {
         let now = 2_000;
         let age = u64::MAX;
         let ok = [0.0, 0.0, 0.1];
-        assert_eq!(g.check(&fs(5, 1500, ok), now, age), Err(Rejection::OutOfOrder));
-        assert_eq!(g.check(&fs(4, 1500, ok), now, age), Err(Rejection::OutOfOrder));
-        assert_eq!(g.check(&fs(6, 900, ok), now, age), Err(Rejection::OutOfOrder));
+        assert_eq!(
+            g.check(&fs(5, 1500, ok), now, age),
+            Err(Rejection::OutOfOrder)
+        );
+        assert_eq!(
+            g.check(&fs(4, 1500, ok), now, age),
+            Err(Rejection::OutOfOrder)
+        );
+        assert_eq!(
+            g.check(&fs(6, 900, ok), now, age),
+            Err(Rejection::OutOfOrder)
+        );
         assert_eq!(
             g.check(&fs(6, now + 10_000_000, ok), now, age),
             Err(Rejection::Future)
         );
         let nan = [f64::NAN, 0.0, 0.1];
-        assert_eq!(g.check(&fs(6, 1500, nan), now, age), Err(Rejection::NonFinite));
+        assert_eq!(
+            g.check(&fs(6, 1500, nan), now, age),
+            Err(Rejection::NonFinite)
+        );
         let inf = [0.0, f64::INFINITY, 0.1];
-        assert_eq!(g.check(&fs(6, 1500, inf), now, age), Err(Rejection::NonFinite));
+        assert_eq!(
+            g.check(&fs(6, 1500, inf), now, age),
+            Err(Rejection::NonFinite)
+        );
         let far = [1e9, 0.0, 0.1];
-        assert_eq!(g.check(&fs(6, 1500, far), now, age), Err(Rejection::OutOfRange));
+        assert_eq!(
+            g.check(&fs(6, 1500, far), now, age),
+            Err(Rejection::OutOfRange)
+        );
         let neg = [0.0, 0.0, -0.1];
-        assert_eq!(g.check(&fs(6, 1500, neg), now, age), Err(Rejection::OutOfRange));
+        assert_eq!(
+            g.check(&fs(6, 1500, neg), now, age),
+            Err(Rejection::OutOfRange)
+        );
         assert_eq!(g.check(&fs(6, 1500, ok), now, 100), Err(Rejection::Old));
         assert_eq!(g.check(&fs(6, 1500, ok), now, 500), Ok(()));
         let names: Vec<_> = Rejection::ALL.iter().map(|r| r.name()).collect();
         assert_eq!(
             names,
-            ["non-finite", "out-of-range", "old", "future", "out-of-order"]
+            [
+                "non-finite",
+                "out-of-range",
+                "old",
+                "future",
+                "out-of-order"
+            ]
         );
-        assert!(Rejection::ALL.iter().enumerate().all(|(i, r)| r.index() == i));
+        assert!(Rejection::ALL
+            .iter()
+            .enumerate()
+            .all(|(i, r)| r.index() == i));
     }
 }

@@ -293,13 +293,7 @@ impl FeatureFilter {
                     // is forgotten within a few frames either way), then the minimum of it over
                     // the window: what the model missed while the loop moved (the mapping's
                     // error, a manoeuvre) raises the average for a while, never the minimum.
-                    // A plain mean of the first samples (the prior is not averaged in), then a
-                    // running one; the minimum search starts once four samples are in.
-                    let w = (1.0 / (f64::from(self.innovations) + 1.0)).max(SHORT_WEIGHT);
-                    self.msq[i] += w * (sample.ln() + LN_CHI2_BIAS - self.msq[i]);
-                    if self.innovations < 3 {
-                        continue;
-                    }
+                    self.msq[i] += SHORT_WEIGHT * (sample.ln() + LN_CHI2_BIAS - self.msq[i]);
                     self.blocks[self.block][i] = self.blocks[self.block][i].min(self.msq[i]);
                     let low = self
                         .blocks
@@ -344,7 +338,9 @@ impl FeatureFilter {
             out.s[i] = s + v * tau + 0.5 * d * tau * tau + ds[i];
             out.v[i] = v + d * tau + dv[i];
             out.d[i] = d;
-            out.sigma = out.sigma.max(a.position_variance_after(tau, q).max(0.0).sqrt());
+            out.sigma = out
+                .sigma
+                .max(a.position_variance_after(tau, q).max(0.0).sqrt());
         }
         out
     }

@@ -8,7 +8,7 @@ fn params(noise: f64, adapt: bool) -> EstimatorParams {
     EstimatorParams {
         noise: [noise; 3],
         adapt_noise: adapt,
-        noise_window_s: 4.0,
+        noise_window_s: 1.0,
         noise_floor: 1e-7,
         process_noise: 1e-5,
         input_uncertainty: 0.3,
@@ -39,7 +39,11 @@ fn tracks_a_constant_acceleration_exactly_and_predicts_through_latency() {
     for i in 0..3 {
         assert!((p.s[i] - want[i]).abs() < 1e-6, "{:?} vs {want:?}", p.s);
     }
-    assert!((p.d[0] - 0.3).abs() < 1e-3 && (p.d[2] + 0.1).abs() < 1e-3, "{:?}", p.d);
+    assert!(
+        (p.d[0] - 0.3).abs() < 1e-3 && (p.d[2] + 0.1).abs() < 1e-3,
+        "{:?}",
+        p.d
+    );
     assert!((p.v[1] + 0.3).abs() < 1e-4, "{:?}", p.v);
 }
 
@@ -92,7 +96,10 @@ fn smooths_noise_and_adapts_the_noise_to_what_the_camera_gives() {
             }
         }
         let rms = (sq / n as f64).sqrt();
-        assert!(rms < 0.5 * true_noise, "static rms {rms:e} at noise {true_noise:e}");
+        assert!(
+            rms < 0.5 * true_noise,
+            "static rms {rms:e} at noise {true_noise:e}"
+        );
         let seen = f.noise()[0];
         assert!(
             (seen / true_noise - 1.0).abs() < 0.25,
@@ -118,7 +125,6 @@ fn an_ideal_camera_drives_the_noise_to_the_floor() {
     assert!(p.sigma.is_finite() && p.sigma > 0.0);
 }
 
-
 #[test]
 fn the_noise_estimate_holds_at_every_camera_rate() {
     for (true_noise, rate) in [(6e-4, 50u64), (6e-4, 100), (1e-4, 30), (6e-4, 15)] {
@@ -126,7 +132,10 @@ fn the_noise_estimate_holds_at_every_camera_rate() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let mut seen = Vec::new();
         for k in 0..(rate * 60) {
-            f.update(k * 1000 * MS / rate, [0.1 + true_noise * gauss(&mut rng); 3]);
+            f.update(
+                k * 1000 * MS / rate,
+                [0.1 + true_noise * gauss(&mut rng); 3],
+            );
             if k > rate * 5 {
                 seen.push(f.noise()[0] / true_noise);
             }
