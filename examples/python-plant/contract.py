@@ -26,8 +26,9 @@ ICEORYX2_VERSION = "0.10"
 #: daemon's real-time status fields and the frame_event, plant_latency and report services;
 #: version 3 added the cycle's inputs (regime, input_seq, target) to Command, the lockstep
 #: services, and a 64-sample subscriber buffer on every latest-value stream; version 4 added
-#: ``late_wakeups`` to the daemon's latency reports, a service this plant does not use.)
-CONTRACT_VERSION = 4
+#: ``late_wakeups`` to the daemon's latency reports, a service this plant does not use; version 5
+#: appended the feature estimator's fields to Status, which a plant does not read.)
+CONTRACT_VERSION = 5
 
 
 # --- payloads (docs/ipc.md section 3) ---------------------------------------------------------
