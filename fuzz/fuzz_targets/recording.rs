@@ -39,7 +39,12 @@ fuzz_target!(|data: &[u8]| {
                 .collect();
             let theirs: Vec<_> = back.records.iter().map(|r| format!("{r:?}")).collect();
             assert_eq!(ours, theirs);
-            assert_eq!(format!("{:?}", back.header), format!("{:?}", rec.header));
+            // The copy is written in this build's layouts: its header declares this build's
+            // contract and kinds, and keeps everything else.
+            let mut expected = rec.header.clone();
+            expected.contract_version = back.header.contract_version;
+            expected.kinds = back.header.kinds.clone();
+            assert_eq!(format!("{:?}", back.header), format!("{expected:?}"));
         }
     }
 });

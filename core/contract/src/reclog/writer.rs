@@ -21,7 +21,12 @@ impl LogWriter {
             move |source| LogError::Io { file, what, source }
         };
         let mut file = File::create(path).map_err(io("create the recording"))?;
-        let h = header.encode();
+        // Records are written in this build's layouts, so the header declares this build's
+        // contract and kinds whatever header it was given (a copy of an older recording).
+        let mut ours = header.clone();
+        ours.contract_version = CONTRACT_VERSION;
+        ours.kinds = known_kinds();
+        let h = ours.encode();
         file.write_all(&h).map_err(io("write the header"))?;
         Ok(Self {
             file,
