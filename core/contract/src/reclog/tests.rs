@@ -54,6 +54,15 @@ fn items() -> Vec<Item> {
         rt_cpu: -1,
         trigger: 3,
         dropped: 27,
+        frame_interval_us: 28,
+        camera_latency_us: 29,
+        freshness_limit_us: 30,
+        prediction_sigma: 31.0,
+        feature_noise: [32.0, 33.0, 34.0],
+        rejected_by_reason: [35, 36, 37, 38, 39],
+        bridging: 1,
+        reserved5: 0,
+        unit_scale: 40.0,
     };
     let g = GroundTruth {
         step: 1,
@@ -187,12 +196,30 @@ fn the_committed_seed_recording_decodes_and_is_rewritten_byte_for_byte() {
         .iter()
         .any(|r| matches!(r.item, Item::Command(_))));
     let p = tmp("seed-again.hel");
-    let mut w = LogWriter::create(&p, &rec.header).unwrap();
+    // An older contract's seed (shorter Status records) is rewritten in this build's layout,
+    // under this build's header.
+    let header = if rec.header.contract_version == CONTRACT_VERSION {
+        rec.header.clone()
+    } else {
+        Header::new(&rec.header.service_prefix, rec.header.start_time_ns)
+    };
+    let mut w = LogWriter::create(&p, &header).unwrap();
     for r in &rec.records[..rec.records.len() - 1] {
         w.push(r);
     }
     w.finish(end.end_time_ns, end.dropped).unwrap();
-    assert_eq!(std::fs::read(&p).unwrap(), std::fs::read(&seed).unwrap());
+    if rec.header.contract_version == CONTRACT_VERSION {
+        assert_eq!(std::fs::read(&p).unwrap(), std::fs::read(&seed).unwrap());
+    } else {
+        // It reads back to the same records.
+        let again = read_all(&p).unwrap();
+        assert_eq!(again.records.len(), rec.records.len());
+        assert!(again
+            .records
+            .iter()
+            .zip(&rec.records)
+            .all(|(a, b)| a.item == b.item));
+    }
 }
 
 #[test]
@@ -314,8 +341,8 @@ fn bad_files_give_errors_naming_file_offset_and_reason() {
     let e = err(&v);
     assert!(e.contains("contract version 2"), "{e}");
     let mut v = full.clone();
-    v[12] = 5;
-    assert!(err(&v).contains("contract version 5"));
+    v[12] = 6;
+    assert!(err(&v).contains("contract version 6"));
     // Version 3 recorded the same payload layouts (4 changed only the latency reports).
     let mut v = full.clone();
     v[12] = 3;
