@@ -16,7 +16,7 @@ pub use ports::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 5;
+pub const CONTRACT_VERSION: u32 = 6;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -50,6 +50,9 @@ pub mod service {
     /// Lockstep only, plant → driver: [`super::Permit`], publish-subscribe: every step below
     /// `until_step` is done (its command applied, its frames and ground truth published).
     pub const LOCKSTEP_DONE: &str = "lockstep_done";
+    /// plant → daemon (optional, contract 6): [`super::HandState`], publish-subscribe: the hand's
+    /// measured velocity and position. A plant that publishes none is dead-reckoned.
+    pub const HAND_STATE: &str = "hand_state";
 }
 
 /// Feature validity flag values ([`FeatureSample::valid`]).
@@ -75,6 +78,38 @@ pub struct FeatureSample {
     /// [`validity::VALID`] or [`validity::INVALID`].
     pub valid: u32,
     /// Zero; reserved for future use.
+    pub reserved: u32,
+}
+
+/// Bits of [`HandState::valid`] (contract 6): which parts of a hand state are measurements.
+pub mod hand_valid {
+    /// [`super::HandState::vel`] is a measurement, taken at `vel_time_ns`.
+    pub const VELOCITY: u32 = 1;
+    /// [`super::HandState::pos`] is a measurement, taken at `pos_time_ns`.
+    pub const POSITION: u32 = 2;
+}
+
+/// The hand's measured state in the arm's base frame, published by the plant on
+/// [`service::HAND_STATE`] (optional, contract 6). The daemon uses a fresh one for the hand
+/// velocity and position instead of dead reckoning its own commands.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::HandState")]
+pub struct HandState {
+    /// Counter, strictly increasing by one per published state, starting at 1.
+    pub seq: u64,
+    /// When the velocity was measured, CLOCK_MONOTONIC ns (the clock of
+    /// [`FeatureSample::capture_time_ns`]).
+    pub vel_time_ns: u64,
+    /// When the position was measured, CLOCK_MONOTONIC ns.
+    pub pos_time_ns: u64,
+    /// Hand (end-effector) velocity, m/s, base frame.
+    pub vel: [f64; 3],
+    /// Hand position, m, base frame (any fixed origin: the daemon uses displacements only).
+    pub pos: [f64; 3],
+    /// A bit set of [`hand_valid`]: which of `vel` and `pos` are measurements.
+    pub valid: u32,
+    /// Zero; reserved.
     pub reserved: u32,
 }
 
@@ -317,6 +352,9 @@ pub mod rest_reason {
     /// Frames are missing and the feature predicted across the gap has grown too uncertain
     /// (contract 5).
     pub const UNCERTAIN: u32 = 9;
+    /// A collect run was stopped because the features show that dead reckoning drifts
+    /// (contract 6): without a hand state the box would no longer hold.
+    pub const DRIFT: u32 = 10;
 
     /// Name used by the CLI and JSON.
     pub fn name(v: u32) -> &'static str {
@@ -331,6 +369,7 @@ pub mod rest_reason {
             SHUTDOWN => "shutdown",
             WARMING_UP => "warming-up",
             UNCERTAIN => "prediction-uncertain",
+            DRIFT => "drift",
             _ => "unknown",
         }
     }
@@ -372,7 +411,9 @@ pub struct Status {
     pub faults: u64,
     /// Last commanded acceleration, m/s².
     pub last_accel: [f64; 3],
-    /// Dead-reckoned hand velocity from the daemon's own commands, m/s.
+    /// The hand velocity the controller uses, m/s: measured (from a fresh [`HandState`],
+    /// brought forward to now) or dead-reckoned from the daemon's own commands
+    /// ([`Status::hand_source`]).
     pub hand_vel_estimate: [f64; 3],
     /// Samples produced by the current (or last) collect run.
     pub collected: u64,
@@ -412,10 +453,74 @@ pub struct Status {
     pub rejected_by_reason: [u64; 5],
     /// 1 while the loop tracks on the prediction because a frame is overdue (a dropout).
     pub bridging: u32,
-    /// Reserved, 0.
-    pub reserved5: u32,
+    /// Where the hand velocity comes from: a [`hand_source`] value (contract 6; in contract 5
+    /// this was a reserved 0, which reads as dead reckoning).
+    pub hand_source: u32,
     /// Feature units per normalised image unit (`features.unit_scale`; 1: normalised).
     pub unit_scale: f64,
+    // --- contract 6 ---
+    /// Age of the newest accepted [`HandState`] at the snapshot's cycle, from its velocity's
+    /// time stamp, microseconds (u64::MAX: none yet).
+    pub hand_state_age_us: u64,
+    /// Hand states accepted since start.
+    pub hand_states: u64,
+    /// Rejected hand states by reason, in the order of [`hand_reject`]: non-finite, from the
+    /// future, out of order, old, over the arm's limit.
+    pub hand_rejected_by_reason: [u64; 5],
+    /// Dead-reckoning drift |V_dr − V_meas| while both are available, m/s: the largest over the
+    /// last complete drift window (`hand_state.drift_window_ms`); 0 without hand state.
+    pub dr_drift: f64,
+    /// Without hand state: the hand-velocity error of dead reckoning that the features reveal
+    /// (docs/method.md, "Drift without hand state"), m/s; 0 when not estimated.
+    pub feature_drift: f64,
+    /// A bit set of [`drift_flags`].
+    pub drift_flags: u32,
+    /// Zero; reserved.
+    pub reserved6: u32,
+}
+
+/// Values of [`Status::hand_source`] (contract 6): where the hand velocity comes from.
+pub mod hand_source {
+    /// Dead reckoning from the daemon's own commands (no fresh hand state).
+    pub const DEAD_RECKONING: u32 = 0;
+    /// A fresh [`super::HandState`], brought forward to now by the commands since its time.
+    pub const MEASURED: u32 = 1;
+    /// Cross-fading from dead reckoning to the measurement (`hand_state.crossfade_ms`).
+    pub const BLENDING: u32 = 2;
+
+    /// Name used by the CLI and JSON.
+    pub fn name(v: u32) -> &'static str {
+        match v {
+            DEAD_RECKONING => "dead-reckoning",
+            MEASURED => "measured",
+            BLENDING => "blending",
+            _ => "unknown",
+        }
+    }
+}
+
+/// Indices of [`Status::hand_rejected_by_reason`] (contract 6).
+pub mod hand_reject {
+    /// A component of a field flagged valid is not finite.
+    pub const NON_FINITE: usize = 0;
+    /// A time stamp lies ahead of the daemon's clock (beyond 1 ms).
+    pub const FUTURE: usize = 1;
+    /// `seq` or a time stamp not after the previous accepted state's.
+    pub const OUT_OF_ORDER: usize = 2;
+    /// Older on arrival than `hand_state.max_age_ms`.
+    pub const OLD: usize = 3;
+    /// A velocity beyond the arm's limit (`limits.max_speed` × `hand_state.speed_margin`).
+    pub const OVER_LIMIT: usize = 4;
+    /// Names used by the CLI and JSON.
+    pub const NAMES: [&str; 5] = ["non-finite", "future", "out-of-order", "old", "over-limit"];
+}
+
+/// Bits of [`Status::drift_flags`] (contract 6).
+pub mod drift_flags {
+    /// `dr_drift` or `feature_drift` exceeds `hand_state.drift_limit` (m/s).
+    pub const DRIFTING: u32 = 1;
+    /// A collect run was stopped because dead reckoning drifts (rest reason `drift`).
+    pub const COLLECT_STOPPED: u32 = 2;
 }
 
 /// Bits of [`Status::rt_flags`]: which real-time measures are in force.

@@ -27,11 +27,26 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, Status, Tick, CONTRACT_VER
 /// `GroundTruth`, `Tick`) have this build's layouts, and which the reader therefore accepts:
 /// version 4 changed only the latency reports, which are not recorded; version 5 appended fields
 /// to `Status`, so a recording of 3 or 4 holds shorter `Status` payloads ([`STATUS_V4_SIZE`]
-/// bytes), read with the new fields zero.
-pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5];
+/// bytes), read with the new fields zero; version 6 appended the hand-state fields, so a
+/// recording of 5 holds [`STATUS_V5_SIZE`]-byte `Status` payloads, read the same way (its
+/// `reserved5`, now `hand_source`, was 0: dead reckoning, which it was). The `hand_state`
+/// stream itself is not recorded.
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6];
 
 /// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
 pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us);
+
+/// Size of a `Status` of contract 5: the prefix before the fields contract 6 appended.
+pub const STATUS_V5_SIZE: usize = std::mem::offset_of!(Status, hand_state_age_us);
+
+/// The `Status` payload size a recording of `contract` holds.
+pub fn status_size(contract: u32) -> usize {
+    match contract {
+        ..=4 => STATUS_V4_SIZE,
+        5 => STATUS_V5_SIZE,
+        _ => std::mem::size_of::<Status>(),
+    }
+}
 use crossbeam_channel::{bounded, RecvTimeoutError, Sender, TrySendError};
 use std::fs::File;
 use std::io::{BufReader, Read, Write};
@@ -110,7 +125,7 @@ pub struct EndMark {
 
 /// One recorded sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
-// Status (328 bytes) is the large variant; records pass by value through the writer's bounded
+// Status (408 bytes) is the large variant; records pass by value through the writer's bounded
 // channel, and boxing it would allocate per status record.
 #[allow(clippy::large_enum_variant)]
 pub enum Item {
@@ -261,8 +276,15 @@ le_struct!(Status {
     feature_noise,
     rejected_by_reason,
     bridging,
-    reserved5,
+    hand_source,
     unit_scale,
+    hand_state_age_us,
+    hand_states,
+    hand_rejected_by_reason,
+    dr_drift,
+    feature_drift,
+    drift_flags,
+    reserved6,
 });
 le_struct!(GroundTruth {
     step,

@@ -193,8 +193,8 @@ impl LogReader {
             }
             if let Some(ours) = payload_size(k) {
                 let older_status = k == kind::STATUS
-                    && contract_version < 5
-                    && size as usize == super::STATUS_V4_SIZE;
+                    && contract_version < CONTRACT_VERSION
+                    && size as usize == super::status_size(contract_version);
                 if size as usize != ours && !older_status {
                     return Err(corrupt(
                         off,

@@ -61,8 +61,15 @@ fn items() -> Vec<Item> {
         feature_noise: [32.0, 33.0, 34.0],
         rejected_by_reason: [35, 36, 37, 38, 39],
         bridging: 1,
-        reserved5: 0,
+        hand_source: 1,
         unit_scale: 40.0,
+        hand_state_age_us: 41,
+        hand_states: 42,
+        hand_rejected_by_reason: [43, 44, 45, 46, 47],
+        dr_drift: 48.0,
+        feature_drift: 49.0,
+        drift_flags: 3,
+        reserved6: 0,
     };
     let g = GroundTruth {
         step: 1,
@@ -341,8 +348,8 @@ fn bad_files_give_errors_naming_file_offset_and_reason() {
     let e = err(&v);
     assert!(e.contains("contract version 2"), "{e}");
     let mut v = full.clone();
-    v[12] = 6;
-    assert!(err(&v).contains("contract version 6"));
+    v[12] = 7;
+    assert!(err(&v).contains("contract version 7"));
     // Version 3 recorded the same payload layouts (4 changed only the latency reports).
     let mut v = full.clone();
     v[12] = 3;
