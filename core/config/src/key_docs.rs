@@ -145,6 +145,7 @@ fn assert_same(what: &str, code: &Keys, other: &Keys) {
 fn daemon_keys_agree_in_code_readme_and_the_commented_toml() {
     let src = read("core/config/src/daemon/raw.rs")
         + &read("core/config/src/daemon/estimator.rs")
+        + &read("core/config/src/daemon/hand_state.rs")
         + &read("core/config/src/lib.rs");
     let code = struct_keys(&src, "RawDaemonConfig");
     assert!(code.len() > 50, "{} keys read from the sources", code.len());

@@ -10,9 +10,10 @@
 use crate::estimator::{EstimatorParams, FeatureFilter, FrameGate, FrameTiming, Gate, Rejection};
 use crate::exploration::{CollectParams, Exploration};
 use crate::generator::{GeneratorParams, Regime, VelocityGenerator};
+use crate::hand::{HandParams, HandSource};
 use crate::mapping::{InverseMapping, Observation};
 use handeye_contract::ipc::{
-    rest_reason, validity, CommandMode, FeatureSample, Mode, Status, TrainingSample,
+    rest_reason, validity, CommandMode, FeatureSample, HandState, Mode, Status, TrainingSample,
 };
 use handeye_contract::vec3::{clamp_norm, is_finite, norm, scale, sub, V3};
 
@@ -49,6 +50,8 @@ pub struct ControllerParams {
     pub max_z: f64,
     /// Exploration.
     pub collect: CollectParams,
+    /// The hand's measured state (contract 6): its gate, freshness and cross-fade.
+    pub hand: HandParams,
 }
 
 /// What one tick produced.
@@ -128,6 +131,8 @@ pub struct Controller<M: InverseMapping> {
     held_accel: V3,
     hand_vel: V3,
     history: crate::mapping::history::HandHistory,
+    /// Where the hand velocity and position come from (`crate::hand`).
+    hand: HandSource,
     last_accel: V3,
     last_mode: CommandMode,
     last_now: u64,
@@ -144,6 +149,7 @@ impl<M: InverseMapping> Controller<M> {
             max_z: p.max_z,
             future_tolerance_ns: 1_000_000,
         };
+        let hand = HandSource::new(p.hand.clone());
         Self {
             gen: VelocityGenerator::new(p.generator),
             gate: FrameGate::new(gate),
@@ -175,6 +181,7 @@ impl<M: InverseMapping> Controller<M> {
             held_accel: [0.0; 3],
             hand_vel: [0.0; 3],
             history: Default::default(),
+            hand,
             last_accel: [0.0; 3],
             last_mode: CommandMode::Rest,
             last_now: 0,
@@ -231,6 +238,7 @@ impl<M: InverseMapping> Controller<M> {
         self.collect_produced = 0;
         self.collect_target = count;
         self.hand_vel = [0.0; 3];
+        self.hand.collect_started();
         self.collect = Some(Collect {
             explore: Exploration::new(self.p.collect.clone(), seed),
             target: count,
@@ -239,6 +247,12 @@ impl<M: InverseMapping> Controller<M> {
             filled: 0,
             next_sample_ns: 0,
         });
+    }
+
+    /// Offers the newest hand state received from the plant (contract 6); the next
+    /// [`Self::tick`] gates it and, when fresh, uses it for the hand velocity and position.
+    pub fn hand_state(&mut self, h: &HandState) {
+        self.hand.offer(h);
     }
 
     fn ingest(&mut self, f: &FeatureSample, now_ns: u64) -> (bool, Option<Rejection>) {
@@ -299,14 +313,30 @@ impl<M: InverseMapping> Controller<M> {
         } else {
             ((now_ns - self.last_now) as f64 * 1e-9).clamp(0.1 * nominal, 100.0 * nominal)
         };
+        let prev_now = self.last_now;
         self.last_now = now_ns;
         let (new_frame, rejected) = match newest {
             Some(f) => self.ingest(f, now_ns),
             None => (false, None),
         };
         let (prev_a, prev_m) = (self.last_accel, self.last_mode);
+        let before = self.hand_vel;
         self.dead_reckon(prev_a, prev_m);
-        self.history.advance(now_ns, self.hand_vel, self.cycle_dt);
+        // The measured hand state when fresh, else dead reckoning (docs/ipc.md §4.6).
+        let est = self.hand.update(
+            now_ns,
+            prev_now,
+            before,
+            self.hand_vel,
+            self.history.now(),
+            prev_m == CommandMode::Rest,
+            self.cycle_dt,
+        );
+        self.hand_vel = est.vel;
+        match est.pos {
+            Some(q) => self.history.advance_to(now_ns, q),
+            None => self.history.advance(now_ns, self.hand_vel, self.cycle_dt),
+        }
         if let Some(c) = self.collect.as_mut() {
             let dt = self.cycle_dt;
             let a = if prev_m == CommandMode::Collect {
@@ -324,6 +354,8 @@ impl<M: InverseMapping> Controller<M> {
                 }
             };
             c.explore.advance(a, dt);
+            self.hand
+                .correct_exploration(&mut c.explore, self.history.now(), self.hand_vel);
         }
         let stale = self.is_stale(now_ns);
         let mut sample = None;
@@ -630,7 +662,7 @@ impl<M: InverseMapping> Controller<M> {
             Some(t) => self.last_now.saturating_sub(t) / 1000,
             None => u64::MAX,
         };
-        Status {
+        let mut st = Status {
             contract_version: handeye_contract::ipc::CONTRACT_VERSION,
             mode: self.mode as u32,
             rest_reason: if self.mode == Mode::Rest {
@@ -671,9 +703,18 @@ impl<M: InverseMapping> Controller<M> {
             feature_noise: self.filter.noise(),
             rejected_by_reason: self.rejections,
             bridging: (self.mode == Mode::Track && self.bridging) as u32,
-            reserved5: 0,
+            hand_source: 0,
             unit_scale: self.p.unit_scale,
-        }
+            hand_state_age_us: u64::MAX,
+            hand_states: 0,
+            hand_rejected_by_reason: [0; 5],
+            dr_drift: 0.0,
+            feature_drift: 0.0,
+            drift_flags: 0,
+            reserved6: 0,
+        };
+        self.hand.status_into(&mut st);
+        st
     }
 
     /// The regime in force (0 when not tracking).

@@ -65,6 +65,13 @@ impl Exploration {
         self.vel
     }
 
+    /// Replaces the dead-reckoned state by a measured one (position relative to the box's
+    /// centre, m; velocity, m/s): the box is then enforced on the measurement.
+    pub fn set_state(&mut self, pos: V3, vel: V3) {
+        self.pos = pos;
+        self.vel = vel;
+    }
+
     fn draw_target(&mut self) {
         // Uniform direction, magnitude in [0.3, 1] · max_accel.
         let mut d = [0.0; 3];

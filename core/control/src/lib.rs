@@ -17,5 +17,6 @@ pub mod estimator;
 pub mod exploration;
 pub mod generator;
 pub mod geometry;
+pub mod hand;
 pub mod mapping;
 pub mod network;

@@ -5,6 +5,7 @@
 //! `config/README.md`.
 
 pub mod estimator;
+pub mod hand_state;
 mod mapping;
 mod raw;
 pub use mapping::{load_mapping, validate_mapping, MappingError};
@@ -155,6 +156,8 @@ pub struct DaemonConfig {
     pub rt: RtParams,
     /// Latency reports.
     pub report: ReportParams,
+    /// The hand's measured state (`[hand_state]`).
+    pub hand: handeye_control::hand::HandParams,
 }
 
 /// Highest loop rate accepted (the loop cannot reliably do more on a general-purpose kernel).
@@ -346,7 +349,14 @@ impl RawDaemonConfig {
                 Some(PathBuf::from(&p.final_path))
             },
         };
+        let hand = self.hand_state.validate(
+            &c,
+            period_ns as f64 * 1e-9,
+            max_speed.max(collect.max_speed),
+            max_accel,
+        )?;
         Ok(DaemonConfig {
+            hand,
             estimator,
             unit_scale,
             source: file.into(),
@@ -430,6 +440,7 @@ impl From<&DaemonConfig> for ControllerParams {
             max_abs_xy: c.max_abs_xy,
             max_z: c.max_z,
             collect: c.collect.clone(),
+            hand: c.hand.clone(),
         }
     }
 }

@@ -3,6 +3,7 @@
 //! [`RawDaemonConfig::validate`]).
 
 use super::estimator::RawEstimator;
+use super::hand_state::RawHandState;
 use super::RawIpc;
 use handeye_control::generator::GeneratorParams;
 use handeye_control::mapping::ControllerKind;
@@ -29,6 +30,8 @@ pub struct RawDaemonConfig {
     pub estimator: RawEstimator,
     /// `[collect]`.
     pub collect: RawCollect,
+    /// `[hand_state]`.
+    pub hand_state: RawHandState,
     /// `[rt]`.
     pub rt: RawRt,
     /// `[report]`.

@@ -71,10 +71,43 @@ fn out_of_range_values_are_refused() {
         ),
         ("[report]\ninterval_ms = 1.0\n", "report.interval_ms"),
         ("[report]\nlog_intervals = 0\n", "report.log_intervals"),
+        ("[hand_state]\nmax_age_ms = 0.0\n", "hand_state.max_age_ms"),
+        ("[hand_state]\nmax_age_ms = 0.5\n", "hand_state.max_age_ms"),
+        ("[hand_state]\nmax_age_ms = nan\n", "hand_state.max_age_ms"),
+        ("[hand_state]\ncrossfade_ms = -1.0\n", "hand_state.crossfade_ms"),
+        ("[hand_state]\nspeed_margin = 0.5\n", "hand_state.speed_margin"),
+        ("[hand_state]\ndrift_window_ms = 1.0\n", "hand_state.drift_window_ms"),
+        ("[hand_state]\ndrift_limit = 0.0\n", "hand_state.drift_limit"),
+        ("[hand_state]\ndrift_hold_ms = inf\n", "hand_state.drift_hold_ms"),
+        ("[hand_state]\nenable = 1\n", "enable"),
+        ("[hand_state]\nmaxage = 1\n", "maxage"),
     ] {
         let e = load(text).unwrap_err().to_string();
         assert!(e.contains("d.toml") && e.contains(key), "{text}: {e}");
     }
+}
+
+#[test]
+fn hand_state_keys_parse_and_scale() {
+    let c = load(
+        "[hand_state]\nenable = false\nmax_age_ms = 8.0\ncrossfade_ms = 0.0\n\
+         speed_margin = 2.0\ndrift_window_ms = 500.0\ndrift_limit = 0.01\n\
+         drift_hold_ms = 100.0\nstop_collect_on_drift = false\n",
+    )
+    .unwrap();
+    assert!(!c.hand.enabled && !c.hand.stop_collect_on_drift);
+    assert_eq!(c.hand.gate.max_age_ns, 8_000_000);
+    assert_eq!(c.hand.crossfade_ns, 0);
+    // The larger speed limit (collect.max_speed 0.25 > limits.max_speed 0.2) times the margin.
+    assert!((c.hand.gate.max_speed - 0.5).abs() < 1e-12);
+    assert_eq!(c.hand.drift_window_ns, 500_000_000);
+    assert_eq!(c.hand.drift_hold_ns, 100_000_000);
+    assert_eq!(c.hand.max_accel, c.max_accel);
+    let d = DaemonConfig::load(None, &IpcOverrides::default()).unwrap();
+    assert!(d.hand.enabled && d.hand.stop_collect_on_drift);
+    assert_eq!(d.hand.gate.max_age_ns, 20_000_000);
+    let e = load("[hand_state]\nmax_age_ms = 0.5\n").unwrap_err().to_string();
+    assert!(e.contains("shorter than one servo period"), "{e}");
 }
 
 #[test]

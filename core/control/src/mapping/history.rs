@@ -43,6 +43,15 @@ impl HandHistory {
         self.len = (self.len + 1).min(HISTORY_LEN);
     }
 
+    /// Records the position `pos` (measured, in this history's origin) at `now_ns`.
+    pub fn advance_to(&mut self, now_ns: u64, pos: V3) {
+        self.pos = pos;
+        self.head = (self.head + 1) % HISTORY_LEN;
+        self.t[self.head] = now_ns;
+        self.q[self.head] = self.pos;
+        self.len = (self.len + 1).min(HISTORY_LEN);
+    }
+
     /// The newest position.
     pub fn now(&self) -> V3 {
         self.pos

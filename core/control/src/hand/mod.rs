@@ -1,0 +1,15 @@
+//! The hand's measured state (contract 6, `docs/ipc.md` §4.6): the gate for the plant's
+//! [`handeye_contract::ipc::HandState`]s ([`gate`]), the selector of the hand velocity and
+//! position the controller uses, measured or dead-reckoned, with its cross-fade and the
+//! dead-reckoning drift against the measurement ([`source`]), and the drift that the features
+//! reveal when there is no hand state ([`drift`]).
+//!
+//! The controller calls it at three points of a cycle only (offer, update, exploration
+//! correction), so that its own logic stays as it was. Pure arithmetic, no allocation after
+//! construction.
+
+pub mod gate;
+pub mod source;
+
+pub use gate::{HandGate, HandGateParams, HandRejection};
+pub use source::{HandEstimate, HandParams, HandSource};
