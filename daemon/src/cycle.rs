@@ -3,7 +3,7 @@
 //!
 //! Each cycle only: waits for its start ([`crate::wait`], by the [`WaitMode`] chosen at set-up),
 //! applies the skip policy, drains client requests from a bounded channel, takes the newest
-//! feature, ticks the controller, sends the command, records its latencies into preallocated
+//! feature and hand state, ticks the controller, sends the command, records its latencies into preallocated
 //! histograms, and hands status, samples and full histogram sets to the other threads through
 //! bounded channels (`try_send`, never waiting). It reads no global: the stop flag is passed in.
 //!
@@ -260,6 +260,9 @@ where
         }
         let read_at = self.clock.now_ns();
         let newest = self.ports.take_feature().or(wake.sample);
+        if let Some(h) = self.ports.take_hand_state() {
+            self.ctl.hand_state(&h);
+        }
         let now = if lockstep {
             self.tick_time
         } else {

@@ -1,5 +1,5 @@
 //! The daemon's implementations of the servo loop's traits (`crate::ports`): CLOCK_MONOTONIC
-//! ([`Monotonic`]), the iceoryx2 feature subscriber and command publisher ([`IoxPorts`]), the
+//! ([`Monotonic`]), the iceoryx2 feature, hand-state and command ports ([`IoxPorts`]), the
 //! `frame_event` listener ([`FrameListener`]) and the `lockstep_tick` subscriber ([`Ticks`]);
 //! and [`open`], which creates them for the configured trigger on the servo thread's node.
 
@@ -7,7 +7,9 @@ use crate::ports::{FrameEvent, ServoClock, ServoPorts, TickSource, WaitMode};
 use anyhow::Context;
 use handeye_config::daemon::{DaemonConfig, Trigger};
 use handeye_contract::clock::{monotonic_ns, poll_readable, sleep_until_ns};
-use handeye_contract::ipc::{self, qos, service, Command, FeatureSample, IoxService, Tick};
+use handeye_contract::ipc::{
+    self, qos, service, Command, FeatureSample, HandState, IoxService, Tick,
+};
 use handeye_contract::lockstep::Backoff;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
@@ -40,10 +42,12 @@ impl ServoClock for Monotonic {
     }
 }
 
-/// The feature subscriber and the command publisher.
+/// The feature subscriber, the command publisher and (with `hand_state.enable`) the hand-state
+/// subscriber.
 pub struct IoxPorts {
     sub: Subscriber<IoxService, FeatureSample, ()>,
     publisher: Publisher<IoxService, Command, ()>,
+    hand: Option<Subscriber<IoxService, HandState, ()>>,
 }
 
 impl ServoPorts for IoxPorts {
@@ -54,6 +58,10 @@ impl ServoPorts for IoxPorts {
     #[inline]
     fn send(&mut self, cmd: &Command) {
         let _ = self.publisher.send_copy(*cmd);
+    }
+    #[inline]
+    fn take_hand_state(&mut self) -> Option<HandState> {
+        self.hand.as_ref().and_then(ipc::take_newest)
     }
 }
 
@@ -108,6 +116,17 @@ pub fn open(node: &Node<IoxService>, cfg: &DaemonConfig) -> anyhow::Result<(IoxP
         .publisher_builder()
         .create()
         .context("command publisher")?;
+    let hand = if cfg.hand.enabled {
+        Some(
+            ipc::open_stream::<HandState>(node, &cfg.ipc, service::HAND_STATE, qos::LATEST_BUFFER)?
+                .subscriber_builder()
+                .buffer_size(qos::LATEST_BUFFER)
+                .create()
+                .context("hand state subscriber")?,
+        )
+    } else {
+        None
+    };
     let wait = match cfg.trigger {
         Trigger::FixedRate => WaitMode::FixedRate,
         Trigger::FramePoll => WaitMode::FramePoll,
@@ -129,5 +148,12 @@ pub fn open(node: &Node<IoxService>, cfg: &DaemonConfig) -> anyhow::Result<(IoxP
                 .context("lockstep tick subscriber")?,
         )),
     };
-    Ok((IoxPorts { sub, publisher }, wait))
+    Ok((
+        IoxPorts {
+            sub,
+            publisher,
+            hand,
+        },
+        wait,
+    ))
 }

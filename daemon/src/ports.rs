@@ -9,7 +9,7 @@
 //! event, or between polls for a lockstep tick).
 
 use handeye_config::daemon::Trigger;
-use handeye_contract::ipc::{Command, FeatureSample, Tick};
+use handeye_contract::ipc::{Command, FeatureSample, HandState, Tick};
 use handeye_contract::lockstep::Backoff;
 use std::io;
 
@@ -32,6 +32,11 @@ pub trait ServoPorts {
     fn take_feature(&mut self) -> Option<FeatureSample>;
     /// Sends a command. A failure (no room) is not retried: the next cycle sends a newer one.
     fn send(&mut self, cmd: &Command);
+    /// Receives every queued hand state and returns the newest (None when none arrived, or
+    /// when the daemon does not read the hand state: the default).
+    fn take_hand_state(&mut self) -> Option<HandState> {
+        None
+    }
 }
 
 /// Frame mode, event: the plant's notification after each feature sample it publishes.

@@ -5,11 +5,14 @@
 //! (with one reset). Only clock, feature/command ports, frame event and ticks are mocks, and
 //! they allocate nothing themselves. Covered inside the counted calls: the wait (with overruns,
 //! late wake-ups, frames, the frame watchdog, lockstep resends), requests (target, collect),
-//! tracking and collecting, status and sample hand-offs, set rotation, and the shutdown cycles.
+//! tracking and collecting, status and sample hand-offs, set rotation, the shutdown cycles, and
+//! the hand state (contract 6: measured, its gaps dead-reckoned, the cross-fade back).
 
 use handeye_config::daemon::DaemonConfig;
 use handeye_config::IpcOverrides;
-use handeye_contract::ipc::{validity, Command, CommandMode, FeatureSample, Tick};
+use handeye_contract::ipc::{
+    hand_source, hand_valid, validity, Command, CommandMode, FeatureSample, HandState, Tick,
+};
 use handeye_contract::latency::{Accumulator, LoopRecorder};
 use handeye_contract::lockstep::Backoff;
 use handeye_control::controller::{Controller, ControllerParams};
@@ -117,6 +120,9 @@ struct Plant {
     tracked: Cell<u64>,
     collected: Cell<u64>,
     resends: Cell<u64>,
+    /// Hand states: the next one's measurement time, and the last seq.
+    next_hand: Cell<u64>,
+    hand_seq: Cell<u64>,
 }
 
 impl Plant {
@@ -135,6 +141,8 @@ impl Plant {
             tracked: Cell::new(0),
             collected: Cell::new(0),
             resends: Cell::new(0),
+            next_hand: Cell::new(0),
+            hand_seq: Cell::new(0),
         }
     }
 
@@ -194,6 +202,39 @@ impl ServoClock for Clock<'_> {
 }
 
 impl ServoPorts for Ports<'_> {
+    /// A 500 Hz arm's state, 3 ms old on arrival, on the loop's own time line (the simulated
+    /// one in lockstep); silent for 200 ms of every 700 ms, so that the loop falls back to dead
+    /// reckoning and cross-fades back in.
+    fn take_hand_state(&mut self) -> Option<HandState> {
+        let p = self.0;
+        let now = if p.next_frame.get() == u64::MAX {
+            handeye_contract::lockstep::step_time_ns(p.step.get(), MS)
+        } else {
+            p.now.get()
+        };
+        if p.next_hand.get() == 0 {
+            p.next_hand.set(now);
+        }
+        let mut newest = None;
+        while p.next_hand.get() + 3 * MS <= now {
+            let t = p.next_hand.get();
+            p.next_hand.set(t + 2 * MS);
+            if (t / MS) % 700 >= 500 {
+                continue;
+            }
+            p.hand_seq.set(p.hand_seq.get() + 1);
+            newest = Some(HandState {
+                seq: p.hand_seq.get(),
+                vel_time_ns: t,
+                pos_time_ns: t,
+                vel: [0.01, 0.0, 0.0],
+                pos: [0.001 * (t / MS) as f64, 0.0, 0.0],
+                valid: hand_valid::VELOCITY | hand_valid::POSITION,
+                reserved: 0,
+            });
+        }
+        newest
+    }
     fn take_feature(&mut self) -> Option<FeatureSample> {
         let p = self.0;
         let mut newest = p.ready.take();
@@ -272,6 +313,9 @@ struct Run {
     frame_cycles: u64,
     sets_rotated: u64,
     samples_out: u64,
+    /// Status snapshots with the hand measured (or blending), and with dead reckoning.
+    measured: u64,
+    dead_reckoned: u64,
 }
 
 /// Runs `cycles` cycles of the loop in `mode` (then the shutdown cycles), counting this thread's
@@ -325,11 +369,15 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
     };
     // The control side: drains status snapshots and samples.
     let samples_out = Arc::new(AtomicU64::new(0));
+    let sources = Arc::new([AtomicU64::new(0), AtomicU64::new(0)]);
     let control = {
         let (status_rx, sample_rx) = (links.status_rx.clone(), links.sample_rx.clone());
-        let (done, out) = (done.clone(), samples_out.clone());
+        let (done, out, sources) = (done.clone(), samples_out.clone(), sources.clone());
         std::thread::spawn(move || loop {
-            while status_rx.try_recv().is_ok() {}
+            while let Ok(s) = status_rx.try_recv() {
+                let i = usize::from(s.hand_source == hand_source::DEAD_RECKONING);
+                sources[i].fetch_add(1, Ordering::Relaxed);
+            }
             while sample_rx.try_recv().is_ok() {
                 out.fetch_add(1, Ordering::Relaxed);
             }
@@ -394,6 +442,8 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
         frame_cycles,
         sets_rotated,
         samples_out: samples_out.load(Ordering::Relaxed),
+        measured: sources[0].load(Ordering::Relaxed),
+        dead_reckoned: sources[1].load(Ordering::Relaxed),
     }
 }
 
@@ -419,6 +469,12 @@ fn check(name: &str, plant: &Plant, r: &Run, cycles: u64, shutdown: u64) {
         plant.collected.get()
     );
     assert!(r.samples_out > 0, "{name}: samples handed off");
+    assert!(
+        r.measured > 0 && r.dead_reckoned > 0,
+        "{name}: the hand state was used, and dead reckoning in its gaps ({} / {} snapshots)",
+        r.measured,
+        r.dead_reckoned
+    );
     assert!(
         r.sets_rotated >= 10,
         "{name}: the sets really rotated ({} hand-overs)",
