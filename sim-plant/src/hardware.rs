@@ -12,7 +12,8 @@
 //! sees the simulated hand); separate camera and arm drivers are combined with [`Rig`]. At each
 //! control-cycle deadline t (CLOCK_MONOTONIC ns) the loop:
 //!
-//! 1. receives every queued [`Command`] and keeps the newest (None if none arrived);
+//! 1. receives every queued [`Command`] and keeps the newest (None if none arrived), and
+//!    publishes the [`ArmSide::hand_state`] due, if any;
 //! 2. calls [`ArmSide::cycle`]`(t, newest)`, which feeds the arm's [`Watchdog`] and passes its
 //!    verdict to [`ArmSide::apply`]; publishes the [`GroundTruth`] that returns, if any;
 //! 3. calls [`CameraSide::next_frame`] until it returns None, publishing each [`FeatureSample`]
@@ -22,7 +23,7 @@
 //! [`ArmSide::rest`] once, then returns (the error, if any).
 
 use crate::watchdog::Watchdog;
-use handeye_contract::ipc::{validity, Command, FeatureSample, GroundTruth};
+use handeye_contract::ipc::{validity, Command, FeatureSample, GroundTruth, HandState};
 use handeye_contract::vec3::V3;
 
 /// A failure at the hardware boundary. The loop stops on any of them and brings the arm to rest.
@@ -113,6 +114,17 @@ pub trait ArmSide {
     /// duration elapsed, or an error on either side). A simulation may do nothing.
     fn rest(&mut self) -> Result<(), HardwareError>;
 
+    /// The hand's measured state for `hand_state` (optional, contract 6; `docs/plant.md` §10):
+    /// called at each control-cycle deadline `now_ns` *before* [`cycle`](ArmSide::cycle), it
+    /// returns the newest state the arm controller has reported since the last call, if any,
+    /// with the instants its velocity and position were measured (CLOCK_MONOTONIC), or None.
+    /// Never a commanded or extrapolated value: clear the `valid` bit of what is not measured.
+    /// The default publishes nothing, and the daemon dead-reckons. Must not block.
+    fn hand_state(&mut self, now_ns: u64) -> Option<HandState> {
+        let _ = now_ns;
+        None
+    }
+
     /// One control cycle (provided; do not override): `newest`, the newest command received
     /// since the previous cycle, goes to the watchdog with receipt time `now_ns`; the watchdog's
     /// decision at `now_ns` goes to [`apply`](ArmSide::apply).
@@ -173,6 +185,10 @@ impl<C, A: ArmSide> ArmSide for Rig<C, A> {
     }
     fn rest(&mut self) -> Result<(), HardwareError> {
         self.arm.rest()
+    }
+    #[inline]
+    fn hand_state(&mut self, now_ns: u64) -> Option<HandState> {
+        self.arm.hand_state(now_ns)
     }
     // `cycle` is the provided one: the arm's own override, if any, is bypassed on purpose.
 }

@@ -8,6 +8,7 @@
 //! - [`camera`]: frame timing, sequence numbers, latency and noise;
 //! - [`watchdog`]: the command watchdog every plant implements;
 //! - [`sim`]: one physics step of the whole plant;
+//! - [`hand_state`]: the arm's measured state, published on `hand_state` (contract 6);
 //! - [`hardware`]: the camera-side and arm-side traits, the boundary a real driver implements;
 //! - [`latency`]: end-to-end latency histograms, recorded in the loop and published;
 //! - [`answer_probe`]: benchmarks only, publication → answer latency polled at the plant;
@@ -19,6 +20,7 @@ pub mod answer_probe;
 pub mod arm;
 pub mod camera;
 pub mod geometry;
+pub mod hand_state;
 pub mod hardware;
 pub mod latency;
 pub mod lockstep;

@@ -20,7 +20,7 @@ use anyhow::{anyhow, Context, Result};
 use handeye_config::plant::PlantConfig;
 use handeye_contract::clock::{monotonic_ns, Clock};
 use handeye_contract::ipc::{
-    self, qos, service, Command, FeatureSample, GroundTruth, Permit, Tick,
+    self, qos, service, Command, FeatureSample, GroundTruth, HandState, Permit, Tick,
 };
 use handeye_contract::lockstep::{step_time_ns, Backoff, RESEND_NS};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -65,6 +65,11 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
     .publisher_builder()
     .create()
     .context("cannot create the ground-truth publisher")?;
+    let hand_pub =
+        ipc::open_stream::<HandState>(&node, settings, service::HAND_STATE, qos::LATEST_BUFFER)?
+            .publisher_builder()
+            .create()
+            .context("cannot create the hand-state publisher")?;
     let command_sub =
         ipc::open_stream::<Command>(&node, settings, service::COMMANDS, qos::LATEST_BUFFER)?
             .subscriber_builder()
@@ -121,6 +126,13 @@ pub fn run(cfg: &PlantConfig, stop: &AtomicBool, opts: Options) -> Result<RunSta
             backoff.snooze();
         }
         let t = step_time_ns(k, period);
+        // The arm's state at the start of the step, before the tick, so that the daemon's
+        // cycle for this step sees it (contract 6).
+        if let Some(h) = crate::hardware::ArmSide::hand_state(&mut plant, t) {
+            hand_pub
+                .send_copy(h)
+                .context("cannot publish the hand state")?;
+        }
         // 2. The command for this step.
         let command = if k.is_multiple_of(opts.every) {
             let tick = Tick {

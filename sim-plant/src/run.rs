@@ -29,7 +29,7 @@ use anyhow::{anyhow, Context, Result};
 use handeye_config::plant::PlantConfig;
 use handeye_contract::clock::{monotonic_ns, sleep_until_ns};
 use handeye_contract::ipc::{
-    self, qos, service, Command, FeatureSample, GroundTruth, IoxService, IpcSettings,
+    self, qos, service, Command, FeatureSample, GroundTruth, HandState, IoxService, IpcSettings,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -84,6 +84,11 @@ pub trait Wire {
     fn ground_truth(&mut self, gt: &GroundTruth) -> Result<()>;
     /// Publishes a feature sample and notifies `frame_event`.
     fn feature(&mut self, f: &FeatureSample) -> Result<()>;
+    /// Publishes the hand's state (contract 6; the default drops it).
+    fn hand_state(&mut self, h: &HandState) -> Result<()> {
+        let _ = h;
+        Ok(())
+    }
     /// After each wake-up's cycles, at `now_ns`.
     fn end_wake(&mut self, now_ns: u64);
 }
@@ -189,6 +194,9 @@ where
         while next <= now {
             // Newest command wins.
             let command = wire.newest_command();
+            if let Some(h) = hw.hand_state(next) {
+                wire.hand_state(&h)?;
+            }
             if let Some(gt) = hw.cycle(next, command.as_ref())? {
                 wire.ground_truth(&gt)?;
             }
@@ -213,6 +221,7 @@ where
 struct Ports {
     feature_pub: iceoryx2::port::publisher::Publisher<IoxService, FeatureSample, ()>,
     truth_pub: iceoryx2::port::publisher::Publisher<IoxService, GroundTruth, ()>,
+    hand_pub: iceoryx2::port::publisher::Publisher<IoxService, HandState, ()>,
     command_sub: iceoryx2::port::subscriber::Subscriber<IoxService, Command, ()>,
     frame_notifier: iceoryx2::port::notifier::Notifier<IoxService>,
     e2e: E2e,
@@ -245,6 +254,14 @@ impl Wire for Ports {
         self.truth_pub
             .send_copy(*gt)
             .context("cannot publish ground truth")?;
+        Ok(())
+    }
+
+    #[inline]
+    fn hand_state(&mut self, h: &HandState) -> Result<()> {
+        self.hand_pub
+            .send_copy(*h)
+            .context("cannot publish the hand state")?;
         Ok(())
     }
 
@@ -335,6 +352,11 @@ where
     )?;
     let commands =
         ipc::open_stream::<Command>(&node, settings, service::COMMANDS, qos::LATEST_BUFFER)?;
+    let hand_pub =
+        ipc::open_stream::<HandState>(&node, settings, service::HAND_STATE, qos::LATEST_BUFFER)?
+            .publisher_builder()
+            .create()
+            .context("cannot create the hand-state publisher")?;
     let feature_pub = features
         .publisher_builder()
         .create()
@@ -357,6 +379,7 @@ where
     let mut ports = Ports {
         feature_pub,
         truth_pub,
+        hand_pub,
         command_sub,
         frame_notifier,
         e2e,

@@ -22,7 +22,7 @@ use crate::hardware::{ArmSide, CameraSide, HardwareError};
 use crate::object::Trajectory;
 use handeye_config::plant::PlantConfig;
 use handeye_contract::clock::Clock;
-use handeye_contract::ipc::{Command, FeatureSample, GroundTruth};
+use handeye_contract::ipc::{Command, FeatureSample, GroundTruth, HandState};
 use handeye_contract::vec3::V3;
 
 /// The command watchdog (it lives in [`crate::watchdog`], shared with hardware drivers).
@@ -41,6 +41,8 @@ pub struct Plant {
     pub camera: Camera,
     /// The command watchdog.
     pub watchdog: Watchdog,
+    /// The hand state published (contract 6).
+    pub hand: crate::hand_state::HandStatePublisher,
     dt: f64,
     stop_after_s: f64,
     /// Index of the next step to run.
@@ -56,6 +58,7 @@ impl Plant {
             geometry: Geometry::new(&cfg.camera, &cfg.object),
             camera: Camera::new(&cfg.camera, &cfg.physics),
             watchdog: Watchdog::new(cfg.arm.command_timeout_ns()),
+            hand: crate::hand_state::HandStatePublisher::new(&cfg.hand_state),
             dt: cfg.physics.dt(),
             stop_after_s: cfg.camera.stop_after_s,
             step: 0,
@@ -163,6 +166,12 @@ impl ArmSide for Plant {
     /// Nothing: the simulation just stops (`docs/plant.md` §5, SIGTERM).
     fn rest(&mut self) -> Result<(), HardwareError> {
         Ok(())
+    }
+
+    /// The arm's state at the start of the step about to run ([`crate::hand_state`]).
+    #[inline]
+    fn hand_state(&mut self, now_ns: u64) -> Option<HandState> {
+        self.hand.measure(self.step, now_ns, &self.arm)
     }
 }
 

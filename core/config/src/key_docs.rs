@@ -170,7 +170,9 @@ fn daemon_keys_agree_in_code_readme_and_the_commented_toml() {
 
 #[test]
 fn plant_keys_agree_in_code_readme_and_the_commented_toml() {
-    let src = read("core/config/src/plant/mod.rs") + &read("core/config/src/lib.rs");
+    let src = read("core/config/src/plant/mod.rs")
+        + &read("core/config/src/plant/hand_state.rs")
+        + &read("core/config/src/lib.rs");
     let code = struct_keys(&src, "RawPlantConfig");
     assert!(code.len() > 30, "{} keys read from the sources", code.len());
     let raw = crate::plant::RawPlantConfig::default();

@@ -64,6 +64,8 @@ pub struct RawPlantConfig {
     pub camera: RawCamera,
     /// `[object]`: the stick being tracked.
     pub object: RawObject,
+    /// `[hand_state]`: the hand state the plant publishes (contract 6).
+    pub hand_state: RawPlantHandState,
 }
 
 /// `[physics]`: the simulation step.
@@ -567,6 +569,8 @@ pub struct PlantConfig {
     pub camera: CameraConfig,
     /// Object.
     pub object: ObjectConfig,
+    /// The hand state published.
+    pub hand_state: HandStateConfig,
 }
 
 impl CameraConfig {
@@ -741,6 +745,7 @@ impl RawPlantConfig {
             ));
         }
 
+        let hand_state = self.hand_state.validate(&c, rate)?;
         Ok(PlantConfig {
             source: file.into(),
             ipc,
@@ -748,6 +753,7 @@ impl RawPlantConfig {
             arm,
             camera,
             object,
+            hand_state,
         })
     }
 }
@@ -954,6 +960,10 @@ impl PlantConfig {
                 drift: self.object.drift,
                 waypoints: self.object.waypoints.clone(),
             },
+            hand_state: RawPlantHandState {
+                publish: self.hand_state.publish,
+                rate_hz: self.hand_state.rate_hz,
+            },
         }
     }
 
@@ -968,6 +978,8 @@ pub fn default_toml() -> String {
     RawPlantConfig::default().to_toml()
 }
 
+mod hand_state;
+pub use hand_state::{HandStateConfig, RawPlantHandState};
 mod toml_out;
 
 #[cfg(test)]

@@ -184,6 +184,6 @@ waypoints = {waypoints}
             phase_deg = v(o.phase_deg),
             drift = v(o.drift),
             waypoints = waypoints,
-        )
+        ) + &self.hand_state.to_toml()
     }
 }
