@@ -1,6 +1,8 @@
 //! `handeyectl status`: one status snapshot, as text or JSON.
 
-use handeye_contract::ipc::{explain, rest_reason, rt_flags, trigger, Mode, Status};
+use handeye_contract::ipc::{
+    drift_flags, explain, hand_reject, hand_source, rest_reason, rt_flags, trigger, Mode, Status,
+};
 use serde_json::json;
 
 /// The JSON object for a status snapshot.
@@ -38,11 +40,27 @@ pub fn to_json(s: &Status) -> serde_json::Value {
         "faults": s.faults,
         "last_accel": s.last_accel,
         "hand_vel_estimate": s.hand_vel_estimate,
+        "hand": hand_json(s),
         "collected": s.collected,
         "collect_target": s.collect_target,
         "contract_version": s.contract_version,
         "trigger": trigger::name(s.trigger),
         "rt": rt_json(s),
+    })
+}
+
+/// Where the hand velocity comes from (contract 6).
+pub fn hand_json(s: &Status) -> serde_json::Value {
+    json!({
+        "source": hand_source::name(s.hand_source),
+        "state_age_us": if s.hand_state_age_us == u64::MAX { serde_json::Value::Null } else { json!(s.hand_state_age_us) },
+        "states": s.hand_states,
+        "rejected_by_reason": hand_reject::NAMES.iter().zip(s.hand_rejected_by_reason)
+            .map(|(k, n)| (k.to_string(), json!(n))).collect::<serde_json::Map<_, _>>(),
+        "dr_drift_m_s": s.dr_drift,
+        "feature_drift_m_s": s.feature_drift,
+        "drifting": s.drift_flags & drift_flags::DRIFTING != 0,
+        "collect_stopped_for_drift": s.drift_flags & drift_flags::COLLECT_STOPPED != 0,
     })
 }
 
@@ -133,6 +151,7 @@ pub fn to_text(s: &Status) -> String {
         s.prediction_sigma,
         s.unit_scale
     );
+    out += &format!("hand velocity    {}\n", explain::hand(s));
     out += &format!("dropped samples  {}\n", s.dropped);
     out += &format!("trigger          {}\n", trigger::name(s.trigger));
     out += &format!("real-time        {}\n", rt_text(s));

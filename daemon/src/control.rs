@@ -100,6 +100,7 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
     let mut newest = Status {
         contract_version: CONTRACT_VERSION,
         feature_age_us: u64::MAX,
+        hand_state_age_us: u64::MAX,
         ..Default::default()
     };
     let mut last_pub = std::time::Instant::now();

@@ -2,7 +2,7 @@
 //! status`, the daemon's log (once per rest episode) and systemd's status line. Formats
 //! strings: not for the real-time path.
 
-use super::{rest_reason, Mode, Status};
+use super::{drift_flags, hand_reject, hand_source, rest_reason, Mode, Status};
 
 /// Names of the rejection reasons, in the order of [`Status::rejected_by_reason`].
 pub const REJECTION_NAMES: [&str; 5] = [
@@ -58,8 +58,52 @@ pub fn rest(s: &Status) -> Option<String> {
         ),
         rest_reason::FEATURE_INVALID => format!("{name}: the plant flags the object out of view"),
         rest_reason::WARMING_UP => format!("{name}: waiting for a third frame"),
+        rest_reason::DRIFT => format!(
+            "{name}: the collect run was stopped: the features show dead reckoning drifting by \
+             {:.1} mm/s (limit hand_state.drift_limit) and the plant publishes no fresh hand \
+             state; publish hand_state, or make the arm follow the commands (docs/plant.md)",
+            s.feature_drift * 1e3
+        ),
         _ => name.to_string(),
     })
+}
+
+/// The hand-velocity source and its health, e.g. "measured, hand state 1.2 ms old, 60012
+/// accepted; dead-reckoning drift 0.8 mm/s" or "dead-reckoning (no hand state received)".
+pub fn hand(s: &Status) -> String {
+    let mut out = hand_source::name(s.hand_source).to_string();
+    if s.hand_state_age_us == u64::MAX {
+        out += " (no hand state received)";
+    } else {
+        out += &format!(
+            ", hand state {} old, {} accepted",
+            ms(s.hand_state_age_us),
+            s.hand_states
+        );
+    }
+    if s.hand_source != hand_source::DEAD_RECKONING {
+        out += &format!("; dead-reckoning drift {:.1} mm/s", s.dr_drift * 1e3);
+    }
+    if s.feature_drift > 0.0 {
+        out += &format!("; drift seen in the features {:.1} mm/s", s.feature_drift * 1e3);
+    }
+    if s.drift_flags & drift_flags::DRIFTING != 0 {
+        out += " (DRIFTING)";
+    }
+    if s.drift_flags & drift_flags::COLLECT_STOPPED != 0 {
+        out += " (collect stopped for drift)";
+    }
+    let rejected: u64 = s.hand_rejected_by_reason.iter().sum();
+    if rejected > 0 {
+        let parts: Vec<String> = hand_reject::NAMES
+            .iter()
+            .zip(s.hand_rejected_by_reason)
+            .filter(|(_, n)| *n > 0)
+            .map(|(name, n)| format!("{name} {n}"))
+            .collect();
+        out += &format!("; rejected {rejected} ({})", parts.join(", "));
+    }
+    out
 }
 
 /// Rejected frames by reason, e.g. "12 (old 10, out-of-order 2)"; "0" when none.
@@ -102,5 +146,30 @@ mod tests {
         assert_eq!(rejections(&s), "12 (old 10, out-of-order 2)");
         s.mode = Mode::Track as u32;
         assert_eq!(rest(&s), None);
+    }
+
+    #[test]
+    fn says_where_the_hand_velocity_comes_from() {
+        let mut s = Status {
+            hand_state_age_us: u64::MAX,
+            ..Default::default()
+        };
+        assert_eq!(hand(&s), "dead-reckoning (no hand state received)");
+        s.hand_source = hand_source::MEASURED;
+        s.hand_state_age_us = 1_200;
+        s.hand_states = 5;
+        s.dr_drift = 0.0123;
+        s.drift_flags = drift_flags::DRIFTING;
+        s.hand_rejected_by_reason = [0, 2, 0, 0, 1];
+        assert_eq!(
+            hand(&s),
+            "measured, hand state 1.2 ms old, 5 accepted; dead-reckoning drift 12.3 mm/s \
+             (DRIFTING); rejected 3 (future 2, over-limit 1)"
+        );
+        s.mode = Mode::Rest as u32;
+        s.rest_reason = rest_reason::DRIFT;
+        s.feature_drift = 0.007;
+        assert!(rest(&s).unwrap().starts_with("drift: the collect run was stopped"));
+        assert!(rest(&s).unwrap().contains("7.0 mm/s"));
     }
 }
