@@ -2,7 +2,7 @@
 
 This module is written from docs/ipc.md alone. It holds:
 
-- the three payloads a plant exchanges, as ``ctypes.Structure`` types whose ``type_name()`` is the
+- the payloads a plant exchanges (and the optional HandState of section 3.12), as ``ctypes.Structure`` types whose ``type_name()`` is the
   Rust ``#[type_name]`` (sections 3.1-3.3), with their sizes checked at import;
 - the enumerations a plant reads or writes (section 3.8);
 - the iceoryx2 instance: a config built in code with ``global.prefix`` and the root path
@@ -27,8 +27,9 @@ ICEORYX2_VERSION = "0.10"
 #: version 3 added the cycle's inputs (regime, input_seq, target) to Command, the lockstep
 #: services, and a 64-sample subscriber buffer on every latest-value stream; version 4 added
 #: ``late_wakeups`` to the daemon's latency reports, a service this plant does not use; version 5
-#: appended the feature estimator's fields to Status, which a plant does not read.)
-CONTRACT_VERSION = 5
+#: appended the feature estimator's fields to Status, which a plant does not read; version 6 added
+#: the optional hand_state service (HandState, section 3.12), which this plant publishes.)
+CONTRACT_VERSION = 6
 
 
 # --- payloads (docs/ipc.md section 3) ---------------------------------------------------------
@@ -94,6 +95,24 @@ class GroundTruth(ctypes.Structure):
         return "handeye::GroundTruth"
 
 
+class HandState(ctypes.Structure):
+    """plant -> daemon on ``<prefix>hand_state`` (optional, contract 6); 80 bytes, alignment 8."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),  # 1, 2, ... per published state
+        ("vel_time_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC instant the velocity was measured
+        ("pos_time_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC instant the position was measured
+        ("vel", Vec3),  # hand velocity, m/s, base frame
+        ("pos", Vec3),  # hand position, m, base frame
+        ("valid", ctypes.c_uint32),  # HAND_VELOCITY | HAND_POSITION bits
+        ("reserved", ctypes.c_uint32),  # 0
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "handeye::HandState"
+
+
 def _check_layout(t, size, offsets):
     assert ctypes.sizeof(t) == size, (t.__name__, ctypes.sizeof(t))
     assert ctypes.alignment(t) == 8, (t.__name__, ctypes.alignment(t))
@@ -116,7 +135,18 @@ _check_layout(
 )
 
 
+_check_layout(
+    HandState,
+    80,
+    {"vel_time_ns": 8, "pos_time_ns": 16, "vel": 24, "pos": 48, "valid": 72, "reserved": 76},
+)
+
+
 # --- enumerations (docs/ipc.md section 3.8) ---------------------------------------------------
+
+#: HandState.valid bits
+HAND_VELOCITY = 1
+HAND_POSITION = 2
 
 INVALID = 0
 VALID = 1
@@ -134,6 +164,8 @@ GROUND_TRUTH = "ground_truth"
 #: Event (no payload) notified right after each FeatureSample (section 2.4); optional for a
 #: plant, it wakes a daemon running with servo.trigger = "frame", frame_wait = "event".
 FRAME_EVENT = "frame_event"
+#: The arm's measured state (section 3.12, optional): without it the daemon dead-reckons.
+HAND_STATE = "hand_state"
 
 #: Subscriber buffer of the latest-value streams (features, commands, ground_truth, status).
 LATEST_BUFFER = 4

@@ -37,6 +37,7 @@ except ImportError as e:
 import arm as arm_mod
 import contract
 import geometry
+import hand_state
 
 #: Most overdue steps simulated back to back before physics slots are skipped.
 MAX_CATCH_UP = 200
@@ -199,6 +200,8 @@ def parse_args(argv):
     p.add_argument("--command-timeout-ms", type=_range(1e-3, 60000.0, "--command-timeout-ms"),
                    default=arm_mod.DEFAULT_COMMAND_TIMEOUT_NS / 1e6, metavar="MS",
                    help="command watchdog: an older command is not applied (default 50)")
+    p.add_argument("--no-hand-state", action="store_true",
+                   help="publish no hand_state (a plant of contract 5: the daemon dead-reckons)")
     args = p.parse_args(argv)
     if args.camera_rate > args.physics_rate:
         p.error("--camera-rate must not exceed --physics-rate")
@@ -243,6 +246,7 @@ def run(args) -> int:
             .publisher_builder().create()
         command_sub = contract.subscriber(contract.open_stream(node, prefix, contract.COMMANDS, contract.Command))
         frame_notifier = contract.open_frame_event(node, prefix).notifier_builder().create()
+        hand = None if args.no_hand_state else hand_state.HandStatePublisher(node, prefix)
     except Exception as e:  # iceoryx2 raises its own exception types
         print(f"{NAME}: error: cannot set up iceoryx2 services under prefix {prefix!r}: {e!r}", file=sys.stderr)
         return 1
@@ -274,6 +278,8 @@ def run(args) -> int:
             ran = 0
             while deadline <= now and not _stop:
                 got = contract.take_newest(command_sub, command)
+                if hand is not None:  # the arm's state at the start of this step
+                    hand.publish(deadline, plant.arm.pos, plant.arm.vel)
                 out = plant.step(deadline, command if got else None)
                 if out is not None:
                     (seq, t, f, valid), (k, _, hand, vel, obj, applied, resting) = out
@@ -300,6 +306,8 @@ def run(args) -> int:
         return 1
     finally:
         # Release the ports before the node.
+        if hand is not None:
+            hand.delete()
         frame_notifier.delete()
         command_sub.delete()
         truth_pub.delete()

@@ -24,7 +24,10 @@ impl HandStatePublisher {
     /// The state of `arm` at physics step `step`, time `time_ns`, when one is due (every
     /// `every_steps` steps, when publishing).
     pub fn measure(&mut self, step: u64, time_ns: u64, arm: &Arm) -> Option<HandState> {
-        if !self.cfg.publish || !step.is_multiple_of(self.cfg.every_steps) {
+        if !self.cfg.publish
+            || !step.is_multiple_of(self.cfg.every_steps)
+            || self.cfg.stop_after_step.is_some_and(|s| step >= s)
+        {
             return None;
         }
         self.seq += 1;
@@ -65,6 +68,12 @@ mod tests {
         assert_eq!(got.iter().map(|h| h.seq).collect::<Vec<_>>(), [1, 2, 3]);
         assert_eq!(got[1].vel_time_ns, 4_000_000);
         assert_eq!(got[1].vel, [0.1, 0.0, 0.0]);
+        raw.hand_state.stop_after_s = 0.006;
+        let cfg = raw.validate("t").unwrap();
+        let mut p = HandStatePublisher::new(&cfg.hand_state);
+        let n = (0..12).filter_map(|k| p.measure(k, k, &arm)).count();
+        assert_eq!(n, 2, "steps 0 and 4 only: stopped at 6 ms");
+        raw.hand_state.stop_after_s = 0.0;
         raw.hand_state.publish = false;
         let cfg = raw.validate("t").unwrap();
         let mut p = HandStatePublisher::new(&cfg.hand_state);

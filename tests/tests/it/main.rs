@@ -5,6 +5,7 @@ mod cli;
 mod collect_train;
 mod faults;
 mod faults_loop;
+mod hand_state;
 mod layering;
 mod python_plant;
 mod realtime;

@@ -14,6 +14,9 @@ pub struct RawPlantHandState {
     /// Publication rate, Hz; at most `physics.rate_hz` (rounded to a whole number of physics
     /// steps). Default 1000.0.
     pub rate_hz: f64,
+    /// Stop publishing after this much simulated time, s (a plant whose arm state fails
+    /// mid-run); 0 = never. Default 0.0.
+    pub stop_after_s: f64,
 }
 
 impl Default for RawPlantHandState {
@@ -21,6 +24,7 @@ impl Default for RawPlantHandState {
         Self {
             publish: true,
             rate_hz: 1000.0,
+            stop_after_s: 0.0,
         }
     }
 }
@@ -34,6 +38,10 @@ pub struct HandStateConfig {
     pub every_steps: u64,
     /// As written, Hz.
     pub rate_hz: f64,
+    /// Stop after this physics step (None: never).
+    pub stop_after_step: Option<u64>,
+    /// As written, s.
+    pub stop_after_s: f64,
 }
 
 impl RawPlantHandState {
@@ -49,10 +57,13 @@ impl RawPlantHandState {
                 ),
             ));
         }
+        let stop = c.range("hand_state.stop_after_s", self.stop_after_s, 0.0, 1e7)?;
         Ok(HandStateConfig {
             publish: self.publish,
             every_steps: ((physics_rate_hz / rate).round() as u64).max(1),
             rate_hz: rate,
+            stop_after_step: (stop > 0.0).then(|| (stop * physics_rate_hz).round() as u64),
+            stop_after_s: stop,
         })
     }
 
@@ -66,9 +77,12 @@ impl RawPlantHandState {
 publish = {}
 # Publication rate, Hz (at most physics.rate_hz; rounded to whole physics steps).
 rate_hz = {}
+# Stop publishing after this much simulated time, s (an arm state that fails mid-run); 0 = never.
+stop_after_s = {}
 ",
             self.publish,
-            toml::Value::Float(self.rate_hz)
+            toml::Value::Float(self.rate_hz),
+            toml::Value::Float(self.stop_after_s)
         )
     }
 }

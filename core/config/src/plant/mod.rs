@@ -963,6 +963,7 @@ impl PlantConfig {
             hand_state: RawPlantHandState {
                 publish: self.hand_state.publish,
                 rate_hz: self.hand_state.rate_hz,
+                stop_after_s: self.hand_state.stop_after_s,
             },
         }
     }
