@@ -87,10 +87,40 @@ pub(super) fn req() -> impl Strategy<Value = Req> {
     ]
 }
 
+/// The hand state offered in a cycle (contract 6).
+#[derive(Debug, Clone, Copy)]
+pub(super) enum HandFeed {
+    /// None this cycle.
+    Nothing,
+    /// A plausible state: `age` as a fraction of twice the freshness limit (so some are old),
+    /// speed as a fraction of 1.2 × the gate's limit (so some are over it), `bits` its validity.
+    Plausible { age: f64, speed: f64, dir: [f64; 3], bits: u32 },
+    /// A state with a non-finite or huge component in `which` field.
+    Hostile { which: u8, value: u8 },
+    /// Measured ahead of the clock by this many ns.
+    Future { ahead: u64 },
+    /// The last seq again, or an older one.
+    Reorder { back: u64 },
+}
+
+pub(super) fn hand() -> impl Strategy<Value = HandFeed> {
+    prop_oneof![
+        6 => Just(HandFeed::Nothing),
+        10 => ((0.0f64..1.0), (0.0f64..1.0), [-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0],
+               prop_oneof![Just(3u32), Just(1u32), Just(2u32), Just(0u32), any::<u32>()])
+            .prop_map(|(age, speed, dir, bits)| HandFeed::Plausible { age, speed, dir, bits }),
+        2 => (0u8..6, 0u8..4).prop_map(|(which, value)| HandFeed::Hostile { which, value }),
+        1 => prop_oneof![2_000_000u64..1_000_000_000, Just(u64::MAX / 2)].prop_map(|ahead| HandFeed::Future { ahead }),
+        1 => (0u64..5).prop_map(|back| HandFeed::Reorder { back }),
+    ]
+}
+
 #[derive(Debug, Clone)]
 pub(super) struct Step {
     pub(super) clock: Clock,
     pub(super) feed: Feed,
+    /// The hand state offered before the cycle.
+    pub(super) hand: HandFeed,
     pub(super) req: Req,
     /// Feature of a good frame, as fractions of the accepted range.
     pub(super) frac: [f64; 3],
@@ -99,7 +129,7 @@ pub(super) struct Step {
 }
 
 pub(super) fn step() -> impl Strategy<Value = Step> {
-    (clock(), feed(), req(), any::<u64>()).prop_map(|(clock, feed, req, seed)| {
+    (clock(), feed(), req(), any::<u64>(), hand()).prop_map(|(clock, feed, req, seed, hand)| {
         let mut st = seed;
         let frac = [unit(&mut st), unit(&mut st), unit(&mut st)];
         let mut v3 = || [hostile(&mut st), hostile(&mut st), hostile(&mut st)];
@@ -107,6 +137,7 @@ pub(super) fn step() -> impl Strategy<Value = Step> {
         Step {
             clock,
             feed,
+            hand,
             req,
             frac,
             outputs,
@@ -181,5 +212,8 @@ pub(super) fn daemon_config(c: &Cfg) -> DaemonConfig {
     raw.features.max_z = c.max_z;
     raw.collect.max_accel = c.collect_accel;
     raw.mapping.cancel_bias = c.cancel_bias;
+    // The hand state's freshness at least two periods (the config refuses less than one).
+    raw.hand_state.max_age_ms = raw.hand_state.max_age_ms.max(2e3 / c.rate_hz);
+    raw.hand_state.drift_window_ms = raw.hand_state.drift_window_ms.max(2e3 / c.rate_hz);
     raw.validate("<prop>").expect("generated config is valid")
 }

@@ -10,7 +10,11 @@
 //!   frame accepted in that cycle;
 //! - whatever the mapping returns (NaN, ±inf, 1e300, random bit patterns, ...), every command is
 //!   finite, zero when resting, and its norm is within `limits.max_accel` (`collect.max_accel`
-//!   while collecting).
+//!   while collecting);
+//! - whatever hand state the plant offers (contract 6: non-finite or huge components, random
+//!   validity bits, old, from the future, reordered, faster than the gate allows), the same
+//!   holds, the hand velocity in use stays finite, and every state offered is either accepted or
+//!   rejected and counted, once.
 //!
 //! The expected gate outcome comes from an independent model of the contract in `docs/ipc.md`
 //! §4.3 (`Model` below), not from the estimator's code. Set `HANDEYE_PROP_CASES` to change the
@@ -18,7 +22,7 @@
 //! 400 to 600 inputs) and `HANDEYE_PROP_SEED` to change the fixed seed (default 5).
 
 use handeye_config::daemon::{DaemonConfig, RawDaemonConfig};
-use handeye_contract::ipc::{validity, CommandMode, FeatureSample};
+use handeye_contract::ipc::{hand_source, hand_valid, validity, CommandMode, FeatureSample, HandState};
 use handeye_contract::vec3::{is_finite, norm, V3};
 use handeye_control::controller::{Controller, ControllerParams};
 use handeye_control::estimator::Rejection;
@@ -53,10 +57,55 @@ struct Coverage {
     track_commands: u64,
     collect_commands: u64,
     clamped: u64,
+    /// Hand states offered, accepted, rejected by reason; cycles on the measured velocity.
+    hand_offered: u64,
+    hand_accepted: u64,
+    hand_rejected: [u64; 5],
+    hand_measured_cycles: u64,
+}
+
+/// The hand state of `h` at `now` (None: none offered), numbered from `seq`.
+fn hand_state(h: HandFeed, now: u64, seq: &mut u64, max_age_ns: u64, max_speed: f64) -> Option<HandState> {
+    let mut s = HandState {
+        seq: *seq + 1,
+        vel_time_ns: now,
+        pos_time_ns: now,
+        vel: [0.0; 3],
+        pos: [0.1, -0.2, 0.3],
+        valid: hand_valid::VELOCITY | hand_valid::POSITION,
+        reserved: 0,
+    };
+    match h {
+        HandFeed::Nothing => return None,
+        HandFeed::Plausible { age, speed, dir, bits } => {
+            let t = now.saturating_sub((age * 2.0 * max_age_ns as f64) as u64);
+            s.vel_time_ns = t;
+            s.pos_time_ns = t;
+            let n = norm(dir).max(1e-9);
+            let v = speed * 1.2 * max_speed;
+            s.vel = [dir[0] / n * v, dir[1] / n * v, dir[2] / n * v];
+            s.valid = bits;
+        }
+        HandFeed::Hostile { which, value } => {
+            let x = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e300][value as usize];
+            match which {
+                0..=2 => s.vel[which as usize] = x,
+                _ => s.pos[which as usize - 3] = x,
+            }
+        }
+        HandFeed::Future { ahead } => {
+            s.vel_time_ns = now.saturating_add(ahead);
+            s.pos_time_ns = s.vel_time_ns;
+        }
+        HandFeed::Reorder { back } => s.seq = seq.saturating_sub(back),
+    }
+    *seq = (*seq).max(s.seq);
+    Some(s)
 }
 
 fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseError> {
     let cfg = daemon_config(c);
+    let offered_before = cov.hand_offered;
     let shared = Rc::new(RefCell::new(Shared {
         max_abs_xy: cfg.max_abs_xy,
         max_z: cfg.max_z,
@@ -75,6 +124,7 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
     let period = cfg.period_ns;
     let mut now: u64 = 1_000_000_000_000;
     let mut target = [0.0, 0.0, 0.1];
+    let mut hand_seq = 0u64;
     ctl.set_target(target);
     for (k, st) in steps.iter().enumerate() {
         now += match st.clock {
@@ -102,6 +152,11 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
             let mut sh = shared.borrow_mut();
             sh.outputs = st.outputs;
             sh.calls_this_cycle = 0;
+        }
+        let gate_speed = cfg.hand.gate.max_speed;
+        if let Some(h) = hand_state(st.hand, now, &mut hand_seq, cfg.hand.gate.max_age_ns, gate_speed) {
+            cov.hand_offered += 1;
+            ctl.hand_state(&h);
         }
         let out = ctl.tick(now, f.as_ref());
         let sh = shared.borrow();
@@ -133,6 +188,21 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
             now
         );
         let status = ctl.status();
+        if status.hand_source != hand_source::DEAD_RECKONING {
+            cov.hand_measured_cycles += 1;
+        }
+        prop_assert!(
+            is_finite(status.hand_vel_estimate) && status.dr_drift.is_finite(),
+            "step {}: hand estimate {:?} with hand state {:?}",
+            k,
+            status.hand_vel_estimate,
+            st.hand
+        );
+        prop_assert!(
+            status.hand_source == hand_source::DEAD_RECKONING || cfg.hand.enabled,
+            "step {}: measured while disabled",
+            k
+        );
         prop_assert_eq!(
             status.rejected_features,
             m.rejected,
@@ -187,7 +257,21 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
             prop_assert!(s.s[2] != POISON_Z, "step {}: poisoned training sample", k);
         }
     }
+    let status = ctl.status();
+    cov.hand_accepted += status.hand_states;
+    for i in 0..5 {
+        cov.hand_rejected[i] += status.hand_rejected_by_reason[i];
+    }
+    prop_assert_eq!(
+        status.hand_states + status.hand_rejected_by_reason.iter().sum::<u64>(),
+        offered_here(&cov, offered_before),
+        "every hand state offered is accepted or rejected, once"
+    );
     Ok(())
+}
+
+fn offered_here(cov: &Coverage, before: u64) -> u64 {
+    cov.hand_offered - before
 }
 
 #[test]
@@ -227,6 +311,10 @@ fn bad_features_and_hostile_mappings_never_make_a_bad_command() {
     assert!(
         cov.track_commands > 0 && cov.collect_commands > 0,
         "{cov:?}"
+    );
+    assert!(
+        cov.hand_accepted > 0 && cov.hand_rejected.iter().all(|&n| n > 0) && cov.hand_measured_cycles > 0,
+        "every kind of hand state was seen, and the measured velocity used: {cov:?}"
     );
     if cases >= 2_500 {
         assert!(cov.inputs >= 1_000_000, "{cov:?}");
