@@ -209,6 +209,7 @@ impl<M: InverseMapping> Controller<M> {
 
     /// Sets the desired feature s* and starts tracking (ends any collect run).
     pub fn set_target(&mut self, target: V3) {
+        self.hand.clear_collect_stopped();
         self.target = Some(target);
         self.stopped = false;
         self.collect = None;
@@ -217,6 +218,7 @@ impl<M: InverseMapping> Controller<M> {
 
     /// Clears the target and any collect run; the arm is brought to rest.
     pub fn stop(&mut self) {
+        self.hand.clear_collect_stopped();
         self.target = None;
         self.stopped = true;
         self.collect = None;
@@ -369,6 +371,7 @@ impl<M: InverseMapping> Controller<M> {
             self.observed = false;
             if let Some(c) = self.collect.as_mut() {
                 c.filled = 0;
+                self.hand.collect_gap();
             }
             self.rest(if stale {
                 rest_reason::FEATURE_STALE
@@ -402,6 +405,8 @@ impl<M: InverseMapping> Controller<M> {
             } else {
                 self.rest(if self.stopped {
                     rest_reason::STOPPED
+                } else if self.hand.collect_stopped() {
+                    rest_reason::DRIFT
                 } else if self.collect_done {
                     rest_reason::COLLECT_DONE
                 } else {
@@ -547,6 +552,15 @@ impl<M: InverseMapping> Controller<M> {
         let dt = self.p.period_s;
         let interval_ns = (self.p.collect.sample_interval_s * 1e9) as u64;
         let capture = self.feature_capture_ns;
+        if let Some((s, _)) = frame {
+            // Without hand state, the features reveal whether dead reckoning drifts
+            // (docs/method.md, "Drift without hand state").
+            let q = self.history.at(capture);
+            if self.collect.is_some() && self.hand.collect_frame(capture, s, q) {
+                self.collect = None;
+                return self.rest(rest_reason::DRIFT);
+            }
+        }
         let Some(c) = self.collect.as_mut() else {
             return [0.0; 3];
         };

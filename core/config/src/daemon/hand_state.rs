@@ -29,7 +29,8 @@ pub struct RawHandState {
     /// is stopped, ms.
     pub drift_hold_ms: f64,
     /// Stop a collect run when, without hand state, the features show that dead reckoning
-    /// drifts.
+    /// drifts (experimental: off by default, the estimate's false drift is not yet below the
+    /// default limit everywhere in the box).
     pub stop_collect_on_drift: bool,
 }
 
@@ -43,7 +44,7 @@ impl Default for RawHandState {
             drift_window_ms: 1000.0,
             drift_limit: 0.005,
             drift_hold_ms: 300.0,
-            stop_collect_on_drift: true,
+            stop_collect_on_drift: false,
         }
     }
 }

@@ -8,8 +8,10 @@
 //! correction), so that its own logic stays as it was. Pure arithmetic, no allocation after
 //! construction.
 
+pub mod drift;
 pub mod gate;
 pub mod source;
 
+pub use drift::{FeatureDrift, FeatureDriftParams};
 pub use gate::{HandGate, HandGateParams, HandRejection};
 pub use source::{HandEstimate, HandParams, HandSource};

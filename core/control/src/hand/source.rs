@@ -6,6 +6,7 @@
 //!
 //! [`HandSource::new`] allocates the command ring; nothing else does.
 
+use super::drift::{FeatureDrift, FeatureDriftParams};
 use super::gate::{HandGate, HandGateParams};
 use crate::estimator::inputs::Inputs;
 use crate::exploration::Exploration;
@@ -98,6 +99,10 @@ pub struct HandSource {
     drift: f64,
     explore_origin: Option<V3>,
     now_ns: u64,
+    /// Without hand state, while collecting: the drift the features reveal.
+    feature_drift: FeatureDrift,
+    drift_above_since: Option<u64>,
+    collect_stopped: bool,
 }
 
 impl HandSource {
@@ -121,6 +126,9 @@ impl HandSource {
             drift: 0.0,
             explore_origin: None,
             now_ns: 0,
+            feature_drift: FeatureDrift::new(FeatureDriftParams::default()),
+            drift_above_since: None,
+            collect_stopped: false,
         }
     }
 
@@ -287,6 +295,50 @@ impl HandSource {
     /// A collect run starts: its box is anchored at the next correction.
     pub fn collect_started(&mut self) {
         self.explore_origin = None;
+        self.feature_drift.reset();
+        self.drift_above_since = None;
+        self.collect_stopped = false;
+    }
+
+    /// While collecting: a valid frame `s` captured at `t_ns`, the dead-reckoned hand position
+    /// `q` at that instant. Fed to the feature-drift fit while the hand is dead-reckoned (with a
+    /// fresh measurement there is no drift to find). Returns true when the collect run must stop
+    /// for drift: `hand_state.stop_collect_on_drift`, and the drift above
+    /// `hand_state.drift_limit` for `hand_state.drift_hold_ms`.
+    pub fn collect_frame(&mut self, t_ns: u64, s: V3, q: V3) -> bool {
+        if self.measured() {
+            self.feature_drift.reset();
+            self.drift_above_since = None;
+            return false;
+        }
+        self.feature_drift.frame(t_ns, s, q);
+        if self.feature_drift.speed() > self.p.drift_limit {
+            let since = *self.drift_above_since.get_or_insert(t_ns);
+            if self.p.stop_collect_on_drift
+                && t_ns.saturating_sub(since) >= self.p.drift_hold_ns
+            {
+                self.collect_stopped = true;
+                return true;
+            }
+        } else {
+            self.drift_above_since = None;
+        }
+        false
+    }
+
+    /// A gap in the frames while collecting: the next feature pair must not span it.
+    pub fn collect_gap(&mut self) {
+        self.feature_drift.break_frames();
+    }
+
+    /// True once a collect run was stopped for drift, until the next request.
+    pub fn collect_stopped(&self) -> bool {
+        self.collect_stopped
+    }
+
+    /// A new request (target, stop): the "collect stopped for drift" flag is cleared.
+    pub fn clear_collect_stopped(&mut self) {
+        self.collect_stopped = false;
     }
 
     /// While the hand is measured, the exploration's box is kept on the measured state: its
@@ -314,8 +366,12 @@ impl HandSource {
         st.hand_states = self.accepted;
         st.hand_rejected_by_reason = self.rejections;
         st.dr_drift = self.drift;
-        if self.drift > self.p.drift_limit {
+        st.feature_drift = self.feature_drift.speed();
+        if self.drift > self.p.drift_limit || st.feature_drift > self.p.drift_limit {
             st.drift_flags |= drift_flags::DRIFTING;
+        }
+        if self.collect_stopped {
+            st.drift_flags |= drift_flags::COLLECT_STOPPED;
         }
     }
 

@@ -1,0 +1,102 @@
+//! The estimator on an eye-in-hand camera (the plant's default mount and object) during the
+//! collect exploration, with an arm that follows the commands and one that does not.
+
+use super::*;
+use crate::exploration::{CollectParams, Exploration};
+use crate::geometry::{mount_rotation, rotate, StickView};
+use handeye_contract::vec3::add;
+
+const MS: u64 = 1_000_000;
+
+/// Runs `secs` of exploration at 1 kHz with 100 Hz frames (noise `noise`, deterministic), the
+/// true hand velocity being the dead-reckoned one minus `offset(t)`. Returns the estimates at
+/// each frame after `from_s`, with their times.
+fn run(secs: f64, noise: f64, offset: impl Fn(f64) -> V3) -> Vec<(f64, Option<V3>)> {
+    let r = mount_rotation(30.0, 20.0, 0.0);
+    let p = rotate(&r, [0.0, 0.0, 1.0]);
+    let q = add(p, [0.0, 0.1, 0.0]);
+    let mut e = Exploration::new(
+        CollectParams {
+            half_extent: 0.15,
+            max_speed: 0.25,
+            max_accel: 1.5,
+            segment_s: 0.4,
+            smoothing_s: 0.08,
+            sample_interval_s: 0.02,
+            max_samples: 1_000_000,
+        },
+        7,
+    );
+    let mut d = FeatureDrift::new(FeatureDriftParams::default());
+    let (mut dr_pos, mut true_pos) = ([0.0; 3], [0.0; 3]);
+    let mut rng = 12345u64;
+    let mut gauss = || {
+        // A deterministic uniform sum (Irwin–Hall, 12 terms): mean 0, variance 1.
+        let mut s = 0.0;
+        for _ in 0..12 {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s += (rng >> 11) as f64 / (1u64 << 53) as f64;
+        }
+        s - 6.0
+    };
+    let mut out = Vec::new();
+    let steps = (secs * 1000.0) as u64;
+    for k in 0..steps {
+        let t = k as f64 * 1e-3;
+        e.step(1e-3);
+        let v_dr = e.velocity();
+        let v_true = sub(v_dr, offset(t));
+        for i in 0..3 {
+            dr_pos[i] += v_dr[i] * 1e-3;
+            true_pos[i] += v_true[i] * 1e-3;
+        }
+        if k % 10 == 0 {
+            let f = StickView::project(&r, true_pos, p, q).feature();
+            let f = [f[0] + noise * gauss(), f[1] + noise * gauss(), f[2] + noise * gauss()];
+            d.frame(k * MS, f, dr_pos);
+            out.push((t, d.estimate()));
+        }
+    }
+    out
+}
+
+fn largest_after(est: &[(f64, Option<V3>)], from_s: f64) -> f64 {
+    est.iter()
+        .filter(|(t, _)| *t >= from_s)
+        .map(|(_, e)| e.map_or(0.0, norm))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn an_arm_that_follows_the_commands_shows_no_drift() {
+    let est = run(20.0, 1e-4, |_| [0.0; 3]);
+    assert!(est.iter().any(|(_, e)| e.is_some()), "J identified");
+    let worst = largest_after(&est, 3.0);
+    eprintln!("ideal arm: largest drift estimate after 3 s {worst} m/s");
+    // Measured: 8.4 mm/s (the interaction matrix changes across the box, which the affine
+    // model absorbs only in part): the reason the stop is off by default.
+    assert!(worst < 0.012, "false drift {worst} m/s");
+}
+
+#[test]
+fn a_velocity_offset_after_a_gap_is_seen_but_not_yet_within_a_second() {
+    // 40 mm/s off for good after 5 s (issue 12's plant that braked harder than assumed).
+    let off = [0.03, -0.02, 0.0162];
+    let est = run(12.0, 1e-4, |t| if t >= 5.0 { off } else { [0.0; 3] });
+    let before = largest_after(&est[..est.iter().position(|(t, _)| *t >= 5.0).unwrap()], 3.0);
+    let first = est
+        .iter()
+        .find(|(t, e)| *t >= 5.0 && e.is_some_and(|e| norm(e) > 2.0 * before.max(0.005)))
+        .map(|(t, _)| t - 5.0)
+        .expect("the offset is seen");
+    let (_, last) = est.last().unwrap();
+    let e = last.unwrap();
+    eprintln!(
+        "offset {off:?}: largest before {before} m/s, above twice that {first} s after it \
+         began, estimate at the end {e:?}"
+    );
+    // Measured: 2.7 s, and 65 % of the offset at the end (issue 12 asks for 1 s: not met yet,
+    // docs/method.md "Drift without hand state").
+    assert!(first < 4.0, "seen {first} s after it began");
+    assert!(norm(sub(e, off)) < 0.5 * norm(off), "estimate {e:?}, true {off:?}");
+}
