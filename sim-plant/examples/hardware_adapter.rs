@@ -29,7 +29,7 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use handeye_config::{Check, RawIpc};
-use handeye_contract::ipc::{FeatureSample, GroundTruth};
+use handeye_contract::ipc::{hand_valid, FeatureSample, GroundTruth, HandState};
 use handeye_contract::shutdown;
 use handeye_contract::vec3::V3;
 use sim_plant::arm::{Arm, ArmLimits};
@@ -199,6 +199,8 @@ struct ArmDriver {
     /// Instant of the previous cycle, ns (0: none yet).
     last_ns: u64,
     period_s: f64,
+    /// The last `HandState::seq` published.
+    hand_seq: u64,
 }
 
 impl ArmDriver {
@@ -221,6 +223,7 @@ impl ArmDriver {
             },
             last_ns: 0,
             period_s: 1.0 / CONTROL_RATE_HZ,
+            hand_seq: 0,
         }
     }
 
@@ -232,6 +235,18 @@ impl ArmDriver {
         Err(HardwareError::Missing(
             "ArmDriver::send_velocity is a stub of the adapter template",
         ))
+    }
+
+    /// DRIVER: the newest state the arm controller has reported since the last call, or None:
+    /// `(t_ns, pos, vel)`, the hand position (m) and velocity (m/s) in the base frame as the
+    /// controller measured them (encoders and forward kinematics), and the CLOCK_MONOTONIC
+    /// instant of that measurement (convert the controller's own stamp; never the time it was
+    /// read here). Never block: read what a driver thread left in a preallocated slot. Returning
+    /// None (the stub) publishes no hand state, and the daemon dead-reckons; publishing it is
+    /// what keeps an arm that does not follow the commands exactly in its collect box
+    /// (`docs/plant.md` §5, `docs/ipc.md` §4.6).
+    fn read_state(&mut self) -> Option<(u64, V3, V3)> {
+        None
     }
 
     /// DRIVER: stop the hand and hold it: a zero velocity set-point ramped at no less than the
@@ -280,6 +295,21 @@ impl ArmSide for ArmDriver {
 
     fn rest(&mut self) -> Result<(), HardwareError> {
         self.hold()
+    }
+
+    /// The hand state for `hand_state` (contract 6), from [`ArmDriver::read_state`].
+    fn hand_state(&mut self, _now_ns: u64) -> Option<HandState> {
+        let (t, pos, vel) = self.read_state()?;
+        self.hand_seq += 1;
+        Some(HandState {
+            seq: self.hand_seq,
+            vel_time_ns: t,
+            pos_time_ns: t,
+            vel,
+            pos,
+            valid: hand_valid::VELOCITY | hand_valid::POSITION,
+            reserved: 0,
+        })
     }
 }
 
@@ -413,6 +443,8 @@ mod tests {
         // 60 ms later, without a new command: stale, so the reference brakes.
         assert!(arm.cycle(61_000_000, None).is_err());
         assert_eq!(arm.reference.v, [0.0; 3]);
+        // The stub reads no arm state: no hand state is published (the daemon dead-reckons).
+        assert_eq!(arm.hand_state(61_000_000), None);
     }
 
     #[test]

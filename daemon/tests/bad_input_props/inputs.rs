@@ -94,7 +94,12 @@ pub(super) enum HandFeed {
     Nothing,
     /// A plausible state: `age` as a fraction of twice the freshness limit (so some are old),
     /// speed as a fraction of 1.2 × the gate's limit (so some are over it), `bits` its validity.
-    Plausible { age: f64, speed: f64, dir: [f64; 3], bits: u32 },
+    Plausible {
+        age: f64,
+        speed: f64,
+        dir: [f64; 3],
+        bits: u32,
+    },
     /// A state with a non-finite or huge component in `which` field.
     Hostile { which: u8, value: u8 },
     /// Measured ahead of the clock by this many ns.

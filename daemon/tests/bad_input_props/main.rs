@@ -22,7 +22,9 @@
 //! 400 to 600 inputs) and `HANDEYE_PROP_SEED` to change the fixed seed (default 5).
 
 use handeye_config::daemon::{DaemonConfig, RawDaemonConfig};
-use handeye_contract::ipc::{hand_source, hand_valid, validity, CommandMode, FeatureSample, HandState};
+use handeye_contract::ipc::{
+    hand_source, hand_valid, validity, CommandMode, FeatureSample, HandState,
+};
 use handeye_contract::vec3::{is_finite, norm, V3};
 use handeye_control::controller::{Controller, ControllerParams};
 use handeye_control::estimator::Rejection;
@@ -65,7 +67,13 @@ struct Coverage {
 }
 
 /// The hand state of `h` at `now` (None: none offered), numbered from `seq`.
-fn hand_state(h: HandFeed, now: u64, seq: &mut u64, max_age_ns: u64, max_speed: f64) -> Option<HandState> {
+fn hand_state(
+    h: HandFeed,
+    now: u64,
+    seq: &mut u64,
+    max_age_ns: u64,
+    max_speed: f64,
+) -> Option<HandState> {
     let mut s = HandState {
         seq: *seq + 1,
         vel_time_ns: now,
@@ -77,7 +85,12 @@ fn hand_state(h: HandFeed, now: u64, seq: &mut u64, max_age_ns: u64, max_speed: 
     };
     match h {
         HandFeed::Nothing => return None,
-        HandFeed::Plausible { age, speed, dir, bits } => {
+        HandFeed::Plausible {
+            age,
+            speed,
+            dir,
+            bits,
+        } => {
             let t = now.saturating_sub((age * 2.0 * max_age_ns as f64) as u64);
             s.vel_time_ns = t;
             s.pos_time_ns = t;
@@ -154,7 +167,13 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
             sh.calls_this_cycle = 0;
         }
         let gate_speed = cfg.hand.gate.max_speed;
-        if let Some(h) = hand_state(st.hand, now, &mut hand_seq, cfg.hand.gate.max_age_ns, gate_speed) {
+        if let Some(h) = hand_state(
+            st.hand,
+            now,
+            &mut hand_seq,
+            cfg.hand.gate.max_age_ns,
+            gate_speed,
+        ) {
             cov.hand_offered += 1;
             ctl.hand_state(&h);
         }
@@ -313,7 +332,9 @@ fn bad_features_and_hostile_mappings_never_make_a_bad_command() {
         "{cov:?}"
     );
     assert!(
-        cov.hand_accepted > 0 && cov.hand_rejected.iter().all(|&n| n > 0) && cov.hand_measured_cycles > 0,
+        cov.hand_accepted > 0
+            && cov.hand_rejected.iter().all(|&n| n > 0)
+            && cov.hand_measured_cycles > 0,
         "every kind of hand state was seen, and the measured velocity used: {cov:?}"
     );
     if cases >= 2_500 {

@@ -125,9 +125,11 @@ fn a_plant_that_stops_publishing_causes_a_fallback_without_a_command_jump() {
     });
     let t0 = Instant::now();
     assert!(inst.ctl(&["target", "0", "0", "0.1"]).status.success());
-    inst.wait_status("converged on the measured velocity", Duration::from_secs(12), |s| {
-        s["mode"] == "track" && num(s, "error") < BOUND && s["hand"]["source"] == "measured"
-    });
+    inst.wait_status(
+        "converged on the measured velocity",
+        Duration::from_secs(12),
+        |s| s["mode"] == "track" && num(s, "error") < BOUND && s["hand"]["source"] == "measured",
+    );
     assert!(
         t0.elapsed() < Duration::from_secs(11),
         "converged too late for the switch at 14 s of plant time"
@@ -145,15 +147,23 @@ fn a_plant_that_stops_publishing_causes_a_fallback_without_a_command_jump() {
     let last = status.last().unwrap();
     assert_eq!(last.hand_source, hand_source::DEAD_RECKONING);
     assert_eq!(last.mode, 1, "still tracking after the fallback: {last:?}");
-    assert!(last.error < BOUND * 10.0, "error {} after the fallback", last.error);
+    assert!(
+        last.error < BOUND * 10.0,
+        "error {} after the fallback",
+        last.error
+    );
     // The largest change of the command from one cycle to the next, around the switch (the
     // hand state goes stale max_age after the last one, within one status period before the
     // snapshot) and in the two seconds before.
     let step = |lo: u64, hi: u64| {
         cmds.windows(2)
-            .filter(|w| w[1].seq == w[0].seq + 1 && w[1].send_time_ns >= lo && w[1].send_time_ns < hi)
+            .filter(|w| {
+                w[1].seq == w[0].seq + 1 && w[1].send_time_ns >= lo && w[1].send_time_ns < hi
+            })
             .map(|w| {
-                let d: f64 = (0..3).map(|i| (w[1].accel[i] - w[0].accel[i]).powi(2)).sum();
+                let d: f64 = (0..3)
+                    .map(|i| (w[1].accel[i] - w[0].accel[i]).powi(2))
+                    .sum();
                 d.sqrt()
             })
             .fold(0.0f64, f64::max)

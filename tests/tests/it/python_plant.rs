@@ -217,7 +217,8 @@ fn python_plant_collects_trains_and_tracks() {
         .object
         .home;
 
-    // 1. Collect 600 random-motion samples from the Python plant (static object, start pose).
+    // 1. Collect 600 random-motion samples from the Python plant (static object, start pose),
+    // publishing no hand state: a plant of contract 5, dead-reckoned.
     // A collection during which the plant was starved of CPU for longer than the daemon's
     // feature-age limit is taken again (see `longest_stall_ms`).
     let csv = inst.dir.join("samples.csv");
@@ -226,7 +227,7 @@ fn python_plant_collects_trains_and_tracks() {
             "[collect]\nsample_interval_ms = 10.0\n",
             &["--weights", "none"],
         );
-        let plant = start_python_plant(&mut inst, &python, &[]);
+        let plant = start_python_plant(&mut inst, &python, &["--no-hand-state"]);
         wait_connected(&mut inst, plant);
         ctl_ok(
             &inst,
@@ -299,6 +300,8 @@ fn python_plant_collects_trains_and_tracks() {
     );
     let s = inst.status().expect("status");
     assert_eq!(num(&s, "rejected_features"), 0.0, "{s}");
+    // This plant publishes its hand state (contract 6): the daemon accepted it.
+    assert!(s["hand"]["states"].as_u64().unwrap_or(0) > 0, "{s}");
     // Ground truth from the Python plant: the hand sits where the object is seen centred at
     // 1 m, i.e. object − hand = the default home (R_default · [0, 0, 1]).
     let obs = inst.observer();

@@ -85,7 +85,12 @@ impl RawHandState {
             ));
         }
         let limit = c.positive("hand_state.drift_limit", self.drift_limit, 10.0)?;
-        let hold = c.range("hand_state.drift_hold_ms", self.drift_hold_ms, 0.0, 600_000.0)?;
+        let hold = c.range(
+            "hand_state.drift_hold_ms",
+            self.drift_hold_ms,
+            0.0,
+            600_000.0,
+        )?;
         // The command ring covers twice the freshness limit.
         let input_capacity = ((2.0 * age / period_ms).ceil() as usize).clamp(64, 1 << 16);
         Ok(HandParams {

@@ -74,11 +74,26 @@ fn out_of_range_values_are_refused() {
         ("[hand_state]\nmax_age_ms = 0.0\n", "hand_state.max_age_ms"),
         ("[hand_state]\nmax_age_ms = 0.5\n", "hand_state.max_age_ms"),
         ("[hand_state]\nmax_age_ms = nan\n", "hand_state.max_age_ms"),
-        ("[hand_state]\ncrossfade_ms = -1.0\n", "hand_state.crossfade_ms"),
-        ("[hand_state]\nspeed_margin = 0.5\n", "hand_state.speed_margin"),
-        ("[hand_state]\ndrift_window_ms = 1.0\n", "hand_state.drift_window_ms"),
-        ("[hand_state]\ndrift_limit = 0.0\n", "hand_state.drift_limit"),
-        ("[hand_state]\ndrift_hold_ms = inf\n", "hand_state.drift_hold_ms"),
+        (
+            "[hand_state]\ncrossfade_ms = -1.0\n",
+            "hand_state.crossfade_ms",
+        ),
+        (
+            "[hand_state]\nspeed_margin = 0.5\n",
+            "hand_state.speed_margin",
+        ),
+        (
+            "[hand_state]\ndrift_window_ms = 1.0\n",
+            "hand_state.drift_window_ms",
+        ),
+        (
+            "[hand_state]\ndrift_limit = 0.0\n",
+            "hand_state.drift_limit",
+        ),
+        (
+            "[hand_state]\ndrift_hold_ms = inf\n",
+            "hand_state.drift_hold_ms",
+        ),
         ("[hand_state]\nenable = 1\n", "enable"),
         ("[hand_state]\nmaxage = 1\n", "maxage"),
     ] {
@@ -106,7 +121,9 @@ fn hand_state_keys_parse_and_scale() {
     let d = DaemonConfig::load(None, &IpcOverrides::default()).unwrap();
     assert!(d.hand.enabled && !d.hand.stop_collect_on_drift);
     assert_eq!(d.hand.gate.max_age_ns, 20_000_000);
-    let e = load("[hand_state]\nmax_age_ms = 0.5\n").unwrap_err().to_string();
+    let e = load("[hand_state]\nmax_age_ms = 0.5\n")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("shorter than one servo period"), "{e}");
 }
 

@@ -46,7 +46,11 @@ pub struct HandStateConfig {
 
 impl RawPlantHandState {
     /// Validates against the validated physics rate.
-    pub fn validate(&self, c: &Check, physics_rate_hz: f64) -> Result<HandStateConfig, ConfigError> {
+    pub fn validate(
+        &self,
+        c: &Check,
+        physics_rate_hz: f64,
+    ) -> Result<HandStateConfig, ConfigError> {
         let rate = c.positive("hand_state.rate_hz", self.rate_hz, 1e6)?;
         if rate > physics_rate_hz {
             return Err(c.err(

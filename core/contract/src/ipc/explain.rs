@@ -85,7 +85,10 @@ pub fn hand(s: &Status) -> String {
         out += &format!("; dead-reckoning drift {:.1} mm/s", s.dr_drift * 1e3);
     }
     if s.feature_drift > 0.0 {
-        out += &format!("; drift seen in the features {:.1} mm/s", s.feature_drift * 1e3);
+        out += &format!(
+            "; drift seen in the features {:.1} mm/s",
+            s.feature_drift * 1e3
+        );
     }
     if s.drift_flags & drift_flags::DRIFTING != 0 {
         out += " (DRIFTING)";
@@ -169,7 +172,9 @@ mod tests {
         s.mode = Mode::Rest as u32;
         s.rest_reason = rest_reason::DRIFT;
         s.feature_drift = 0.007;
-        assert!(rest(&s).unwrap().starts_with("drift: the collect run was stopped"));
+        assert!(rest(&s)
+            .unwrap()
+            .starts_with("drift: the collect run was stopped"));
         assert!(rest(&s).unwrap().contains("7.0 mm/s"));
     }
 }

@@ -224,6 +224,9 @@ mod tests {
     fn indices_are_the_contract_s() {
         let idx: Vec<usize> = HandRejection::ALL.iter().map(|r| r.index()).collect();
         assert_eq!(idx, vec![0, 1, 2, 3, 4]);
-        assert_eq!(hand_reject::NAMES[HandRejection::OverLimit.index()], "over-limit");
+        assert_eq!(
+            hand_reject::NAMES[HandRejection::OverLimit.index()],
+            "over-limit"
+        );
     }
 }

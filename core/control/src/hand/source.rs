@@ -314,9 +314,7 @@ impl HandSource {
         self.feature_drift.frame(t_ns, s, q);
         if self.feature_drift.speed() > self.p.drift_limit {
             let since = *self.drift_above_since.get_or_insert(t_ns);
-            if self.p.stop_collect_on_drift
-                && t_ns.saturating_sub(since) >= self.p.drift_hold_ns
-            {
+            if self.p.stop_collect_on_drift && t_ns.saturating_sub(since) >= self.p.drift_hold_ns {
                 self.collect_stopped = true;
                 return true;
             }

@@ -34,7 +34,9 @@ fn run(secs: f64, noise: f64, offset: impl Fn(f64) -> V3) -> Vec<(f64, Option<V3
         // A deterministic uniform sum (Irwin–Hall, 12 terms): mean 0, variance 1.
         let mut s = 0.0;
         for _ in 0..12 {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             s += (rng >> 11) as f64 / (1u64 << 53) as f64;
         }
         s - 6.0
@@ -52,7 +54,11 @@ fn run(secs: f64, noise: f64, offset: impl Fn(f64) -> V3) -> Vec<(f64, Option<V3
         }
         if k % 10 == 0 {
             let f = StickView::project(&r, true_pos, p, q).feature();
-            let f = [f[0] + noise * gauss(), f[1] + noise * gauss(), f[2] + noise * gauss()];
+            let f = [
+                f[0] + noise * gauss(),
+                f[1] + noise * gauss(),
+                f[2] + noise * gauss(),
+            ];
             d.frame(k * MS, f, dr_pos);
             out.push((t, d.estimate()));
         }
@@ -83,7 +89,10 @@ fn a_velocity_offset_after_a_gap_is_seen_but_not_yet_within_a_second() {
     // 40 mm/s off for good after 5 s (issue 12's plant that braked harder than assumed).
     let off = [0.03, -0.02, 0.0162];
     let est = run(12.0, 1e-4, |t| if t >= 5.0 { off } else { [0.0; 3] });
-    let before = largest_after(&est[..est.iter().position(|(t, _)| *t >= 5.0).unwrap()], 3.0);
+    let before = largest_after(
+        &est[..est.iter().position(|(t, _)| *t >= 5.0).unwrap()],
+        3.0,
+    );
     let first = est
         .iter()
         .find(|(t, e)| *t >= 5.0 && e.is_some_and(|e| norm(e) > 2.0 * before.max(0.005)))
@@ -98,5 +107,8 @@ fn a_velocity_offset_after_a_gap_is_seen_but_not_yet_within_a_second() {
     // Measured: 2.7 s, and 65 % of the offset at the end (issue 12 asks for 1 s: not met yet,
     // docs/method.md "Drift without hand state").
     assert!(first < 4.0, "seen {first} s after it began");
-    assert!(norm(sub(e, off)) < 0.5 * norm(off), "estimate {e:?}, true {off:?}");
+    assert!(
+        norm(sub(e, off)) < 0.5 * norm(off),
+        "estimate {e:?}, true {off:?}"
+    );
 }

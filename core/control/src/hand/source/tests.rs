@@ -153,7 +153,10 @@ fn dead_reckoning_drifts_where_the_measurement_does_not() {
     }
     let e_dr = norm(sub(dr.vel, dr.true_vel));
     let e_meas = norm(sub(meas.vel, meas.true_vel));
-    assert!(e_dr > 20.0 * e_meas, "dead reckoning {e_dr}, measured {e_meas}");
+    assert!(
+        e_dr > 20.0 * e_meas,
+        "dead reckoning {e_dr}, measured {e_meas}"
+    );
 }
 
 #[test]
@@ -177,7 +180,10 @@ fn switching_source_makes_no_jump() {
         last = v;
     }
     // The difference at the switch was 0.3 · ∫a over a second: the fade takes it in 50 steps.
-    assert!(fade_steps >= 49 && fade_steps <= 51, "{fade_steps} blending cycles");
+    assert!(
+        fade_steps >= 49 && fade_steps <= 51,
+        "{fade_steps} blending cycles"
+    );
     // Each cycle's change beyond what the command explains is a 50th of the difference or
     // less (no jump), and nothing at all when the measurement stops (continuation).
     assert!(max_step < 0.01, "largest extra step {max_step}");
@@ -200,7 +206,12 @@ fn stopping_continues_from_the_last_measured_estimate() {
         r.step(1.2, 5 * MS, false);
     }
     assert_eq!(r.src.source(), hand_source::DEAD_RECKONING);
-    assert!(norm(sub(r.vel, before)) < 1e-3, "{:?} vs {:?}", r.vel, before);
+    assert!(
+        norm(sub(r.vel, before)) < 1e-3,
+        "{:?} vs {:?}",
+        r.vel,
+        before
+    );
     assert!(norm(sub(r.vel, r.true_vel)) < 1e-3);
 }
 
@@ -302,7 +313,10 @@ fn at_rest_the_measurement_is_braked_not_replayed() {
             seq: (t / MS),
             vel_time_ns: t - 4 * MS,
             pos_time_ns: 0,
-            vel: brake([0.1, 0.0, 0.0], 2.0 * (t - 4 * MS - (now - 4 * MS)) as f64 * 1e-9),
+            vel: brake(
+                [0.1, 0.0, 0.0],
+                2.0 * (t - 4 * MS - (now - 4 * MS)) as f64 * 1e-9,
+            ),
             pos: [0.0; 3],
             valid: hand_valid::VELOCITY,
             reserved: 0,
