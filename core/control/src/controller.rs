@@ -10,7 +10,7 @@
 use crate::estimator::{EstimatorParams, FeatureFilter, FrameGate, FrameTiming, Gate, Rejection};
 use crate::exploration::{CollectParams, Exploration};
 use crate::generator::{GeneratorParams, Regime, VelocityGenerator};
-use crate::hand::{HandParams, HandSource};
+use crate::hand::{HandCycle, HandParams, HandSource};
 use crate::mapping::{InverseMapping, Observation};
 use handeye_contract::ipc::{
     rest_reason, validity, CommandMode, FeatureSample, HandState, Mode, Status, TrainingSample,
@@ -325,15 +325,15 @@ impl<M: InverseMapping> Controller<M> {
         let before = self.hand_vel;
         self.dead_reckon(prev_a, prev_m);
         // The measured hand state when fresh, else dead reckoning (docs/ipc.md §4.6).
-        let est = self.hand.update(
+        let est = self.hand.update(&HandCycle {
             now_ns,
-            prev_now,
+            prev_ns: prev_now,
             before,
-            self.hand_vel,
-            self.history.now(),
-            prev_m == CommandMode::Rest,
-            self.cycle_dt,
-        );
+            dr_vel: self.hand_vel,
+            pos_now: self.history.now(),
+            resting: prev_m == CommandMode::Rest,
+            dt: self.cycle_dt,
+        });
         self.hand_vel = est.vel;
         match est.pos {
             Some(q) => self.history.advance_to(now_ns, q),

@@ -283,14 +283,10 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
     }
     prop_assert_eq!(
         status.hand_states + status.hand_rejected_by_reason.iter().sum::<u64>(),
-        offered_here(&cov, offered_before),
+        cov.hand_offered - offered_before,
         "every hand state offered is accepted or rejected, once"
     );
     Ok(())
-}
-
-fn offered_here(cov: &Coverage, before: u64) -> u64 {
-    cov.hand_offered - before
 }
 
 #[test]

@@ -14,4 +14,4 @@ pub mod source;
 
 pub use drift::{FeatureDrift, FeatureDriftParams};
 pub use gate::{HandGate, HandGateParams, HandRejection};
-pub use source::{HandEstimate, HandParams, HandSource};
+pub use source::{HandCycle, HandEstimate, HandParams, HandSource};

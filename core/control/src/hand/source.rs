@@ -68,6 +68,25 @@ pub struct HandEstimate {
     pub pos: Option<V3>,
 }
 
+/// One cycle's dead reckoning, as [`HandSource::update`] gets it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandCycle {
+    /// This cycle's time, ns.
+    pub now_ns: u64,
+    /// The previous cycle's time, ns (0: none).
+    pub prev_ns: u64,
+    /// The velocity in use after the previous cycle, m/s.
+    pub before: V3,
+    /// That velocity dead-reckoned to now (the previous command, or the braking model), m/s.
+    pub dr_vel: V3,
+    /// The position recorded at the previous cycle, m.
+    pub pos_now: V3,
+    /// The previous command was Rest (the arm brakes).
+    pub resting: bool,
+    /// The time since the previous cycle, s.
+    pub dt: f64,
+}
+
 /// Reduces the speed of `v` by `dv` along its direction, down to zero (the braking model).
 pub fn brake(v: V3, dv: f64) -> V3 {
     let n = norm(v);
@@ -184,21 +203,18 @@ impl HandSource {
         add(add(q, scale(sub(v_now, dv), age)), ds)
     }
 
-    /// One cycle at `now_ns`. `prev_ns` is the previous cycle's time (0: none), `before` the
-    /// velocity in use after it, `dr_vel` that velocity dead-reckoned to now over `dt` s (the
-    /// previous command, or the braking model when `resting`), and `pos_now` the position
-    /// recorded at the previous cycle. Returns the velocity and position to use: `dr_vel`
-    /// unchanged and no position without a fresh hand state.
-    pub fn update(
-        &mut self,
-        now_ns: u64,
-        prev_ns: u64,
-        before: V3,
-        dr_vel: V3,
-        pos_now: V3,
-        resting: bool,
-        dt: f64,
-    ) -> HandEstimate {
+    /// One cycle ([`HandCycle`]). Returns the velocity and position to use: `dr_vel` unchanged
+    /// and no position without a fresh hand state.
+    pub fn update(&mut self, c: &HandCycle) -> HandEstimate {
+        let HandCycle {
+            now_ns,
+            prev_ns,
+            before,
+            dr_vel,
+            pos_now,
+            resting,
+            dt,
+        } = *c;
         self.now_ns = now_ns;
         if !self.p.enabled {
             return HandEstimate {

@@ -3,6 +3,7 @@
 //! published with a delay.
 
 use super::*;
+use crate::hand::HandCycle;
 use handeye_contract::ipc::hand_reject;
 
 const MS: u64 = 1_000_000;
@@ -85,9 +86,15 @@ impl Rig {
         }
         let before = self.vel;
         let dr = add(self.vel, scale(self.cmd, DT));
-        let est = self
-            .src
-            .update(self.now, prev, before, dr, self.pos, false, DT);
+        let est = self.src.update(&HandCycle {
+            now_ns: self.now,
+            prev_ns: prev,
+            before,
+            dr_vel: dr,
+            pos_now: self.pos,
+            resting: false,
+            dt: DT,
+        });
         self.vel = est.vel;
         self.pos = est.pos.unwrap_or(add(self.pos, scale(self.vel, DT)));
         self.vel
@@ -181,7 +188,7 @@ fn switching_source_makes_no_jump() {
     }
     // The difference at the switch was 0.3 · ∫a over a second: the fade takes it in 50 steps.
     assert!(
-        fade_steps >= 49 && fade_steps <= 51,
+        (49..=51).contains(&fade_steps),
         "{fade_steps} blending cycles"
     );
     // Each cycle's change beyond what the command explains is a 50th of the difference or
@@ -250,7 +257,15 @@ fn rejected_states_are_counted_and_leave_dead_reckoning_in_force() {
     for (i, h) in bad.iter().enumerate() {
         src.offer(h);
         let t = now + i as u64 * MS;
-        let e = src.update(t, t - MS, dr, dr, [0.0; 3], false, DT);
+        let e = src.update(&HandCycle {
+            now_ns: t,
+            prev_ns: t - MS,
+            before: dr,
+            dr_vel: dr,
+            pos_now: [0.0; 3],
+            resting: false,
+            dt: DT,
+        });
         assert_eq!(e.vel, dr, "{h:?} was used");
         assert_eq!(src.source(), hand_source::DEAD_RECKONING);
     }
@@ -265,13 +280,29 @@ fn rejected_states_are_counted_and_leave_dead_reckoning_in_force() {
         vel_time_ns: t,
         ..good
     });
-    src.update(t, t - MS, dr, dr, [0.0; 3], false, DT);
+    src.update(&HandCycle {
+        now_ns: t,
+        prev_ns: t - MS,
+        before: dr,
+        dr_vel: dr,
+        pos_now: [0.0; 3],
+        resting: false,
+        dt: DT,
+    });
     assert_eq!(src.source(), hand_source::BLENDING);
     src.offer(&HandState {
         vel_time_ns: t,
         ..good
     });
-    src.update(t + MS, t, dr, dr, [0.0; 3], false, DT);
+    src.update(&HandCycle {
+        now_ns: t + MS,
+        prev_ns: t,
+        before: dr,
+        dr_vel: dr,
+        pos_now: [0.0; 3],
+        resting: false,
+        dt: DT,
+    });
     assert_eq!(src.rejections()[hand_reject::OUT_OF_ORDER], 1);
 }
 
@@ -284,7 +315,15 @@ fn at_rest_the_measurement_is_braked_not_replayed() {
     for _ in 0..5 {
         let b = v;
         v = brake(v, 2.0 * DT);
-        src.update(now + MS, now, b, v, [0.0; 3], true, DT);
+        src.update(&HandCycle {
+            now_ns: now + MS,
+            prev_ns: now,
+            before: b,
+            dr_vel: v,
+            pos_now: [0.0; 3],
+            resting: true,
+            dt: DT,
+        });
         now += MS;
     }
     // The plant braked harder: it reports 0.1 m/s measured 4 ms ago.
@@ -299,7 +338,15 @@ fn at_rest_the_measurement_is_braked_not_replayed() {
     });
     let b = v;
     v = brake(v, 2.0 * DT);
-    let e = src.update(now + MS, now, b, v, [0.0; 3], true, DT);
+    let e = src.update(&HandCycle {
+        now_ns: now + MS,
+        prev_ns: now,
+        before: b,
+        dr_vel: v,
+        pos_now: [0.0; 3],
+        resting: true,
+        dt: DT,
+    });
     // Blending starts at weight 0: the estimate in use is still the dead-reckoned one; the
     // measured one brought forward is 0.1 − 2 · 0.005 = 0.09.
     assert_eq!(e.vel, v);
@@ -321,7 +368,17 @@ fn at_rest_the_measurement_is_braked_not_replayed() {
             valid: hand_valid::VELOCITY,
             reserved: 0,
         });
-        last = src.update(t + MS, t, b, dr, [0.0; 3], true, DT).vel;
+        last = src
+            .update(&HandCycle {
+                now_ns: t + MS,
+                prev_ns: t,
+                before: b,
+                dr_vel: dr,
+                pos_now: [0.0; 3],
+                resting: true,
+                dt: DT,
+            })
+            .vel;
         t += MS;
     }
     assert_eq!(src.source(), hand_source::MEASURED);
