@@ -246,7 +246,7 @@ def run(args) -> int:
             .publisher_builder().create()
         command_sub = contract.subscriber(contract.open_stream(node, prefix, contract.COMMANDS, contract.Command))
         frame_notifier = contract.open_frame_event(node, prefix).notifier_builder().create()
-        hand = None if args.no_hand_state else hand_state.HandStatePublisher(node, prefix)
+        hand_pub = None if args.no_hand_state else hand_state.HandStatePublisher(node, prefix)
     except Exception as e:  # iceoryx2 raises its own exception types
         print(f"{NAME}: error: cannot set up iceoryx2 services under prefix {prefix!r}: {e!r}", file=sys.stderr)
         return 1
@@ -278,8 +278,8 @@ def run(args) -> int:
             ran = 0
             while deadline <= now and not _stop:
                 got = contract.take_newest(command_sub, command)
-                if hand is not None:  # the arm's state at the start of this step
-                    hand.publish(deadline, plant.arm.pos, plant.arm.vel)
+                if hand_pub is not None:  # the arm's state at the start of this step
+                    hand_pub.publish(deadline, plant.arm.pos, plant.arm.vel)
                 out = plant.step(deadline, command if got else None)
                 if out is not None:
                     (seq, t, f, valid), (k, _, hand, vel, obj, applied, resting) = out
@@ -306,8 +306,8 @@ def run(args) -> int:
         return 1
     finally:
         # Release the ports before the node.
-        if hand is not None:
-            hand.delete()
+        if hand_pub is not None:
+            hand_pub.delete()
         frame_notifier.delete()
         command_sub.delete()
         truth_pub.delete()
