@@ -425,3 +425,75 @@ fn background_writer_flushes_periodically_and_finishes_cleanly() {
     let all = read_all(&p).unwrap();
     assert!(all.ending.is_clean());
 }
+
+/// A recording of contract 5 (328-byte `Status` records, before the hand-state fields) reads,
+/// with the contract-6 fields zero. Made from this build's file by rewriting its header and
+/// cutting its `Status` payloads, each record's checksum recomputed.
+#[test]
+fn a_contract_5_recording_reads_with_the_hand_state_fields_zero() {
+    let p = tmp("v6.hel");
+    let recs = write_sample(&p, true);
+    let b = std::fs::read(&p).unwrap();
+    let u32_at = |b: &[u8], i: usize| u32::from_le_bytes(b[i..i + 4].try_into().unwrap());
+    let header_len = u32_at(&b, 16) as usize;
+    let kinds = u32_at(&b, 20) as usize;
+    let mut sizes = std::collections::BTreeMap::new();
+    let mut out = b[..header_len].to_vec();
+    out[12..16].copy_from_slice(&5u32.to_le_bytes());
+    for i in 0..kinds {
+        let e = HEADER_FIXED + i * KIND_ENTRY;
+        let (k, size) = (u32_at(&b, e), u32_at(&b, e + 4) as usize);
+        sizes.insert(k, size);
+        if k == kind::STATUS {
+            out[e + 4..e + 8].copy_from_slice(&(STATUS_V5_SIZE as u32).to_le_bytes());
+        }
+    }
+    let mut at = header_len;
+    while at < b.len() {
+        let k = u32_at(&b, at);
+        let size = sizes[&k];
+        let keep = if k == kind::STATUS {
+            STATUS_V5_SIZE
+        } else {
+            size
+        };
+        let mut r = b[at..at + RECORD_HEADER + keep].to_vec();
+        let crc = crc32(crc32(0, &r[..4]), &r[8..]);
+        r[4..8].copy_from_slice(&crc.to_le_bytes());
+        out.extend_from_slice(&r);
+        at += RECORD_HEADER + size;
+    }
+    let p5 = tmp("v5.hel");
+    std::fs::write(&p5, &out).unwrap();
+    let back = read_all(&p5).expect("a contract-5 recording reads");
+    assert_eq!(back.header.contract_version, 5);
+    assert!(back.ending.is_clean(), "{}", back.ending.describe());
+    let mut statuses = 0;
+    for (r, orig) in back.records.iter().zip(&recs) {
+        match (&r.item, &orig.item) {
+            (Item::Status(s), Item::Status(o)) => {
+                statuses += 1;
+                assert_eq!(s.unit_scale, o.unit_scale, "the contract-5 prefix is kept");
+                assert_eq!(s.hand_source, o.hand_source);
+                assert_eq!(
+                    (
+                        s.hand_state_age_us,
+                        s.hand_states,
+                        s.dr_drift,
+                        s.drift_flags
+                    ),
+                    (0, 0, 0.0, 0),
+                    "the contract-6 fields read as zero"
+                );
+            }
+            (a, b) => assert_eq!(a, b),
+        }
+    }
+    assert_eq!(statuses, 1);
+    // A contract-5 Status size under this build's contract is refused.
+    let mut v = out.clone();
+    v[12..16].copy_from_slice(&CONTRACT_VERSION.to_le_bytes());
+    std::fs::write(&p5, &v).unwrap();
+    let e = read_all(&p5).unwrap_err().to_string();
+    assert!(e.contains("328-byte payloads"), "{e}");
+}
