@@ -195,8 +195,8 @@ impl HandSource {
         add(v, dv)
     }
 
-    /// The position measured at `t_ns`, brought forward to `now_ns` with the velocity `v_now`
-    /// in use now.
+    /// The position measured at `t_ns`, brought forward to `now_ns` with the measured velocity
+    /// `v_now` brought forward to now.
     fn forward_pos(&self, q: V3, t_ns: u64, v_now: V3, now_ns: u64) -> V3 {
         let age = now_ns.saturating_sub(t_ns) as f64 * 1e-9;
         let (ds, dv) = self.ring.effect(t_ns, now_ns);
@@ -294,7 +294,7 @@ impl HandSource {
         }
         let pos = match self.fresh(&self.newest_pos, now_ns) {
             Some(hp) => {
-                let q = self.forward_pos(hp.pos, hp.pos_time_ns, vel, now_ns);
+                let q = self.forward_pos(hp.pos, hp.pos_time_ns, v_meas, now_ns);
                 let offset = *self
                     .pos_offset
                     .get_or_insert_with(|| sub(add(pos_now, scale(vel, dt)), q));
