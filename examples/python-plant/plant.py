@@ -13,7 +13,9 @@ like a hardware-triggered camera's however late this process wakes; overdue step
 to back to catch up (at most MAX_CATCH_UP at once, beyond that slots are skipped and counted).
 Frames are taken at the physics steps where floor(t * camera_rate) changes, from step 0, and are
 published at once (no simulated latency), each followed by a ``frame_event`` notification and
-one ground-truth sample. (The optional ``plant_latency`` report is not implemented.)
+one ground-truth sample. Every step first publishes the arm's state on ``hand_state``
+(hand_state.py; ``--no-hand-state``: none). (The optional ``plant_latency`` report is not
+implemented.)
 
 Exit codes: 0 on SIGTERM/SIGINT or when --duration has elapsed; 1 on a runtime failure (wrong
 iceoryx2 version, IPC set-up); 2 on a usage or configuration error.
