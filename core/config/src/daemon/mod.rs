@@ -4,6 +4,7 @@
 //! d2 = 0.001, H = 40) and otherwise what `docs/method.md` argues for. Every key is documented in
 //! `config/README.md`.
 
+pub mod camera;
 pub mod estimator;
 mod mapping;
 mod raw;
@@ -117,6 +118,8 @@ pub struct DaemonConfig {
     pub estimator: estimator::EstimatorSettings,
     /// Feature units per normalised image unit.
     pub unit_scale: f64,
+    /// The camera stated by `features.camera_rate_hz` / `camera_latency_ms`, if any.
+    pub camera: Option<camera::CameraSpec>,
     /// The file it came from (or `<defaults>`).
     pub source: String,
     /// IPC instance.
@@ -269,6 +272,7 @@ impl RawDaemonConfig {
             target_max.map(|x| x * unit_scale),
         );
         let (max_abs_xy, max_z) = (max_abs_xy * unit_scale, max_z * unit_scale);
+        let camera = stated_camera(&c, f)?;
         generator.d1 *= unit_scale;
         generator.d2 *= unit_scale;
         generator.max_feature_speed *= unit_scale;
@@ -346,9 +350,10 @@ impl RawDaemonConfig {
                 Some(PathBuf::from(&p.final_path))
             },
         };
-        Ok(DaemonConfig {
+        let cfg = DaemonConfig {
             estimator,
             unit_scale,
+            camera,
             source: file.into(),
             ipc,
             period_ns,
@@ -368,8 +373,44 @@ impl RawDaemonConfig {
             trigger,
             rt,
             report,
-        })
+        };
+        // A stated camera this config cannot serve is refused here, at start.
+        if let Some(cam) = &cfg.camera {
+            if let Some(w) = cfg
+                .camera_warnings(cam)
+                .into_iter()
+                .find(|w| w.severity == camera::Severity::CannotTrack)
+            {
+                return Err(c.err("features.camera_rate_hz", w.text));
+            }
+        }
+        Ok(cfg)
     }
+}
+
+/// `features.camera_rate_hz` and `camera_latency_ms`: the camera, if stated.
+fn stated_camera(c: &Check, f: &RawFeatures) -> Result<Option<camera::CameraSpec>, ConfigError> {
+    let latency = c.range(
+        "features.camera_latency_ms",
+        f.camera_latency_ms,
+        0.0,
+        10_000.0,
+    )?;
+    if !f.camera_rate_hz.is_finite() {
+        return Err(c.err("features.camera_rate_hz", "value is not finite"));
+    }
+    if f.camera_rate_hz == 0.0 {
+        if latency != 0.0 {
+            return Err(c.err(
+                "features.camera_latency_ms",
+                "given without features.camera_rate_hz: state the camera's rate too, or \
+                 remove the latency",
+            ));
+        }
+        return Ok(None);
+    }
+    let rate = c.range("features.camera_rate_hz", f.camera_rate_hz, 1.0, MAX_RATE_HZ)?;
+    Ok(Some(camera::CameraSpec::stated(rate, latency)))
 }
 
 impl DaemonConfig {

@@ -345,6 +345,12 @@ pub struct RawFeatures {
     /// pixels for pixel features. Every feature-unit key is written in normalised units and
     /// multiplied by it.
     pub unit_scale: f64,
+    /// The camera's frame rate, Hz, if known (0 = not stated). Not used by the loop, which
+    /// measures the camera; with it, a config that cannot track this camera is refused at
+    /// start and `handeyed --check` warns about one that tracks it badly.
+    pub camera_rate_hz: f64,
+    /// The camera's capture-to-publish latency, ms, with `camera_rate_hz` (0 = none stated).
+    pub camera_latency_ms: f64,
 }
 
 impl Default for RawFeatures {
@@ -355,6 +361,8 @@ impl Default for RawFeatures {
             max_abs_xy: 10.0,
             max_z: 10.0,
             unit_scale: 1.0,
+            camera_rate_hz: 0.0,
+            camera_latency_ms: 0.0,
         }
     }
 }

@@ -267,3 +267,200 @@ fn shipped_config_file_is_the_defaults() {
         }
     );
 }
+
+/// Issue 11, "Bad input": every estimator setting that is not finite, of the wrong sign, zero
+/// where it must be positive, or beyond its documented range is refused at start, naming the
+/// file, the dotted key and the reason.
+#[test]
+fn non_finite_and_absurd_estimator_settings_name_file_key_and_reason() {
+    // (key, values refused, the reason's words). TOML writes non-finite floats as nan / inf.
+    let cases: &[(&str, &[&str], &str)] = &[
+        ("noise_xy", &["nan", "inf", "-inf"], "not finite"),
+        ("noise_xy", &["0.0", "-6e-4", "2.0"], "must be > 0 and <= 1"),
+        ("noise_z", &["nan", "inf"], "not finite"),
+        ("noise_z", &["0.0", "-1e-3", "1.5"], "must be > 0 and <= 1"),
+        ("noise_window_s", &["nan", "inf"], "not finite"),
+        ("noise_window_s", &["0.0", "-1.0", "0.01", "601.0"], "outside [0.05, 600]"),
+        ("noise_floor", &["nan", "-inf"], "not finite"),
+        ("noise_floor", &["0.0", "-1e-9"], "must be > 0"),
+        ("process_noise", &["nan", "inf"], "not finite"),
+        ("process_noise", &["0.0", "-1e-5", "1e7"], "must be > 0 and <= 1000000"),
+        ("input_uncertainty", &["nan", "inf"], "not finite"),
+        ("input_uncertainty", &["-0.1", "11.0"], "outside [0, 10]"),
+        ("feedforward", &["nan", "-inf"], "not finite"),
+        ("feedforward", &["-0.5", "1.5"], "outside [0, 1]"),
+        ("feedforward_time_s", &["nan", "inf"], "not finite"),
+        ("feedforward_time_s", &["-0.1", "101.0"], "outside [0, 100]"),
+        ("max_dropout_ms", &["nan", "inf"], "not finite"),
+        ("max_dropout_ms", &["-1.0", "10001.0"], "outside [0, 10000]"),
+        ("max_uncertainty", &["nan", "inf"], "not finite"),
+        ("max_uncertainty", &["0.0", "-5e-3", "11.0"], "must be > 0 and <= 10"),
+    ];
+    for (key, values, why) in cases {
+        for v in *values {
+            let text = format!("[estimator]\n{key} = {v}\n");
+            match load(&text).unwrap_err() {
+                ConfigError::Invalid { file, key: k, reason } => {
+                    assert_eq!(file, "d.toml", "{text}");
+                    assert_eq!(k, format!("estimator.{key}"), "{text}: {reason}");
+                    assert!(reason.contains(why), "{text}: {reason}");
+                }
+                other => panic!("{text}: {other}"),
+            }
+        }
+    }
+    // Inconsistent pairs name the key that has to change.
+    for (text, key, why) in [
+        (
+            "[estimator]\nnoise_floor = 1e-6\n",
+            "estimator.noise_floor",
+            "above the prior noise",
+        ),
+        (
+            "[estimator]\nnoise_xy = 6e-3\n",
+            "estimator.max_uncertainty",
+            "not above the prior noise",
+        ),
+    ] {
+        match load(text).unwrap_err() {
+            ConfigError::Invalid { file, key: k, reason } => {
+                assert_eq!((file.as_str(), k.as_str()), ("d.toml", key), "{reason}");
+                assert!(reason.contains(why), "{text}: {reason}");
+            }
+            other => panic!("{text}: {other}"),
+        }
+    }
+    // A value of the wrong type is refused while parsing, with the key.
+    let e = load("[estimator]\nnoise_xy = \"0.5 px\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("d.toml") && e.contains("estimator.noise_xy"), "{e}");
+}
+
+/// Issue 11, "Bad input": a pixel scale of 0, a negative one, a non-finite one or one beyond
+/// the accepted range is refused, naming the file, `features.unit_scale` and the reason.
+#[test]
+fn a_zero_negative_or_non_finite_pixel_scale_is_refused() {
+    for (v, why) in [
+        ("0.0", "must be > 0"),
+        ("-0.0", "must be > 0"),
+        ("-800.0", "must be > 0"),
+        ("nan", "not finite"),
+        ("inf", "not finite"),
+        ("-inf", "not finite"),
+        ("1e7", "outside [0.000001, 1000000]"),
+        ("1e-7", "outside [0.000001, 1000000]"),
+    ] {
+        let text = format!("[features]\nunit_scale = {v}\n");
+        match load(&text).unwrap_err() {
+            ConfigError::Invalid { file, key, reason } => {
+                assert_eq!(file, "d.toml");
+                assert_eq!(key, "features.unit_scale", "{text}: {reason}");
+                assert!(reason.contains(why), "{text}: {reason}");
+            }
+            other => panic!("{text}: {other}"),
+        }
+    }
+}
+
+/// A valid pixel scale multiplies every feature-unit key (written in normalised units) and
+/// nothing else.
+#[test]
+fn the_pixel_scale_multiplies_every_feature_unit_key() {
+    let one = load("").unwrap();
+    let px = load("[features]\nunit_scale = 800.0\n").unwrap();
+    let near = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1.0);
+    assert_eq!(px.unit_scale, 800.0);
+    for i in 0..3 {
+        assert!(near(px.target_min[i], 800.0 * one.target_min[i]));
+        assert!(near(px.target_max[i], 800.0 * one.target_max[i]));
+        assert!(near(
+            px.estimator.filter.noise[i],
+            800.0 * one.estimator.filter.noise[i]
+        ));
+    }
+    assert!(near(px.max_abs_xy, 800.0 * one.max_abs_xy));
+    assert!(near(px.max_z, 800.0 * one.max_z));
+    assert!(near(px.generator.d1, 800.0 * one.generator.d1));
+    assert!(near(px.generator.d2, 800.0 * one.generator.d2));
+    assert!(near(px.generator.speed_ramp, 800.0 * one.generator.speed_ramp));
+    assert!(near(
+        px.generator.max_feature_speed,
+        800.0 * one.generator.max_feature_speed
+    ));
+    assert!(near(
+        px.estimator.max_uncertainty,
+        800.0 * one.estimator.max_uncertainty
+    ));
+    assert!(near(
+        px.estimator.filter.process_noise,
+        640_000.0 * one.estimator.filter.process_noise
+    ));
+    // Keys in other units are untouched.
+    assert_eq!((px.max_accel, px.max_speed), (one.max_accel, one.max_speed));
+    assert_eq!(px.generator.c1, one.generator.c1);
+    assert_eq!(px.period_ns, one.period_ns);
+}
+
+/// Issue 11, "Bad input": a stated camera (`features.camera_rate_hz`) the daemon cannot serve is
+/// refused at start, naming the file, the key and the reason with what to change; a camera it
+/// can serve is kept, and an absurd statement is refused.
+#[test]
+fn a_stated_camera_the_daemon_cannot_serve_is_refused() {
+    for (text, why) in [
+        // Every frame older than the cap on arrival.
+        (
+            "[servo]\nmax_feature_age_ms = 25.0\n[features]\ncamera_rate_hz = 30.0\n\
+             camera_latency_ms = 30.0\n",
+            "rejected as old",
+        ),
+        // Stale between frames: 15 Hz, 40 ms, cap 100 ms.
+        (
+            "[servo]\nmax_feature_age_ms = 100.0\n[features]\ncamera_rate_hz = 15.0\n\
+             camera_latency_ms = 40.0\n",
+            "rest between frames",
+        ),
+        // The prediction too uncertain before the next frame.
+        (
+            "[estimator]\nprocess_noise = 1e5\n[features]\ncamera_rate_hz = 15.0\n",
+            "estimator.max_uncertainty",
+        ),
+    ] {
+        match load(text).unwrap_err() {
+            ConfigError::Invalid { file, key, reason } => {
+                assert_eq!((file.as_str(), key.as_str()), ("d.toml", "features.camera_rate_hz"));
+                assert!(reason.contains(why) && reason.contains("Raise"), "{text}: {reason}");
+            }
+            other => panic!("{text}: {other}"),
+        }
+    }
+    let c = load("[features]\ncamera_rate_hz = 30.0\ncamera_latency_ms = 40.0\n").unwrap();
+    let cam = c.camera.clone().expect("stated");
+    assert_eq!((cam.rate_hz, cam.latency_ms), (30.0, 40.0));
+    assert!(c.camera_warnings(&cam).is_empty());
+    assert_eq!(load("").unwrap().camera, None);
+    for (text, key, why) in [
+        ("[features]\ncamera_rate_hz = nan\n", "features.camera_rate_hz", "not finite"),
+        ("[features]\ncamera_rate_hz = -30.0\n", "features.camera_rate_hz", "outside"),
+        ("[features]\ncamera_rate_hz = 0.5\n", "features.camera_rate_hz", "outside"),
+        ("[features]\ncamera_rate_hz = 1e5\n", "features.camera_rate_hz", "outside"),
+        (
+            "[features]\ncamera_rate_hz = 30.0\ncamera_latency_ms = inf\n",
+            "features.camera_latency_ms",
+            "not finite",
+        ),
+        (
+            "[features]\ncamera_latency_ms = 40.0\n",
+            "features.camera_latency_ms",
+            "without features.camera_rate_hz",
+        ),
+    ] {
+        match load(text).unwrap_err() {
+            ConfigError::Invalid { file, key: k, reason } => {
+                assert_eq!((file.as_str(), k.as_str()), ("d.toml", key), "{reason}");
+                assert!(reason.contains(why), "{text}: {reason}");
+            }
+            other => panic!("{text}: {other}"),
+        }
+    }
+}
