@@ -89,7 +89,30 @@ fn main() -> ExitCode {
                 .map(|n| n.describe())
                 .unwrap_or_else(|| "none".into())
         );
+        match &cfg.camera {
+            None => println!(
+                "camera not stated (features.camera_rate_hz = 0): no check against a camera"
+            ),
+            Some(cam) => {
+                let warnings = cfg.camera_warnings(cam);
+                for w in &warnings {
+                    println!("{w}");
+                }
+                if warnings.is_empty() {
+                    println!(
+                        "camera {} Hz, {} ms latency: this config can track it",
+                        cam.rate_hz, cam.latency_ms
+                    );
+                }
+            }
+        }
         return ExitCode::SUCCESS;
+    }
+    // A stated camera this config cannot serve was refused while loading; say the rest once.
+    if let Some(cam) = &cfg.camera {
+        for w in cfg.camera_warnings(cam) {
+            eprintln!("handeyed: {w}");
+        }
     }
     match run(cfg, net) {
         Ok(()) => ExitCode::SUCCESS,

@@ -122,6 +122,51 @@ class Camera:
         return True, (x, y, length)
 
 
+#: Defaults of the image (sim-plant's `camera.focal_px` and `camera.principal_point`).
+DEFAULT_FOCAL_PX = 800.0
+DEFAULT_PRINCIPAL_POINT = (320.0, 240.0)
+
+
+class Image:
+    """What the camera's detector reports for a measured frame: the normalised feature with
+    Gaussian pixel noise, in normalised units or in pixels.
+
+    ``units = "pixels"`` is what a blob or line detector on a real image gives: the origin at the
+    image corner, x = f.x + cx, y = f.y + cy, and z = f.z, the stick's length in pixels (f the
+    focal length in pixels, (cx, cy) the principal point). ``noise_px`` is the standard deviation
+    of the noise added to x, y and z in pixels (sigma / f in normalised units), drawn from its own
+    seeded stream, as sim-plant's ``camera.noise_std`` (which is sigma / f). Validity is decided
+    before, in normalised units (``Camera.measure``); an invalid frame stays [0, 0, 0].
+    """
+
+    def __init__(self, units="normalised", focal_px=DEFAULT_FOCAL_PX,
+                 principal_point=DEFAULT_PRINCIPAL_POINT, noise_px=0.0, seed=1):
+        import random
+
+        if units not in ("normalised", "pixels"):
+            raise ValueError(f"units must be 'normalised' or 'pixels', not {units!r}")
+        if not (math.isfinite(focal_px) and focal_px > 0.0):
+            raise ValueError(f"the focal length must be > 0 pixels, not {focal_px}")
+        if not (math.isfinite(noise_px) and noise_px >= 0.0):
+            raise ValueError(f"the noise must be >= 0 pixels, not {noise_px}")
+        self.units = units
+        self.focal_px = float(focal_px)
+        self.principal_point = (float(principal_point[0]), float(principal_point[1]))
+        self.noise = noise_px / self.focal_px  # normalised
+        self._random = random.Random(seed)
+
+    def output(self, valid, feature):
+        """The published feature of a frame that measured ``feature`` (normalised)."""
+        if not valid:
+            return (0.0, 0.0, 0.0)
+        if self.noise > 0.0:
+            feature = tuple(c + self._random.gauss(0.0, self.noise) for c in feature)
+        if self.units == "normalised":
+            return tuple(feature)
+        f, (cx, cy) = self.focal_px, self.principal_point
+        return (f * feature[0] + cx, f * feature[1] + cy, f * feature[2])
+
+
 def _self_test():
     """Checks the conventions against hand-computed cases (python3 geometry.py)."""
     near = lambda a, b: all(abs(p - q) < 1e-12 for p, q in zip(a, b))  # noqa: E731
@@ -143,6 +188,19 @@ def _self_test():
     assert ok and near(f, (0.1, -0.2, 0.25)), f
     assert not Camera(0, 0, 0).measure((0, 0, 0), (0, 0, -1))[0], "behind"
     assert not Camera(0, 0, 0).measure((0, 0, 0), (1.01, 0, 1))[0], "out of view"
+    # Pixels: the default object, centred at 1 m, is seen at the principal point, 80 px long.
+    ok, f = Camera().measure((0, 0, 0), default_object_home())
+    px = Image("pixels").output(ok, f)
+    assert all(abs(a - b) < 1e-9 for a, b in zip(px, (320.0, 240.0, 80.0))), px
+    assert Image("pixels", 500.0, (0.0, 0.0)).output(True, (0.1, -0.2, 0.05)) == (50.0, -100.0, 25.0)
+    assert Image("pixels").output(False, (0.1, 0.1, 0.1)) == (0.0, 0.0, 0.0), "invalid stays zero"
+    # 0.5 px of noise: sample standard deviation within 5 % over 20000 draws, in both units.
+    for units, scale in (("pixels", 1.0), ("normalised", 800.0)):
+        img = Image(units, noise_px=0.5, seed=3)
+        clean = Image(units).output(True, (0.0, 0.0, 0.1))
+        d = [img.output(True, (0.0, 0.0, 0.1))[0] - clean[0] for _ in range(20000)]
+        sd = math.sqrt(sum(x * x for x in d) / len(d)) * scale
+        assert abs(sd - 0.5) < 0.025, (units, sd)
     print("geometry: ok")
 
 

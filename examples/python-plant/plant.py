@@ -117,6 +117,7 @@ class Plant:
         self.arm = arm_mod.Arm()
         self.watchdog = arm_mod.Watchdog(int(round(args.command_timeout_ms * 1e6)))
         self.camera = geometry.Camera(args.roll, args.pitch, args.yaw)
+        self.image = geometry.Image(args.units, args.focal_px, args.principal_point, args.noise_px, args.noise_seed)
         home = geometry.default_object_home()
         start = tuple(h + o for h, o in zip(home, args.object_offset))
         self.object = ObjectMotion(start, args.motion, args.velocity, args.start_delay)
@@ -142,6 +143,7 @@ class Plant:
         if self.frames.due(k):
             obj = self.object.position(k * self.dt)
             valid, feature = self.camera.measure(self.arm.pos, obj)
+            feature = self.image.output(valid, feature)
             self.frame_seq += 1
             out = (
                 (self.frame_seq, now_ns, feature, valid),
@@ -199,6 +201,19 @@ def parse_args(argv):
     p.add_argument("--command-timeout-ms", type=_range(1e-3, 60000.0, "--command-timeout-ms"),
                    default=arm_mod.DEFAULT_COMMAND_TIMEOUT_NS / 1e6, metavar="MS",
                    help="command watchdog: an older command is not applied (default 50)")
+    p.add_argument("--units", choices=["normalised", "pixels"], default="normalised",
+                   help="published feature units: normalised (focal length 1, origin on the optical axis) or "
+                   "pixels (x = f.x + cx, y = f.y + cy, z = f.z: origin at the image corner, z the stick's "
+                   "length in pixels); run handeyed with features.unit_scale = the focal length for pixels")
+    p.add_argument("--focal-px", type=_range(1e-3, 1e6, "--focal-px"), default=geometry.DEFAULT_FOCAL_PX,
+                   metavar="PX", help="focal length in pixels (default 800)")
+    p.add_argument("--principal-point", nargs=2, type=_range(-1e6, 1e6, "--principal-point"),
+                   default=list(geometry.DEFAULT_PRINCIPAL_POINT), metavar=("CX", "CY"),
+                   help="where the optical axis meets the image, pixels from the corner (default 320 240)")
+    p.add_argument("--noise-px", type=_range(0.0, 1e4, "--noise-px"), default=0.0, metavar="PX",
+                   help="standard deviation of Gaussian noise on x, y and z, pixels at --focal-px, in either "
+                   "units (default 0; 0.5 is a good sub-pixel detector)")
+    p.add_argument("--noise-seed", type=int, default=1, metavar="N", help="seed of the noise (default 1)")
     args = p.parse_args(argv)
     if args.camera_rate > args.physics_rate:
         p.error("--camera-rate must not exceed --physics-rate")
@@ -248,7 +263,11 @@ def run(args) -> int:
         return 1
 
     print(f"{NAME}: serving on prefix {prefix} at {args.physics_rate:g} Hz physics, "
-          f"{args.camera_rate:g} Hz camera (iceoryx2 {version})", file=sys.stderr)
+          f"{args.camera_rate:g} Hz camera, {args.units} features"
+          + (f" (f = {args.focal_px:g} px, principal point {args.principal_point[0]:g} {args.principal_point[1]:g})"
+             if args.units == "pixels" else "")
+          + (f", {args.noise_px:g} px noise" if args.noise_px > 0 else "")
+          + f" (iceoryx2 {version})", file=sys.stderr)
 
     command = contract.Command()
     feature = contract.FeatureSample()

@@ -257,6 +257,13 @@ impl Scenario {
         })
     }
 
+    /// What keeps the `[daemon]` config from tracking the `[plant.camera]` well, worst first
+    /// (`docs/method.md` §3a, "Checking a config against a camera").
+    pub fn camera_warnings(&self) -> Vec<handeye_config::daemon::camera::CameraWarning> {
+        let cam = handeye_config::daemon::camera::CameraSpec::from_plant(&self.plant.camera);
+        self.daemon.camera_warnings(&cam)
+    }
+
     /// The controller this run uses.
     pub fn controller(&self) -> ControllerKind {
         self.daemon.mapping.controller

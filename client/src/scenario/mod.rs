@@ -83,6 +83,9 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
                 s.controller().label(),
                 if *lockstep { ", lockstep" } else { "" }
             );
+            for w in s.camera_warnings() {
+                eprintln!("handeyectl: {w}");
+            }
             let o = run::run(&s, conn, out, *lockstep)?;
             print_summary(&o);
             Ok(())
@@ -96,6 +99,16 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
                 s.targets.len(),
                 s.controller().label()
             );
+            let warnings = s.camera_warnings();
+            for w in &warnings {
+                println!("{w}");
+            }
+            if warnings.is_empty() {
+                println!(
+                    "camera: {} Hz, {} ms latency: the daemon config can track it",
+                    s.plant.camera.rate_hz, s.plant.camera.latency_ms
+                );
+            }
             Ok(())
         }
         ScenarioCmd::Compare {

@@ -14,6 +14,9 @@ pub(super) struct Shared {
     /// First violation seen inside `map` (a panic there would also do; this gives a message).
     pub(super) violation: Option<String>,
     pub(super) total_calls: u64,
+    /// A sane mapping instead of the hostile outputs: the hand acceleration is this gain times
+    /// the planned feature acceleration (the camera property, `camera.rs`).
+    pub(super) sane_gain: Option<f64>,
 }
 
 pub(super) struct Adversary(pub(super) Rc<RefCell<Shared>>);
@@ -44,7 +47,10 @@ impl InverseMapping for Adversary {
         }
         let k = sh.calls_this_cycle % 2;
         sh.calls_this_cycle += 1;
-        sh.outputs[k]
+        match sh.sane_gain {
+            Some(g) => [g * dv[0], g * dv[1], g * dv[2]],
+            None => sh.outputs[k],
+        }
     }
 }
 

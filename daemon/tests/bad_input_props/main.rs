@@ -12,6 +12,10 @@
 //!   finite, zero when resting, and its norm is within `limits.max_accel` (`collect.max_accel`
 //!   while collecting).
 //!
+//! A second property (`camera.rs`, issue 11) extends this to the feature estimator: random valid
+//! estimator settings and unit scales, and random camera streams (noise, latency and its jitter,
+//! drops, bursts, timed dropouts, invalid frames, a moving object, late cycles).
+//!
 //! The expected gate outcome comes from an independent model of the contract in `docs/ipc.md`
 //! §4.3 (`Model` below), not from the estimator's code. Set `HANDEYE_PROP_CASES` to change the
 //! number of proptest cases (default: 2,500 in release builds, 200 in debug builds; each case is
@@ -29,6 +33,7 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 mod adversary;
+mod camera;
 mod inputs;
 mod model;
 
@@ -231,6 +236,39 @@ fn bad_features_and_hostile_mappings_never_make_a_bad_command() {
     if cases >= 2_500 {
         assert!(cov.inputs >= 1_000_000, "{cov:?}");
     }
+}
+
+#[test]
+fn noisy_late_dropping_cameras_and_any_estimator_settings_never_make_a_bad_command() {
+    let cases: u32 = std::env::var("HANDEYE_PROP_CASES")
+        .ok()
+        .and_then(|s| s.parse::<u32>().ok())
+        .map(|n| (n / 5).max(1))
+        .unwrap_or(if cfg!(debug_assertions) { 40 } else { 500 });
+    let seed: u64 = std::env::var("HANDEYE_PROP_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
+    let mut runner = TestRunner::new(PropConfig {
+        cases,
+        failure_persistence: None,
+        rng_seed: RngSeed::Fixed(seed),
+        ..PropConfig::default()
+    });
+    let total = std::cell::Cell::new(camera::CamCoverage::default());
+    let strategy = (cfg(), camera::est(), camera::cam(), any::<u64>());
+    let result = runner.run(&strategy, |(c, e, k, s)| {
+        let mut cov = total.get();
+        let r = camera::run_camera_case(&c, &e, &k, s, &mut cov);
+        total.set(cov);
+        r
+    });
+    if let Err(e) = result {
+        panic!("{e}");
+    }
+    let cov = total.get();
+    eprintln!("{cases} camera cases (seed {seed}): {cov:?}");
+    cov.assert_covered();
 }
 
 // Regression tests for the bugs this property test found, one per bug, named after it.

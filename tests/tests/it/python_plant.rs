@@ -367,3 +367,190 @@ fn python_plant_collects_trains_and_tracks() {
     assert!(later.step > g.step);
     stop(&mut inst, plant, "the Python plant");
 }
+
+/// The daemon's config for the Python plant in pixel mode: the one key that makes every
+/// feature-unit setting pixels (`features.unit_scale` = the focal length), the camera's noise
+/// (0.5 px at 800 px, normalised like every estimator key) and the camera's rate.
+const PIXEL_DAEMON: &str = "[features]\nunit_scale = 800.0\ncamera_rate_hz = 50.0\n\
+                            [estimator]\nnoise_xy = 6.25e-4\nnoise_z = 6.25e-4\n";
+
+/// The Python plant's pixel camera: 50 Hz, 0.5 px of noise, f = 800 px, principal point
+/// (320, 240) (the defaults of `--focal-px` and `--principal-point`).
+const PIXEL_PLANT: [&str; 6] = [
+    "--units",
+    "pixels",
+    "--camera-rate",
+    "50",
+    "--noise-px",
+    "0.5",
+];
+
+/// Bounds on the true feature error (ground truth projected with the plant's geometry),
+/// normalised units, averaged over the hold. Measured on the development VM in real time (see
+/// `docs/results.md`, "The Python plant in pixels"): static 1.3e-4 to 1.6e-4 and constant
+/// velocity 1.5e-4 to 2.0e-4 over three runs, for frames with 6.25e-4 of noise; a loop that does
+/// not converge stays above the PI threshold d2 = 1e-3. The bounds leave about 3x of margin.
+const PIXEL_MEAN_BOUND: f64 = 5e-4;
+
+/// Samples the true feature error for `hold` from the plant's ground truth (one per frame);
+/// requires the daemon to track (not rest) throughout. Returns (mean, RMS, max), normalised.
+fn true_error(
+    inst: &Instance,
+    obs: &handeye_tests::Observer,
+    plant: &handeye_config::plant::PlantConfig,
+    target: vec3::V3,
+    hold: Duration,
+) -> (f64, f64, f64) {
+    let until = Instant::now() + hold;
+    let mut errs = Vec::new();
+    let mut next_status = Instant::now();
+    while Instant::now() < until {
+        let g = obs.newest(Duration::from_secs(5));
+        let v = plant
+            .camera
+            .view(g.hand_pos, g.object_pos, &plant.object);
+        errs.push(vec3::norm(vec3::sub([v.x, v.y, v.z], target)));
+        if Instant::now() >= next_status {
+            let s = inst.status().expect("status");
+            assert_eq!(s["mode"], "track", "tracks throughout the hold: {s}");
+            next_status = Instant::now() + Duration::from_millis(250);
+        }
+    }
+    assert!(errs.len() > 50, "{} ground-truth samples", errs.len());
+    let n = errs.len() as f64;
+    let mean = errs.iter().sum::<f64>() / n;
+    let rms = (errs.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+    (mean, rms, errs.iter().fold(0.0, |a: f64, &b| a.max(b)))
+}
+
+/// Issue 11, pixels: the Python plant publishing raw pixel features (origin at the image
+/// corner, z the stick's length in pixels) at 50 Hz with 0.5 px of noise; the daemon with
+/// `features.unit_scale` = the focal length. Collect, train and track a static object and one
+/// at constant velocity, in real time; the true feature error comes from the plant's ground
+/// truth, projected with its geometry (the Python plant's defaults are sim-plant's).
+#[test]
+fn python_plant_in_pixels_collects_trains_and_tracks() {
+    let python = python();
+    let mut inst = Instance::new("pyplantpx");
+    let plant_cfg = handeye_config::plant::PlantConfig::from_file(None, &Default::default())
+        .expect("default plant config");
+    let csv = inst.dir.join("samples.csv");
+    for attempt in 1..=COLLECT_ATTEMPTS {
+        let daemon = inst.start_daemon(PIXEL_DAEMON, &["--weights", "none"]);
+        let plant = start_python_plant(&mut inst, &python, &PIXEL_PLANT);
+        wait_connected(&mut inst, plant);
+        let s = inst.status().expect("status");
+        assert_eq!(num(&s, "unit_scale"), 800.0, "{s}");
+        ctl_ok(
+            &inst,
+            &[
+                "collect",
+                "--samples",
+                "600",
+                "--out",
+                csv.to_str().unwrap(),
+                "--seed",
+                "3",
+            ],
+        );
+        let rows = handeye_train::samples::load(&csv).expect("sample file");
+        assert_eq!(rows.len(), 600);
+        // The samples are in pixels: the image position around the principal point, z around
+        // the 80 px of the stick at 1 m.
+        let mean = |i: usize| rows.iter().map(|r| r.input[i]).sum::<f64>() / 600.0;
+        assert!(
+            (mean(0) - 320.0).abs() < 200.0 && (mean(1) - 240.0).abs() < 200.0,
+            "pixel x, y: {} {}",
+            mean(0),
+            mean(1)
+        );
+        assert!((mean(2) - 80.0).abs() < 40.0, "pixel z: {}", mean(2));
+        stop(&mut inst, daemon, "handeyed");
+        stop(&mut inst, plant, "the Python plant");
+        let stall = longest_stall_ms(&inst.log(plant));
+        if stall < STALE_MS || attempt == COLLECT_ATTEMPTS {
+            break;
+        }
+        eprintln!("python plant (pixels): collect attempt {attempt}: held up {stall:.0} ms, again");
+    }
+    let weights = inst.dir.join("w.json");
+    let summary = ctl_ok(
+        &inst,
+        &[
+            "train",
+            "--samples",
+            csv.to_str().unwrap(),
+            "--out",
+            weights.to_str().unwrap(),
+            "--hidden",
+            "16",
+            "--iterations",
+            "2000",
+            "--seed",
+            "1",
+            "--quiet",
+        ],
+    );
+    eprintln!("python plant (pixels): training summary:\n{summary}");
+
+    // Static object off target; the target is the image centre at 1 m, in pixels.
+    let daemon = inst.start_daemon(PIXEL_DAEMON, &["--weights", weights.to_str().unwrap()]);
+    let mut args = PIXEL_PLANT.to_vec();
+    args.extend(["--object-offset", "0.04", "-0.03", "0.03"]);
+    let plant = start_python_plant(&mut inst, &python, &args);
+    wait_connected(&mut inst, plant);
+    ctl_ok(&inst, &["target", "320", "240", "80"]);
+    let target = [0.0, 0.0, 0.1];
+    // Settled: the PI regime (d2 = 1e-3 normalised = 0.8 px), then 2 s more.
+    inst.wait_status("the PI regime", Duration::from_secs(60), |s| {
+        s["mode"] == "track" && s["regime"] == 3
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    let obs = inst.observer();
+    let (mean, rms, max) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
+    eprintln!(
+        "python plant (pixels, 50 Hz, 0.5 px), static object: true feature error over 5 s: mean \
+         {mean:.2e} ({:.3} px), RMS {rms:.2e}, max {max:.2e}",
+        mean * 800.0
+    );
+    assert!(mean < PIXEL_MEAN_BOUND, "static: mean true error {mean:e}");
+    let s = inst.status().expect("status");
+    assert_eq!(num(&s, "rejected_features"), 0.0, "{s}");
+
+    // An object at constant velocity.
+    stop(&mut inst, plant, "the Python plant");
+    inst.wait_status("the old stream seen stale", Duration::from_secs(10), |s| {
+        s["plant_connected"] == false
+    });
+    let mut args = PIXEL_PLANT.to_vec();
+    args.extend([
+        "--motion",
+        "constant-velocity",
+        "--velocity",
+        "0.01",
+        "-0.008",
+        "0.005",
+        "--object-offset",
+        "0.02",
+        "0.0",
+        "0.0",
+    ]);
+    let plant = start_python_plant(&mut inst, &python, &args);
+    wait_connected(&mut inst, plant);
+    inst.wait_status("the PI regime", Duration::from_secs(60), |s| {
+        s["mode"] == "track" && s["regime"] == 3
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    let (mean, rms, max) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
+    eprintln!(
+        "python plant (pixels, 50 Hz, 0.5 px), constant velocity: true feature error over 5 s: \
+         mean {mean:.2e} ({:.3} px), RMS {rms:.2e}, max {max:.2e}",
+        mean * 800.0
+    );
+    assert!(mean < PIXEL_MEAN_BOUND, "constant velocity: mean true error {mean:e}");
+    let g = obs.newest(Duration::from_secs(5));
+    let dv = vec3::norm(vec3::sub(g.hand_vel, [0.01, -0.008, 0.005]));
+    assert!(dv < 5e-3, "the hand follows the object's velocity: {g:?}");
+    stop(&mut inst, daemon, "handeyed");
+    stop(&mut inst, plant, "the Python plant");
+}
