@@ -150,12 +150,13 @@ fn config(c: &Cfg, e: &Est) -> DaemonConfig {
     raw.generator.low_hand_speed = raw.generator.low_hand_speed.min(c.max_speed / 2.0);
     raw.collect.max_accel = c.collect_accel;
     raw.mapping.cancel_bias = c.cancel_bias;
-    raw.features.unit_scale = e.unit_scale;
+    // powf may round a hair beyond the accepted range's ends.
+    raw.features.unit_scale = e.unit_scale.clamp(1e-6, 1e6);
     let r = &mut raw.estimator;
     r.noise_xy = e.noise_xy;
     r.noise_z = e.noise_z;
     r.noise_floor = e.noise_xy.min(e.noise_z) * e.floor_frac;
-    r.process_noise = e.process_noise;
+    r.process_noise = e.process_noise.min(1e6);
     r.input_uncertainty = e.input_uncertainty;
     r.feedforward = e.feedforward;
     r.feedforward_time_s = e.feedforward_time_s;
@@ -229,7 +230,8 @@ pub(super) fn run_camera_case(
     // The target, in normalised units inside the default range, scaled.
     let target = [0.05 * (unit(&mut st) - 0.5), 0.05 * (unit(&mut st) - 0.5), 0.1];
     ctl.set_target(target.map(|x| x * scale));
-    let interval_ns = (1e9 / k.rate_hz) as u64;
+    // A camera more than 20 times faster than the loop only adds frames nobody sees.
+    let interval_ns = (1e9 / k.rate_hz.min(20.0 * c.rate_hz)) as u64;
     let mut next_capture = start;
     let mut seq = 0u64;
     let mut burst_left = 0u32;

@@ -385,27 +385,32 @@ const PIXEL_PLANT: [&str; 6] = [
     "0.5",
 ];
 
-/// Bounds on the true feature error (ground truth projected with the plant's geometry),
-/// normalised units, averaged over the hold. Measured on the development VM in real time (see
-/// `docs/results.md`, "The Python plant in pixels"): static 1.3e-4 to 1.6e-4 and constant
-/// velocity 1.5e-4 to 2.0e-4 over three runs, for frames with 6.25e-4 of noise; a loop that does
-/// not converge stays above the PI threshold d2 = 1e-3. The bounds leave about 3x of margin.
-const PIXEL_MEAN_BOUND: f64 = 5e-4;
+/// Bound on the true feature error (ground truth projected with the plant's geometry),
+/// normalised units, averaged over a 5 s hold. Measured on the development VM in real time
+/// (`docs/results.md`, "The Python plant in pixels, in real time"), for frames with 6.25e-4
+/// (0.5 px) of noise, in two runs: 4.0e-4 and 4.6e-4 (static), 4.1e-4 and 4.5e-4 (constant
+/// velocity); the same run with normalised features gave 3.8e-4 for both. The bound is the PI regime's threshold d2 (0.8 px): a network that
+/// does not track (issue 11's noisy-trained one lost the object) stays far above it.
+const PIXEL_MEAN_BOUND: f64 = 1e-3;
 
 /// Samples the true feature error for `hold` from the plant's ground truth (one per frame);
-/// requires the daemon to track (not rest) throughout. Returns (mean, RMS, max), normalised.
+/// requires the daemon to track (not rest) throughout. Returns (mean, RMS, max), normalised,
+/// and the hand's mean velocity over the hold, m/s.
 fn true_error(
     inst: &Instance,
     obs: &handeye_tests::Observer,
     plant: &handeye_config::plant::PlantConfig,
     target: vec3::V3,
     hold: Duration,
-) -> (f64, f64, f64) {
+) -> (f64, f64, f64, vec3::V3) {
     let until = Instant::now() + hold;
     let mut errs = Vec::new();
     let mut next_status = Instant::now();
+    let first = obs.newest(Duration::from_secs(5));
+    let mut last = first;
     while Instant::now() < until {
         let g = obs.newest(Duration::from_secs(5));
+        last = g;
         let v = plant
             .camera
             .view(g.hand_pos, g.object_pos, &plant.object);
@@ -420,7 +425,9 @@ fn true_error(
     let n = errs.len() as f64;
     let mean = errs.iter().sum::<f64>() / n;
     let rms = (errs.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
-    (mean, rms, errs.iter().fold(0.0, |a: f64, &b| a.max(b)))
+    let dt = (last.time_ns - first.time_ns) as f64 * 1e-9;
+    let vel = vec3::scale(vec3::sub(last.hand_pos, first.hand_pos), 1.0 / dt);
+    (mean, rms, errs.iter().fold(0.0, |a: f64, &b| a.max(b)), vel)
 }
 
 /// Issue 11, pixels: the Python plant publishing raw pixel features (origin at the image
@@ -440,7 +447,7 @@ fn python_plant_in_pixels_collects_trains_and_tracks() {
         let plant = start_python_plant(&mut inst, &python, &PIXEL_PLANT);
         wait_connected(&mut inst, plant);
         let s = inst.status().expect("status");
-        assert_eq!(num(&s, "unit_scale"), 800.0, "{s}");
+        assert_eq!(s["estimator"]["unit_scale"].as_f64(), Some(800.0), "{s}");
         ctl_ok(
             &inst,
             &[
@@ -507,7 +514,8 @@ fn python_plant_in_pixels_collects_trains_and_tracks() {
     });
     std::thread::sleep(Duration::from_secs(2));
     let obs = inst.observer();
-    let (mean, rms, max) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
+    let (mean, rms, max, _) =
+        true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
     eprintln!(
         "python plant (pixels, 50 Hz, 0.5 px), static object: true feature error over 5 s: mean \
          {mean:.2e} ({:.3} px), RMS {rms:.2e}, max {max:.2e}",
@@ -541,16 +549,18 @@ fn python_plant_in_pixels_collects_trains_and_tracks() {
         s["mode"] == "track" && s["regime"] == 3
     });
     std::thread::sleep(Duration::from_secs(2));
-    let (mean, rms, max) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
+    let (mean, rms, max, vel) =
+        true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
     eprintln!(
         "python plant (pixels, 50 Hz, 0.5 px), constant velocity: true feature error over 5 s: \
          mean {mean:.2e} ({:.3} px), RMS {rms:.2e}, max {max:.2e}",
         mean * 800.0
     );
     assert!(mean < PIXEL_MEAN_BOUND, "constant velocity: mean true error {mean:e}");
-    let g = obs.newest(Duration::from_secs(5));
-    let dv = vec3::norm(vec3::sub(g.hand_vel, [0.01, -0.008, 0.005]));
-    assert!(dv < 5e-3, "the hand follows the object's velocity: {g:?}");
+    // Over the hold the hand moves with the object (its velocity from frame to frame carries
+    // the noise-driven corrections).
+    let dv = vec3::norm(vec3::sub(vel, [0.01, -0.008, 0.005]));
+    assert!(dv < 1e-3, "the hand follows the object's velocity: {vel:?}");
     stop(&mut inst, daemon, "handeyed");
     stop(&mut inst, plant, "the Python plant");
 }

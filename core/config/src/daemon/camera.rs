@@ -260,8 +260,8 @@ impl DaemonConfig {
             say(
                 Severity::Advice,
                 format!(
-                    "{d}servo.trigger = \"frame\" with {d}servo.rate_hz = {} above {camera}'s \
-                     rate: the camera cannot feed that rate, so the watchdog, not the frames, \
+                    "{d}servo.trigger = \"frame\" with {d}servo.rate_hz = {} above the frame rate \
+                     of {camera}: the camera cannot feed that rate, so the watchdog, not the frames, \
                      starts most cycles. Set {d}servo.rate_hz below the camera's rate (e.g. {}), \
                      or use servo.trigger = \"fixed-rate\".",
                     1.0 / self.period_s(),
