@@ -6,13 +6,15 @@
 //! no command is non-finite or over its limit, a resting command is zero, the mapping sees only
 //! finite, in-range inputs, and the status stays finite.
 //!
+//! Frame interval and latency are drawn relative to `servo.max_feature_age_ms`, mostly within
+//! it and sometimes beyond (every frame stale or old), or are a 15 or 50 Hz camera.
 //! Frames are delivered as a plant publishes them: in capture order, each once its latency has
 //! passed, the newest one per cycle. The object's motion is not closed through the arm (the
 //! estimator is then told one thing by its inputs and sees another, the worst case for its
 //! disturbance estimate). Half the cases use the hostile mapping outputs of the first property,
 //! half a sane mapping (a gain on the planned feature acceleration) so that the loop tracks and
 //! bridges on its prediction. `HANDEYE_PROP_CASES` scales the number of cases here too (a
-//! fifth of it; 500 by default in release builds), `HANDEYE_PROP_SEED` the seed.
+//! fifth of it; 1,000 by default in release builds), `HANDEYE_PROP_SEED` the seed.
 
 use super::*;
 use handeye_contract::ipc::rest_reason;
@@ -78,15 +80,20 @@ pub(super) fn est() -> impl Strategy<Value = Est> {
 /// A random camera.
 #[derive(Debug, Clone)]
 pub(super) struct Cam {
-    rate_hz: f64,
-    latency_ms: f64,
+    /// The frame interval as a fraction of `servo.max_feature_age_ms` (above 1: every frame
+    /// stale before the next), unless `rate_hz` is given.
+    interval_frac: f64,
+    rate_hz: Option<f64>,
+    /// The latency as a fraction of `servo.max_feature_age_ms` (above 1: every frame old on
+    /// arrival).
+    latency_frac: f64,
     latency_jitter_ms: f64,
     /// Noise standard deviation, normalised units (times the unit scale on the wire).
     noise: f64,
     drop_probability: f64,
     burst_probability: f64,
     burst_max: u32,
-    /// [start, length] of timed dropouts, s.
+    /// [start, length] of timed dropouts, as fractions of the run.
     dropouts: Vec<[f64; 2]>,
     invalid_probability: f64,
     /// Sinusoidal object motion in the image: amplitude (normalised) and frequency (Hz).
@@ -100,16 +107,19 @@ pub(super) struct Cam {
 pub(super) fn cam() -> impl Strategy<Value = Cam> {
     (
         (
-            prop_oneof![Just(50.0), Just(15.0), log_uniform(1.0, 2000.0)],
-            prop_oneof![Just(15.0), Just(100.0), 0.0f64..600.0],
+            (
+                prop_oneof![8 => log_uniform(0.005, 0.5), 1 => log_uniform(0.5, 5.0)],
+                prop_oneof![Just(None), Just(Some(50.0)), Just(Some(15.0))],
+            ),
+            prop_oneof![8 => 0.0f64..0.4, 1 => 0.4f64..1.5],
             prop_oneof![Just(0.0), 0.0f64..60.0],
             prop_oneof![Just(0.0), Just(6.25e-4), log_uniform(1e-9, 0.3)],
-            prop_oneof![Just(0.0), 0.0f64..0.6],
-            prop_oneof![Just(0.0), 0.0f64..0.2],
+            prop_oneof![2 => Just(0.0), 1 => 0.0f64..0.6],
+            prop_oneof![3 => Just(0.0), 1 => 0.0f64..0.2],
         ),
         (
             1u32..40,
-            prop::collection::vec([0.0f64..3.0, 0.0f64..1.5], 0..4),
+            prop::collection::vec([0.0f64..1.0, 0.0f64..0.3], 0..3),
             prop_oneof![Just(0.0), 0.0f64..0.3],
             (prop_oneof![Just(0.0), 0.0f64..0.5], 0.0f64..3.0),
             prop_oneof![
@@ -120,10 +130,11 @@ pub(super) fn cam() -> impl Strategy<Value = Cam> {
         ),
     )
         .prop_map(
-            |((rate, lat, jit, noise, drop, burst), (bmax, dropouts, inv, motion, sane, late))| {
+            |(((ivf, rate), lat, jit, noise, drop, burst), (bmax, dropouts, inv, motion, sane, late))| {
                 Cam {
+                    interval_frac: ivf,
                     rate_hz: rate,
-                    latency_ms: lat,
+                    latency_frac: lat,
                     latency_jitter_ms: jit,
                     noise,
                     drop_probability: drop,
@@ -202,7 +213,7 @@ impl CamCoverage {
 }
 
 /// The cycles of one case.
-const CYCLES: u64 = 1500;
+const CYCLES: u64 = 2000;
 
 pub(super) fn run_camera_case(
     c: &Cfg,
@@ -231,7 +242,12 @@ pub(super) fn run_camera_case(
     let target = [0.05 * (unit(&mut st) - 0.5), 0.05 * (unit(&mut st) - 0.5), 0.1];
     ctl.set_target(target.map(|x| x * scale));
     // A camera more than 20 times faster than the loop only adds frames nobody sees.
-    let interval_ns = (1e9 / k.rate_hz.min(20.0 * c.rate_hz)) as u64;
+    let rate = k
+        .rate_hz
+        .unwrap_or(1e3 / (k.interval_frac * c.age_ms))
+        .clamp(1.0, 20.0 * c.rate_hz);
+    let interval_ns = (1e9 / rate) as u64;
+    let latency_ms = k.latency_frac * c.age_ms;
     let mut next_capture = start;
     let mut seq = 0u64;
     let mut burst_left = 0u32;
@@ -251,7 +267,11 @@ pub(super) fn run_camera_case(
             next_capture += interval_ns.max(1);
             seq += 1; // a lost frame's number is skipped, as a camera's counter does
             let ts = (t - start) as f64 * 1e-9;
-            let lost_by_timer = k.dropouts.iter().any(|d| ts >= d[0] && ts < d[0] + d[1]);
+            let run_s = (CYCLES * period) as f64 * 1e-9;
+            let lost_by_timer = k
+                .dropouts
+                .iter()
+                .any(|d| ts >= d[0] * run_s && ts < (d[0] + d[1]) * run_s);
             if burst_left == 0 && unit(&mut st) < k.burst_probability {
                 burst_left = 1 + (splitmix(&mut st) % k.burst_max as u64) as u32;
             }
@@ -277,7 +297,7 @@ pub(super) fn run_camera_case(
                     (truth[2] + k.noise * gauss(&mut st)) * scale,
                 ]
             };
-            let latency = k.latency_ms + k.latency_jitter_ms * unit(&mut st);
+            let latency = latency_ms + k.latency_jitter_ms * unit(&mut st);
             // Published in capture order.
             let publish = (t + (latency * 1e6) as u64).max(last_publish);
             last_publish = publish;

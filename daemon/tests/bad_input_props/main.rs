@@ -244,7 +244,7 @@ fn noisy_late_dropping_cameras_and_any_estimator_settings_never_make_a_bad_comma
         .ok()
         .and_then(|s| s.parse::<u32>().ok())
         .map(|n| (n / 5).max(1))
-        .unwrap_or(if cfg!(debug_assertions) { 40 } else { 500 });
+        .unwrap_or(if cfg!(debug_assertions) { 40 } else { 1_000 });
     let seed: u64 = std::env::var("HANDEYE_PROP_SEED")
         .ok()
         .and_then(|s| s.parse().ok())
