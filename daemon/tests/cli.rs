@@ -54,7 +54,11 @@ fn check_tells_whether_the_config_can_track_the_stated_camera() {
         "[servo]\ntrigger = \"frame\"\nrate_hz = 100.0\n[features]\ncamera_rate_hz = 30.0\n",
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(
         text.contains("warning: servo.trigger = \"frame\" with servo.rate_hz = 100")
             && text.contains("Set servo.rate_hz below the camera's rate"),
@@ -62,7 +66,10 @@ fn check_tells_whether_the_config_can_track_the_stated_camera() {
     );
     let out = check_with("[features]\ncamera_rate_hz = 30.0\ncamera_latency_ms = 40.0\n");
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success() && text.contains("this config can track it"), "{text}");
+    assert!(
+        out.status.success() && text.contains("this config can track it"),
+        "{text}"
+    );
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_handeyed"))
         .arg("--check")
         .output()

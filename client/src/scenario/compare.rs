@@ -398,7 +398,8 @@ mod tests {
     /// folder only.
     #[test]
     fn sections_are_kept_apart_by_folder() {
-        let section = |id: &str, body: &str| format!("{}\n{body}\n{}", begin_marker(id), end_marker(id));
+        let section =
+            |id: &str, body: &str| format!("{}\n{body}\n{}", begin_marker(id), end_marker(id));
         let doc = format!(
             "# R\n\n{}\n\nprose\n\n{}\n\nend\n",
             section("paper", "old paper"),
@@ -406,10 +407,18 @@ mod tests {
         );
         let p = Path::new("scenarios/paper");
         let new = splice(&doc, "paper", p, &section("paper", "new paper"));
-        assert!(new.contains("new paper") && !new.contains("old paper"), "{new}");
+        assert!(
+            new.contains("new paper") && !new.contains("old paper"),
+            "{new}"
+        );
         assert!(new.contains("old camera") && new.contains("prose") && new.ends_with("end\n"));
         let c = Path::new("scenarios/real-camera");
-        let new = splice(&new, "real-camera", c, &section("real-camera", "new camera"));
+        let new = splice(
+            &new,
+            "real-camera",
+            c,
+            &section("real-camera", "new camera"),
+        );
         assert!(new.contains("new paper") && new.contains("new camera") && !new.contains("old"));
         // The legacy unkeyed section belongs to the folder its command names.
         let legacy = format!(
@@ -417,10 +426,19 @@ mod tests {
              --out results/`\n{LEGACY_END}\nafter\n"
         );
         let taken = splice(&legacy, "paper", p, &section("paper", "fresh"));
-        assert!(!taken.contains(LEGACY_BEGIN) && taken.contains("fresh"), "{taken}");
+        assert!(
+            !taken.contains(LEGACY_BEGIN) && taken.contains("fresh"),
+            "{taken}"
+        );
         assert!(taken.ends_with("after\n"));
         let appended = splice(&legacy, "real-camera", c, &section("real-camera", "cam"));
-        assert!(appended.contains(LEGACY_BEGIN) && appended.ends_with(&format!("{}\n", end_marker("real-camera"))));
-        assert_eq!(section_id(Path::new("scenarios/real-camera/")), "real-camera");
+        assert!(
+            appended.contains(LEGACY_BEGIN)
+                && appended.ends_with(&format!("{}\n", end_marker("real-camera")))
+        );
+        assert_eq!(
+            section_id(Path::new("scenarios/real-camera/")),
+            "real-camera"
+        );
     }
 }

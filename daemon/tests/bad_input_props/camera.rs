@@ -122,15 +122,15 @@ pub(super) fn cam() -> impl Strategy<Value = Cam> {
             prop::collection::vec([0.0f64..1.0, 0.0f64..0.3], 0..3),
             prop_oneof![Just(0.0), 0.0f64..0.3],
             (prop_oneof![Just(0.0), 0.0f64..0.5], 0.0f64..3.0),
-            prop_oneof![
-                Just(None),
-                (-1.0f64..4.0).prop_map(|e| Some(10f64.powf(e)))
-            ],
+            prop_oneof![Just(None), (-1.0f64..4.0).prop_map(|e| Some(10f64.powf(e)))],
             prop_oneof![Just(0.0), 0.0f64..0.05],
         ),
     )
         .prop_map(
-            |(((ivf, rate), lat, jit, noise, drop, burst), (bmax, dropouts, inv, motion, sane, late))| {
+            |(
+                ((ivf, rate), lat, jit, noise, drop, burst),
+                (bmax, dropouts, inv, motion, sane, late),
+            )| {
                 Cam {
                     interval_frac: ivf,
                     rate_hz: rate,
@@ -239,7 +239,11 @@ pub(super) fn run_camera_case(
     let start: u64 = 1_000_000_000_000;
     let mut now = start;
     // The target, in normalised units inside the default range, scaled.
-    let target = [0.05 * (unit(&mut st) - 0.5), 0.05 * (unit(&mut st) - 0.5), 0.1];
+    let target = [
+        0.05 * (unit(&mut st) - 0.5),
+        0.05 * (unit(&mut st) - 0.5),
+        0.1,
+    ];
     ctl.set_target(target.map(|x| x * scale));
     // A camera more than 20 times faster than the loop only adds frames nobody sees.
     let rate = k

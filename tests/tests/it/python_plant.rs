@@ -411,9 +411,7 @@ fn true_error(
     while Instant::now() < until {
         let g = obs.newest(Duration::from_secs(5));
         last = g;
-        let v = plant
-            .camera
-            .view(g.hand_pos, g.object_pos, &plant.object);
+        let v = plant.camera.view(g.hand_pos, g.object_pos, &plant.object);
         errs.push(vec3::norm(vec3::sub([v.x, v.y, v.z], target)));
         if Instant::now() >= next_status {
             let s = inst.status().expect("status");
@@ -514,8 +512,7 @@ fn python_plant_in_pixels_collects_trains_and_tracks() {
     });
     std::thread::sleep(Duration::from_secs(2));
     let obs = inst.observer();
-    let (mean, rms, max, _) =
-        true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
+    let (mean, rms, max, _) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
     eprintln!(
         "python plant (pixels, 50 Hz, 0.5 px), static object: true feature error over 5 s: mean \
          {mean:.2e} ({:.3} px), RMS {rms:.2e}, max {max:.2e}",
@@ -549,14 +546,16 @@ fn python_plant_in_pixels_collects_trains_and_tracks() {
         s["mode"] == "track" && s["regime"] == 3
     });
     std::thread::sleep(Duration::from_secs(2));
-    let (mean, rms, max, vel) =
-        true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
+    let (mean, rms, max, vel) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
     eprintln!(
         "python plant (pixels, 50 Hz, 0.5 px), constant velocity: true feature error over 5 s: \
          mean {mean:.2e} ({:.3} px), RMS {rms:.2e}, max {max:.2e}",
         mean * 800.0
     );
-    assert!(mean < PIXEL_MEAN_BOUND, "constant velocity: mean true error {mean:e}");
+    assert!(
+        mean < PIXEL_MEAN_BOUND,
+        "constant velocity: mean true error {mean:e}"
+    );
     // Over the hold the hand moves with the object (its velocity from frame to frame carries
     // the noise-driven corrections).
     let dv = vec3::norm(vec3::sub(vel, [0.01, -0.008, 0.005]));

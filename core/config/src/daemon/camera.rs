@@ -391,7 +391,9 @@ mod tests {
         let w = cfg("[servo]\nmax_feature_age_ms = 50.0\n").camera_warnings(&cam(30.0, 30.0));
         assert_eq!(w[0].severity, Severity::CannotTrack, "{}", texts(&w));
         assert!(w[0].text.contains("rest between frames"), "{}", w[0]);
-        assert!(w[0].text.contains("Raise servo.max_feature_age_ms above 64 ms"));
+        assert!(w[0]
+            .text
+            .contains("Raise servo.max_feature_age_ms above 64 ms"));
     }
 
     #[test]
@@ -454,7 +456,9 @@ mod tests {
         assert!(
             w[0].text.contains("daemon.estimator.noise_xy")
                 && w[0].text.contains("plant.camera.noise_std")
-                && w[0].text.contains("Set daemon.estimator.noise_xy and noise_z to 6.250e-4"),
+                && w[0]
+                    .text
+                    .contains("Set daemon.estimator.noise_xy and noise_z to 6.250e-4"),
             "{}",
             w[0]
         );

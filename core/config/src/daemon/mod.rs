@@ -409,7 +409,12 @@ fn stated_camera(c: &Check, f: &RawFeatures) -> Result<Option<camera::CameraSpec
         }
         return Ok(None);
     }
-    let rate = c.range("features.camera_rate_hz", f.camera_rate_hz, 1.0, MAX_RATE_HZ)?;
+    let rate = c.range(
+        "features.camera_rate_hz",
+        f.camera_rate_hz,
+        1.0,
+        MAX_RATE_HZ,
+    )?;
     Ok(Some(camera::CameraSpec::stated(rate, latency)))
 }
 

@@ -280,11 +280,19 @@ fn non_finite_and_absurd_estimator_settings_name_file_key_and_reason() {
         ("noise_z", &["nan", "inf"], "not finite"),
         ("noise_z", &["0.0", "-1e-3", "1.5"], "must be > 0 and <= 1"),
         ("noise_window_s", &["nan", "inf"], "not finite"),
-        ("noise_window_s", &["0.0", "-1.0", "0.01", "601.0"], "outside [0.05, 600]"),
+        (
+            "noise_window_s",
+            &["0.0", "-1.0", "0.01", "601.0"],
+            "outside [0.05, 600]",
+        ),
         ("noise_floor", &["nan", "-inf"], "not finite"),
         ("noise_floor", &["0.0", "-1e-9"], "must be > 0"),
         ("process_noise", &["nan", "inf"], "not finite"),
-        ("process_noise", &["0.0", "-1e-5", "1e7"], "must be > 0 and <= 1000000"),
+        (
+            "process_noise",
+            &["0.0", "-1e-5", "1e7"],
+            "must be > 0 and <= 1000000",
+        ),
         ("input_uncertainty", &["nan", "inf"], "not finite"),
         ("input_uncertainty", &["-0.1", "11.0"], "outside [0, 10]"),
         ("feedforward", &["nan", "-inf"], "not finite"),
@@ -294,13 +302,21 @@ fn non_finite_and_absurd_estimator_settings_name_file_key_and_reason() {
         ("max_dropout_ms", &["nan", "inf"], "not finite"),
         ("max_dropout_ms", &["-1.0", "10001.0"], "outside [0, 10000]"),
         ("max_uncertainty", &["nan", "inf"], "not finite"),
-        ("max_uncertainty", &["0.0", "-5e-3", "11.0"], "must be > 0 and <= 10"),
+        (
+            "max_uncertainty",
+            &["0.0", "-5e-3", "11.0"],
+            "must be > 0 and <= 10",
+        ),
     ];
     for (key, values, why) in cases {
         for v in *values {
             let text = format!("[estimator]\n{key} = {v}\n");
             match load(&text).unwrap_err() {
-                ConfigError::Invalid { file, key: k, reason } => {
+                ConfigError::Invalid {
+                    file,
+                    key: k,
+                    reason,
+                } => {
                     assert_eq!(file, "d.toml", "{text}");
                     assert_eq!(k, format!("estimator.{key}"), "{text}: {reason}");
                     assert!(reason.contains(why), "{text}: {reason}");
@@ -323,7 +339,11 @@ fn non_finite_and_absurd_estimator_settings_name_file_key_and_reason() {
         ),
     ] {
         match load(text).unwrap_err() {
-            ConfigError::Invalid { file, key: k, reason } => {
+            ConfigError::Invalid {
+                file,
+                key: k,
+                reason,
+            } => {
                 assert_eq!((file.as_str(), k.as_str()), ("d.toml", key), "{reason}");
                 assert!(reason.contains(why), "{text}: {reason}");
             }
@@ -334,7 +354,10 @@ fn non_finite_and_absurd_estimator_settings_name_file_key_and_reason() {
     let e = load("[estimator]\nnoise_xy = \"0.5 px\"\n")
         .unwrap_err()
         .to_string();
-    assert!(e.contains("d.toml") && e.contains("estimator.noise_xy"), "{e}");
+    assert!(
+        e.contains("d.toml") && e.contains("estimator.noise_xy"),
+        "{e}"
+    );
 }
 
 /// Issue 11, "Bad input": a pixel scale of 0, a negative one, a non-finite one or one beyond
@@ -383,7 +406,10 @@ fn the_pixel_scale_multiplies_every_feature_unit_key() {
     assert!(near(px.max_z, 800.0 * one.max_z));
     assert!(near(px.generator.d1, 800.0 * one.generator.d1));
     assert!(near(px.generator.d2, 800.0 * one.generator.d2));
-    assert!(near(px.generator.speed_ramp, 800.0 * one.generator.speed_ramp));
+    assert!(near(
+        px.generator.speed_ramp,
+        800.0 * one.generator.speed_ramp
+    ));
     assert!(near(
         px.generator.max_feature_speed,
         800.0 * one.generator.max_feature_speed
@@ -428,8 +454,14 @@ fn a_stated_camera_the_daemon_cannot_serve_is_refused() {
     ] {
         match load(text).unwrap_err() {
             ConfigError::Invalid { file, key, reason } => {
-                assert_eq!((file.as_str(), key.as_str()), ("d.toml", "features.camera_rate_hz"));
-                assert!(reason.contains(why) && reason.contains("Raise"), "{text}: {reason}");
+                assert_eq!(
+                    (file.as_str(), key.as_str()),
+                    ("d.toml", "features.camera_rate_hz")
+                );
+                assert!(
+                    reason.contains(why) && reason.contains("Raise"),
+                    "{text}: {reason}"
+                );
             }
             other => panic!("{text}: {other}"),
         }
@@ -440,10 +472,26 @@ fn a_stated_camera_the_daemon_cannot_serve_is_refused() {
     assert!(c.camera_warnings(&cam).is_empty());
     assert_eq!(load("").unwrap().camera, None);
     for (text, key, why) in [
-        ("[features]\ncamera_rate_hz = nan\n", "features.camera_rate_hz", "not finite"),
-        ("[features]\ncamera_rate_hz = -30.0\n", "features.camera_rate_hz", "outside"),
-        ("[features]\ncamera_rate_hz = 0.5\n", "features.camera_rate_hz", "outside"),
-        ("[features]\ncamera_rate_hz = 1e5\n", "features.camera_rate_hz", "outside"),
+        (
+            "[features]\ncamera_rate_hz = nan\n",
+            "features.camera_rate_hz",
+            "not finite",
+        ),
+        (
+            "[features]\ncamera_rate_hz = -30.0\n",
+            "features.camera_rate_hz",
+            "outside",
+        ),
+        (
+            "[features]\ncamera_rate_hz = 0.5\n",
+            "features.camera_rate_hz",
+            "outside",
+        ),
+        (
+            "[features]\ncamera_rate_hz = 1e5\n",
+            "features.camera_rate_hz",
+            "outside",
+        ),
         (
             "[features]\ncamera_rate_hz = 30.0\ncamera_latency_ms = inf\n",
             "features.camera_latency_ms",
@@ -456,7 +504,11 @@ fn a_stated_camera_the_daemon_cannot_serve_is_refused() {
         ),
     ] {
         match load(text).unwrap_err() {
-            ConfigError::Invalid { file, key: k, reason } => {
+            ConfigError::Invalid {
+                file,
+                key: k,
+                reason,
+            } => {
                 assert_eq!((file.as_str(), k.as_str()), ("d.toml", key), "{reason}");
                 assert!(reason.contains(why), "{text}: {reason}");
             }
