@@ -487,6 +487,48 @@ mod tests {
         assert!(e.contains("targets[0].feature"), "{e}");
     }
 
+    /// `scenario check` on the committed real-camera scenarios: none is a config that cannot
+    /// track its camera; the two with a noisy camera are told that the estimator's noise is the
+    /// ideal camera's (they keep the default, `docs/results.md`).
+    #[test]
+    fn the_real_camera_scenarios_are_checked_against_their_cameras() {
+        use handeye_config::daemon::camera::Severity;
+        let files = committed("scenarios/real-camera");
+        assert!(files.len() >= 6, "{files:?}");
+        for f in files {
+            // The calibrated controller: the weights paths are relative to the repository root.
+            let kind = Some(ControllerKind::JacobianOracle);
+            let s = Scenario::load(&f, kind, Path::new("/tmp/p.toml")).unwrap();
+            let w = s.camera_warnings();
+            assert!(
+                w.iter().all(|w| w.severity != Severity::CannotTrack),
+                "{f:?}: {w:?}"
+            );
+            let noisy = s.plant.camera.noise_std > 0.0;
+            let told = w
+                .iter()
+                .any(|w| w.text.contains("daemon.estimator.noise_xy"));
+            let configured = s.daemon.estimator.filter.noise[0] > 1e-5;
+            assert_eq!(told, noisy && !configured, "{f:?}: {w:?}");
+        }
+        // A scenario whose daemon cannot serve its camera is told so, with the keys.
+        let s = load(&format!(
+            "{OK}[plant.camera]\nrate_hz = 15.0\nlatency_ms = 100.0\n\
+             [daemon.servo]\nmax_feature_age_ms = 120.0\n"
+        ))
+        .unwrap();
+        let w = s.camera_warnings();
+        assert_eq!(w[0].severity, Severity::CannotTrack, "{w:?}");
+        assert!(
+            w[0].text.contains("plant.camera.rate_hz")
+                && w[0]
+                    .text
+                    .contains("Raise daemon.servo.max_feature_age_ms above 168 ms"),
+            "{}",
+            w[0]
+        );
+    }
+
     #[test]
     fn bad_real_camera_values_name_the_scenario_key() {
         for (extra, key) in [
