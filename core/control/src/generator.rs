@@ -14,6 +14,10 @@
 
 use handeye_contract::vec3::{norm, scale, sub, V3};
 
+fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
 /// Generator parameters (validated by the config layer).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GeneratorParams {
@@ -87,6 +91,9 @@ pub struct VelocityGenerator {
     p: GeneratorParams,
     planned_speed: f64,
     in_pi: bool,
+    /// The regime of the last plan, and whether there was one since the last reset.
+    regime: Regime,
+    started: bool,
 }
 
 impl VelocityGenerator {
@@ -96,6 +103,8 @@ impl VelocityGenerator {
             p,
             planned_speed: 0.0,
             in_pi: false,
+            regime: Regime::Approach,
+            started: false,
         }
     }
 
@@ -108,6 +117,8 @@ impl VelocityGenerator {
     pub fn reset(&mut self) {
         self.planned_speed = 0.0;
         self.in_pi = false;
+        self.regime = Regime::Approach;
+        self.started = false;
     }
 
     /// Plans one step. `error` = s(k) − s*, `velocity` = V(k) (measured), `hand_speed` = the
@@ -115,16 +126,33 @@ impl VelocityGenerator {
     pub fn plan(&mut self, error: V3, velocity: V3, hand_speed: f64, dt: f64) -> Plan {
         let p = &self.p;
         let d = norm(error);
-        // Hysteresis: the PI regime is entered below d2 and left only at d1, so that a small
-        // disturbance near d2 does not toggle between two laws of different gain.
-        self.in_pi = d < p.d2 || (self.in_pi && d < p.d1);
+        // Eq. (6): V'(k+1) = V(k) − c1 (e(k) − c2 e(k−1)), e(k−1) = e(k) − T_pi V(k).
+        let e_prev = sub(error, scale(velocity, p.pi_step_s));
+        let inner = sub(error, scale(e_prev, p.c2));
+        let pi_plan = sub(velocity, scale(inner, p.c1));
+        // The PI law is linear and within its range while the velocity it plans stays under the
+        // planned-speed cap that regimes 1-2 respect (docs/method.md §3, "Switching").
+        let pi_within = norm(pi_plan) <= p.max_feature_speed;
+        // Regimes 1-2 plan a speed toward the target; they have stalled when the distance does
+        // not fall although the plan is established (regime 2, or regime 1 at its proportional
+        // profile): a moving object's acceleration that the feed-forward did not cancel holds
+        // the relative velocity off the plan, and no position feedback there corrects it.
+        let closing = dot(error, velocity) < 0.0;
+        let cap = (p.approach_gain * d).min(p.max_feature_speed);
+        let established = self.regime == Regime::SlowDown
+            || (self.regime == Regime::Approach && self.planned_speed >= cap);
+        self.in_pi = if self.in_pi {
+            // Hysteresis: the PI law is left only when d reaches d1 *and* its plan is beyond the
+            // speed cap, so that a disturbance (a late frame, the onset of the object's motion)
+            // does not swap it for the approach law, whose gain is far lower.
+            d < p.d1 || pi_within
+        } else {
+            d < p.d2 || (self.started && established && !closing && pi_within)
+        };
+        self.started = true;
         let (regime, planned) = if self.in_pi {
-            // Eq. (6): V'(k+1) = V(k) − c1 (e(k) − c2 e(k−1)), e(k−1) = e(k) − T_pi V(k).
-            let e_prev = sub(error, scale(velocity, p.pi_step_s));
-            let inner = sub(error, scale(e_prev, p.c2));
-            let planned = sub(velocity, scale(inner, p.c1));
-            self.planned_speed = norm(planned);
-            (Regime::Pi, planned)
+            self.planned_speed = norm(pi_plan);
+            (Regime::Pi, pi_plan)
         } else {
             let regime = if d >= p.d1 {
                 Regime::Approach
@@ -148,13 +176,13 @@ impl VelocityGenerator {
             // Never below the closing speed of the regime-3 boundary (so regimes 1-2 keep
             // closing the loop whatever the hand speed or the mapping's error), never above the
             // proportional approach profile.
-            let cap = (p.approach_gain * d).min(p.max_feature_speed);
             let floor = (p.approach_gain * p.d2).min(cap);
             speed = speed.clamp(floor, cap);
             self.planned_speed = speed;
             // Pointed at the target: direction −e/d.
             (regime, scale(error, -speed / d))
         };
+        self.regime = regime;
         let dv = sub(planned, velocity);
         Plan {
             regime,
