@@ -16,6 +16,10 @@ use handeye_contract::ipc::{
 };
 use handeye_contract::vec3::{clamp_norm, is_finite, norm, scale, sub, V3};
 
+/// The feed-forward's low-pass is at least this many times slower than the filter's estimate
+/// of the disturbance (docs/method.md §3a: measured, 1× fails and 3.3× holds on the noisy camera).
+const FF_SEPARATION: f64 = 3.0;
+
 /// The controller's parameters (`handeye-config` builds them from the daemon's config).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControllerParams {
@@ -416,6 +420,7 @@ impl<M: InverseMapping> Controller<M> {
     fn track(&mut self, target: V3, now_ns: u64, new_frame: bool) -> V3 {
         let hand_speed = norm(self.hand_vel);
         let cancel = self.p.cancel_bias;
+        let ff_time = self.feedforward_time();
         let Some(m) = self.mapping.as_mut() else {
             return self.rest(rest_reason::FAULT);
         };
@@ -469,7 +474,7 @@ impl<M: InverseMapping> Controller<M> {
         // Feed-forward of the disturbance (the object's own feature acceleration and what the
         // mapping did not realise), low-passed so that this disturbance-observer loop stays
         // slower than the servo loop whatever the mapping's error: docs/method.md §3.
-        let w = self.cycle_dt / (self.p.feedforward_time_s + self.cycle_dt);
+        let w = self.cycle_dt / (ff_time + self.cycle_dt);
         for i in 0..3 {
             self.ff[i] += w * (pred.d[i] - self.ff[i]);
         }
@@ -491,6 +496,38 @@ impl<M: InverseMapping> Controller<M> {
         self.planned = wanted;
         self.feature = pred.s;
         self.tracking(a, plan.regime as u32)
+    }
+
+    /// The time constant of the feed-forward's low-pass: `estimator.feedforward_time_s`, or
+    /// [`FF_SEPARATION`] times the filter's own disturbance time constant when that is longer.
+    /// The feed-forward closes a loop through the mapping's error (G − I)u, with the filter's
+    /// estimate of d and this low-pass as two lags in series; it must stay well slower than the
+    /// estimate it feeds on (docs/method.md §3a, "Disturbance feed-forward").
+    /// Until the camera's frame interval is measured (the first frames), nothing is fed
+    /// forward: the filter's d is still settling from its prior then, and a mapping driven out of
+    /// its training space by it does not come back (measured with `noisy-50hz.json`).
+    fn feedforward_time(&self) -> f64 {
+        let t = self.timing.interval_ns() as f64 * 1e-9;
+        if t <= 0.0 {
+            return f64::INFINITY;
+        }
+        let r = self.filter.noise();
+        let r = r[0].max(r[1]).max(r[2]).powi(2);
+        let q = self.p.estimator.process_noise;
+        // The steady-state bandwidth of the filter's disturbance state, rad/s: the per-axis
+        // model is a triple integrator driven by white jerk of density q, measured every t
+        // with variance r, whose Kalman filter has its poles near (q / (r t))^(1/6).
+        let tau_d = if r > 0.0 && q > 0.0 {
+            (r * t / q).powf(1.0 / 6.0)
+        } else {
+            0.0
+        };
+        let tau = self.p.feedforward_time_s.max(FF_SEPARATION * tau_d);
+        if tau.is_nan() {
+            self.p.feedforward_time_s
+        } else {
+            tau
+        }
     }
 
     fn tracking(&mut self, a: V3, regime: u32) -> V3 {
