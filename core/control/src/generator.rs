@@ -227,10 +227,13 @@ mod tests {
     fn regime_1_speed_capped_by_distance() {
         let mut g = gen();
         let e = [0.01, 0.0, 0.0];
+        // Closing (a relative velocity toward the target), so that this is not a stall.
+        let v = [-1e-3, 0.0, 0.0];
         for _ in 0..1000 {
-            g.plan(e, [0.0; 3], 0.0, 0.01);
+            g.plan(e, v, 0.0, 0.01);
         }
-        let p = g.plan(e, [0.0; 3], 0.0, 0.01);
+        let p = g.plan(e, v, 0.0, 0.01);
+        assert_eq!(p.regime, Regime::Approach);
         assert!((norm(p.velocity) - 2.0 * 0.01).abs() < 1e-12);
     }
 
@@ -241,11 +244,12 @@ mod tests {
             g.plan([0.1, 0.0, 0.0], [0.0; 3], 0.0, 0.01);
         }
         let e = [0.002, 0.0, 0.0];
-        let a = g.plan(e, [0.0; 3], 0.1, 0.001);
+        let v = [-1e-3, 0.0, 0.0]; // closing
+        let a = g.plan(e, v, 0.1, 0.001);
         assert_eq!(a.regime, Regime::SlowDown);
-        let b = g.plan(e, [0.0; 3], 0.1, 0.001);
+        let b = g.plan(e, v, 0.1, 0.001);
         assert!(norm(b.velocity) < norm(a.velocity));
-        let c = g.plan(e, [0.0; 3], 0.001, 0.001);
+        let c = g.plan(e, v, 0.001, 0.001);
         assert_eq!(norm(c.velocity), norm(b.velocity), "holds once slow");
     }
 
@@ -254,9 +258,11 @@ mod tests {
         // After a reset (planned speed 0), and with the hand faster than the low speed (a moving
         // object), the planned speed stays at the closing floor approach_gain * d2.
         let mut g = gen();
+        // (Slowly closing; at a standstill it would be a stall, `a_stalled_regime_2_...`.)
         let e = [0.0, 0.002, 0.0];
         for _ in 0..10_000 {
-            let p = g.plan(e, [0.0; 3], 0.05, 0.01);
+            let p = g.plan(e, [0.0, -1e-5, 0.0], 0.05, 0.01);
+            assert_eq!(p.regime, Regime::SlowDown);
             assert!(norm(p.velocity) >= 2.0 * 0.001 - 1e-15);
             assert!(p.velocity[1] < 0.0, "points at the target");
         }
@@ -300,7 +306,7 @@ mod tests {
     }
 
     #[test]
-    fn pi_regime_is_left_only_at_d1() {
+    fn pi_regime_is_left_only_beyond_d1_with_its_plan_over_the_speed_cap() {
         let mut g = gen();
         assert_eq!(
             g.plan([5e-4, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
@@ -311,15 +317,69 @@ mod tests {
             g.plan([2e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
             Regime::Pi
         );
-        // ...one beyond d1 hands back to the approach regime.
+        // ...and so does one beyond d1 while the PI law plans less than max_feature_speed
+        // (here 20 * 4e-3 = 0.08 /s): the onset of an object's motion, a late frame.
+        let p = g.plan([4e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01);
+        assert_eq!(p.regime, Regime::Pi);
+        assert!(norm(p.velocity) < 0.5);
+        // One whose PI plan exceeds the cap (20 * 0.03 = 0.6 /s) hands back to the approach
+        // regime, which respects it.
+        let p = g.plan([0.03, 0.0, 0.0], [0.0; 3], 0.0, 0.01);
+        assert_eq!(p.regime, Regime::Approach);
+        assert!(norm(p.velocity) <= 0.5);
         assert_eq!(
-            g.plan([4e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
-            Regime::Approach
+            g.plan([2e-3, 0.0, 0.0], [-1e-2, 0.0, 0.0], 0.0, 0.01).regime,
+            Regime::SlowDown,
+            "closing: regime 2 brakes"
         );
-        assert_eq!(
-            g.plan([2e-3, 0.0, 0.0], [0.0; 3], 0.0, 0.01).regime,
-            Regime::SlowDown
-        );
+    }
+
+    #[test]
+    fn a_stalled_regime_2_hands_over_to_pi() {
+        let mut g = gen();
+        let e = [0.0, 2e-3, 0.0];
+        // Closing: regime 2 keeps braking.
+        assert_eq!(g.plan(e, [0.0, -4e-3, 0.0], 0.05, 0.01).regime, Regime::SlowDown);
+        assert_eq!(g.plan(e, [0.0, -4e-3, 0.0], 0.05, 0.01).regime, Regime::SlowDown);
+        // The distance no longer falls (a disturbance holds the relative velocity off the
+        // plan): the PI law, which has position feedback, takes over.
+        assert_eq!(g.plan(e, [0.0, 1e-4, 0.0], 0.05, 0.01).regime, Regime::Pi);
+    }
+
+    #[test]
+    fn regime_1_from_rest_is_not_a_stall() {
+        // From rest the relative velocity is 0 (not closing) and the PI plan (20 * 0.01) is
+        // within the cap, yet the approach has only started: its planned speed is below the
+        // proportional profile, so the approach regime keeps ramping.
+        let mut g = gen();
+        for _ in 0..5 {
+            assert_eq!(
+                g.plan([0.01, 0.0, 0.0], [0.0; 3], 0.0, 0.001).regime,
+                Regime::Approach
+            );
+        }
+    }
+
+    #[test]
+    fn an_uncancelled_disturbance_does_not_park_the_loop_at_d1() {
+        // A unit double integrator with a constant acceleration r that nothing feeds forward
+        // (an accelerating object): regimes 1-2, velocity loops without position feedback,
+        // would hold the relative velocity r * T_pi = 0.01 /s off their plan, more than the
+        // closing floor of 2e-3 /s, and sit at the d1 boundary. The loop ends in PI, at r/100.
+        let (r, dt) = (0.05, 0.001);
+        let mut g = gen();
+        let (mut s, mut v) = ([0.02, -0.01, 0.0], [0.0; 3]);
+        let mut last = None;
+        for _ in 0..30_000 {
+            let plan = g.plan(s, v, norm(v), dt);
+            for i in 0..3 {
+                v[i] += (plan.accel[i] + if i == 0 { r } else { 0.0 }) * dt;
+                s[i] += v[i] * dt;
+            }
+            last = Some(plan.regime);
+        }
+        assert_eq!(last, Some(Regime::Pi));
+        assert!((norm(s) - r / 100.0).abs() < 1e-6, "final error {}", norm(s));
     }
 
     #[test]
