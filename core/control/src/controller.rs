@@ -16,8 +16,10 @@ use handeye_contract::ipc::{
 };
 use handeye_contract::vec3::{clamp_norm, is_finite, norm, scale, sub, V3};
 
-/// The feed-forward's low-pass is at least this many times slower than the filter's estimate
-/// of the disturbance (docs/method.md §3a: measured, 1× fails and 3.3× holds on the noisy camera).
+/// The feed-forward's low-pass time constant is at least this many times the filter's 1/ω
+/// (`FeatureFilter::disturbance_time_constant`; the estimate of d itself takes 2.4-2.7 times
+/// 1/ω to reach 63 % of a step). Measured on the noisy camera (docs/method.md §3a): 1× fails,
+/// 3× holds.
 const FF_SEPARATION: f64 = 3.0;
 
 /// The controller's parameters (`handeye-config` builds them from the daemon's config).
@@ -511,23 +513,8 @@ impl<M: InverseMapping> Controller<M> {
         if t <= 0.0 {
             return f64::INFINITY;
         }
-        let r = self.filter.noise();
-        let r = r[0].max(r[1]).max(r[2]).powi(2);
-        let q = self.p.estimator.process_noise;
-        // The steady-state bandwidth of the filter's disturbance state, rad/s: the per-axis
-        // model is a triple integrator driven by white jerk of density q, measured every t
-        // with variance r, whose Kalman filter has its poles near (q / (r t))^(1/6).
-        let tau_d = if r > 0.0 && q > 0.0 {
-            (r * t / q).powf(1.0 / 6.0)
-        } else {
-            0.0
-        };
-        let tau = self.p.feedforward_time_s.max(FF_SEPARATION * tau_d);
-        if tau.is_nan() {
-            self.p.feedforward_time_s
-        } else {
-            tau
-        }
+        let tau_d = self.filter.disturbance_time_constant(t);
+        self.p.feedforward_time_s.max(FF_SEPARATION * tau_d)
     }
 
     fn tracking(&mut self, a: V3, regime: u32) -> V3 {

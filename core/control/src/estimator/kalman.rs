@@ -224,6 +224,23 @@ impl FeatureFilter {
         [self.r[0].sqrt(), self.r[1].sqrt(), self.r[2].sqrt()]
     }
 
+    /// The time constant of the disturbance estimate, s, for frames every `interval_s`: the
+    /// per-axis model is a triple integrator driven by white jerk of density q, measured with
+    /// variance r, whose steady-state Kalman filter has its poles near (q / (r T))^(1/6) rad/s
+    /// (the largest r of the axes in use); this returns 1/ω. The estimate of d reaches 63 % of a
+    /// step in 2.4-2.7 times that (unit test). 0 when any of the three is not positive.
+    pub fn disturbance_time_constant(&self, interval_s: f64) -> f64 {
+        let r = self.r[0].max(self.r[1]).max(self.r[2]);
+        let q = self.p.process_noise;
+        if interval_s > 0.0 && r > 0.0 && q > 0.0 {
+            let t = (r * interval_s / q).powf(1.0 / 6.0);
+            if t.is_finite() {
+                return t;
+            }
+        }
+        0.0
+    }
+
     /// The planned feature acceleration `u` holds from `t_ns` on (0 while resting).
     pub fn command(&mut self, t_ns: u64, u: V3) {
         self.inputs.push(t_ns, u);

@@ -152,3 +152,46 @@ fn the_noise_estimate_holds_at_every_camera_rate() {
         );
     }
 }
+
+/// Time for the disturbance estimate to reach 63 % of a step of the feature's acceleration
+/// (no noise added: the response is the filter's own, set by its q and r).
+fn d_step_time(noise: f64, q: f64, interval_ms: u64) -> f64 {
+    let mut p = params(noise, false);
+    p.process_noise = q;
+    let mut f = FeatureFilter::new(p);
+    let dt = interval_ms * MS;
+    // At rest for 5 s (the filter settles), then s'' = 1 from t0.
+    let t0 = 5_000 * MS;
+    let mut k = 0u64;
+    loop {
+        let t = k * dt;
+        let tau = t.saturating_sub(t0) as f64 * 1e-9;
+        f.update(t, [0.5 * tau * tau, 0.0, 0.0]);
+        if t > t0 && f.posterior().d[0] >= 1.0 - (-1.0f64).exp() {
+            return (t - t0) as f64 * 1e-9;
+        }
+        k += 1;
+        assert!(k < 1_000_000, "d never responded");
+    }
+}
+
+#[test]
+fn the_disturbance_time_constant_follows_q_r_and_the_frame_interval() {
+    // From the ideal camera (68 rad/s) to a noisy 30 Hz one (about 1.4 rad/s): the measured 63 %
+    // time of d's step response is 2.4-2.7 times the formula's 1/ω (measured: three poles
+    // near ω respond more slowly than one), over a 50-fold range, and the ordering is kept (the
+    // controller derives the feed-forward's low-pass from it).
+    let mut last = 0.0;
+    for (noise, q, ms) in [(1e-7, 1e-5, 10), (1e-4, 1e-5, 20), (6.25e-4, 1e-5, 20), (6.25e-4, 1e-7, 33)] {
+        let mut p = params(noise, false);
+        p.process_noise = q;
+        let tc = FeatureFilter::new(p).disturbance_time_constant(ms as f64 * 1e-3);
+        let measured = d_step_time(noise, q, ms);
+        let ratio = measured / tc;
+        assert!((2.0..3.0).contains(&ratio), "noise {noise} q {q} {ms} ms: {measured} s vs {tc} s");
+        assert!(tc > last);
+        last = tc;
+    }
+    let f = FeatureFilter::new(params(0.0, false));
+    assert_eq!(f.disturbance_time_constant(0.02), 0.0, "no noise: no time constant");
+}
