@@ -27,7 +27,9 @@ pub struct RawEstimator {
     pub input_uncertainty: f64,
     /// Gain of the feed-forward of the estimated disturbance acceleration, 0..=1.
     pub feedforward: f64,
-    /// Time constant of the low-pass on the fed-forward disturbance, s.
+    /// Time constant of the low-pass on the fed-forward disturbance, s: the smallest in force;
+    /// the controller uses 3/ω when the filter's own disturbance bandwidth ω is slower (a
+    /// noisy camera), and feeds nothing forward before the frame interval is measured.
     pub feedforward_time_s: f64,
     /// Missing frames are bridged on the prediction for at most this long, ms.
     pub max_dropout_ms: f64,

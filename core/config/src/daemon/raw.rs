@@ -218,7 +218,8 @@ pub struct RawGenerator {
     pub c1: f64,
     /// PI gain c2 of eq. (6), dimensionless.
     pub c2: f64,
-    /// Regime threshold d1 (normalised feature units).
+    /// Regime threshold d1 (normalised feature units); the PI regime is left beyond it only
+    /// when its plan exceeds `max_feature_speed`.
     pub d1: f64,
     /// Regime threshold d2 (normalised feature units), 0 < d2 < d1.
     pub d2: f64,
@@ -228,7 +229,8 @@ pub struct RawGenerator {
     pub approach_gain: f64,
     /// Regimes 1–2: rate at which the planned speed may rise or fall, 1/s².
     pub speed_ramp: f64,
-    /// Regime 1: absolute cap on the planned feature speed, 1/s.
+    /// Regimes 1–2: absolute cap on the planned feature speed, 1/s. The PI regime is left
+    /// (at d ≥ d1) only when its own plan exceeds it.
     pub max_feature_speed: f64,
     /// Regime 2: the "relatively low" hand speed the slow-down aims for, m/s.
     pub low_hand_speed: f64,
