@@ -328,7 +328,8 @@ mod tests {
         assert_eq!(p.regime, Regime::Approach);
         assert!(norm(p.velocity) <= 0.5);
         assert_eq!(
-            g.plan([2e-3, 0.0, 0.0], [-1e-2, 0.0, 0.0], 0.0, 0.01).regime,
+            g.plan([2e-3, 0.0, 0.0], [-1e-2, 0.0, 0.0], 0.0, 0.01)
+                .regime,
             Regime::SlowDown,
             "closing: regime 2 brakes"
         );
@@ -339,8 +340,14 @@ mod tests {
         let mut g = gen();
         let e = [0.0, 2e-3, 0.0];
         // Closing: regime 2 keeps braking.
-        assert_eq!(g.plan(e, [0.0, -4e-3, 0.0], 0.05, 0.01).regime, Regime::SlowDown);
-        assert_eq!(g.plan(e, [0.0, -4e-3, 0.0], 0.05, 0.01).regime, Regime::SlowDown);
+        assert_eq!(
+            g.plan(e, [0.0, -4e-3, 0.0], 0.05, 0.01).regime,
+            Regime::SlowDown
+        );
+        assert_eq!(
+            g.plan(e, [0.0, -4e-3, 0.0], 0.05, 0.01).regime,
+            Regime::SlowDown
+        );
         // The distance no longer falls (a disturbance holds the relative velocity off the
         // plan): the PI law, which has position feedback, takes over.
         assert_eq!(g.plan(e, [0.0, 1e-4, 0.0], 0.05, 0.01).regime, Regime::Pi);
@@ -379,7 +386,11 @@ mod tests {
             last = Some(plan.regime);
         }
         assert_eq!(last, Some(Regime::Pi));
-        assert!((norm(s) - r / 100.0).abs() < 1e-6, "final error {}", norm(s));
+        assert!(
+            (norm(s) - r / 100.0).abs() < 1e-6,
+            "final error {}",
+            norm(s)
+        );
     }
 
     #[test]

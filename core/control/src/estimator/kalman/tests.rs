@@ -182,16 +182,28 @@ fn the_disturbance_time_constant_follows_q_r_and_the_frame_interval() {
     // near ω respond more slowly than one), over a 50-fold range, and the ordering is kept (the
     // controller derives the feed-forward's low-pass from it).
     let mut last = 0.0;
-    for (noise, q, ms) in [(1e-7, 1e-5, 10), (1e-4, 1e-5, 20), (6.25e-4, 1e-5, 20), (6.25e-4, 1e-7, 33)] {
+    for (noise, q, ms) in [
+        (1e-7, 1e-5, 10),
+        (1e-4, 1e-5, 20),
+        (6.25e-4, 1e-5, 20),
+        (6.25e-4, 1e-7, 33),
+    ] {
         let mut p = params(noise, false);
         p.process_noise = q;
         let tc = FeatureFilter::new(p).disturbance_time_constant(ms as f64 * 1e-3);
         let measured = d_step_time(noise, q, ms);
         let ratio = measured / tc;
-        assert!((2.0..3.0).contains(&ratio), "noise {noise} q {q} {ms} ms: {measured} s vs {tc} s");
+        assert!(
+            (2.0..3.0).contains(&ratio),
+            "noise {noise} q {q} {ms} ms: {measured} s vs {tc} s"
+        );
         assert!(tc > last);
         last = tc;
     }
     let f = FeatureFilter::new(params(0.0, false));
-    assert_eq!(f.disturbance_time_constant(0.02), 0.0, "no noise: no time constant");
+    assert_eq!(
+        f.disturbance_time_constant(0.02),
+        0.0,
+        "no noise: no time constant"
+    );
 }
