@@ -21,6 +21,17 @@ fn lockstep(
     out: &str,
 ) -> (serde_json::Value, PathBuf) {
     let file = repo_root().join(format!("scenarios/paper/{name}.toml"));
+    lockstep_file(inst, &file, controller, out)
+}
+
+/// Runs the scenario `file` in lockstep from the repository root into `inst.dir/{out}`.
+fn lockstep_file(
+    inst: &Instance,
+    file: &Path,
+    controller: Option<&str>,
+    out: &str,
+) -> (serde_json::Value, PathBuf) {
+    let name = file.display().to_string();
     let dir = inst.dir.join(out);
     let mut args = vec![
         "scenario".to_string(),
@@ -104,6 +115,61 @@ fn lockstep_paper_5b_5c_5d_against_the_calibrated_oracle() {
         // docs/method.md §3a.
         assert!(metric(&m, "below_threshold_from_s") < 15.0, "{name} {m}");
     }
+}
+
+/// The circle of 0.1 m at 0.2 Hz (issue 11), network, in lockstep. Measured: RMS 4.24e-4
+/// (goal 3e-4, missed: docs/method.md §3a), steady-state mean 2.47e-4, always in the PI regime
+/// after the onset. Before the switching rules of docs/method.md §3 the loop sat at the d1
+/// boundary in regimes 1-2: steady-state mean 3.000e-3 = d1, RMS 3.10e-3.
+#[test]
+fn lockstep_circle_is_tracked_in_the_pi_regime() {
+    let inst = Instance::new("lscircle");
+    let file = repo_root().join("scenarios/real-camera/circle-0.1m-0.2hz.toml");
+    let (m, dir) = lockstep_file(&inst, &file, None, "circle");
+    assert!(metric(&m, "rms_error") < 5e-4, "{m}");
+    assert!(metric(&m, "steady_state_mean") < 3.5e-4, "{m}");
+    // From 1 s after the onset on, every tracked row is in the PI regime.
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let mut lines = trace.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let (t, regime) = (col("t"), col("regime"));
+    let mut rows = 0;
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[t].parse::<f64>().unwrap() >= 6.0 {
+            assert_eq!(f[regime], "3", "{line}");
+            rows += 1;
+        }
+    }
+    assert!(rows > 2000, "{rows} rows");
+}
+
+/// The static object seen by a 0.5 px, 50 Hz, 15 ms camera (issue 11), with the camera's noise
+/// configured, in lockstep: the network trained on noisy samples (`noisy-50hz.json`) against
+/// the calibrated controller. Measured: mean true error over the final 5 s 3.64e-4 against
+/// 3.46e-4 (1.05x; goal <= 1.5x). Before the feed-forward time rule of docs/method.md §3a the
+/// network was lost (6.2e-2).
+#[test]
+fn lockstep_noisy_static_network_is_within_1_5x_of_the_calibrated_controller() {
+    let inst = Instance::new("lsnoisy");
+    let committed =
+        std::fs::read_to_string(repo_root().join("scenarios/real-camera/static-noisy-50hz.toml"))
+            .unwrap();
+    let file = inst.dir.join("static-noisy-configured.toml");
+    std::fs::write(
+        &file,
+        format!("{committed}\n[daemon.estimator]\nnoise_xy = 6.25e-4\nnoise_z = 8.8e-4\n"),
+    )
+    .unwrap();
+    let (net, _) = lockstep_file(&inst, &file, None, "network");
+    let (cal, _) = lockstep_file(&inst, &file, Some("jacobian-oracle"), "calibrated");
+    let mean = |m: &serde_json::Value| metric(m, "steady_state_mean");
+    assert!(mean(&cal) < 4e-4, "{cal}");
+    assert!(
+        mean(&net) <= 1.5 * mean(&cal),
+        "network {net}\ncalibrated {cal}"
+    );
 }
 
 /// A waypoint trajectory (four legs, a velocity step at each corner) and a target change, in
