@@ -3,20 +3,50 @@
 //!
 //! It exists so that the plant enforces its own limits whatever the controller sends: the
 //! applied acceleration and the speed are norm-limited, the hand never leaves its workspace box,
-//! and without a usable command it brakes to rest at its maximum deceleration instead of
-//! coasting on.
+//! and without a usable command it brakes to rest instead of coasting on.
+//!
+//! Two models:
+//! - [`Arm`], the ideal arm (and the reference model of the hardware adapter template): it
+//!   realises every applied acceleration exactly, and brakes at `max_accel`;
+//! - [`SimArm`], the simulation's arm, which is [`Arm`] exactly with its defaults and can be made
+//!   realistic (`[arm]` keys, `config/README.md`; `docs/method.md` §8): a velocity servo with a
+//!   first-order lag, a gain error on the realised acceleration and a braking rate of its own
+//!   ([`ArmDynamics`]); fed by [`ArmInput`], the arm's own controller, which steps at its own
+//!   (lower) rate, takes the newest command or the average since its last step, and sees each
+//!   command after a random delay (jitter). The plant-process stalls are in [`crate::stall`].
+//!
+//! The arm's true state (position, velocity) is [`SimArm::position`] and [`SimArm::velocity`]:
+//! what the ground truth reports and what a measured hand state would report.
 
-use handeye_config::plant::ArmConfig;
+use handeye_config::plant::{ArmConfig, CommandRule};
 use handeye_contract::vec3::{self, V3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::VecDeque;
 
 /// Speeds below this (m/s) count as zero when braking, so that rounding cannot leave a
 /// residual velocity that takes one more step to remove.
 const REST_EPSILON: f64 = 1e-12;
 
+/// The random streams of the arm (ChaCha8 stream ids of the one `arm.seed`).
+pub mod stream {
+    /// Command jitter: one draw per physics step.
+    pub const JITTER: u64 = 0;
+    /// Random stalls: one draw per physics step outside a stall.
+    pub const STALL: u64 = 1;
+}
+
+/// A ChaCha8 generator of `seed` on stream `stream`.
+pub fn rng(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
 /// The arm's limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmLimits {
-    /// Norm limit on acceleration (and braking rate), m/s².
+    /// Norm limit on acceleration (and braking rate of the ideal arm), m/s².
     pub max_accel: f64,
     /// Norm limit on speed, m/s.
     pub max_speed: f64,
@@ -26,7 +56,96 @@ pub struct ArmLimits {
     pub workspace_max: V3,
 }
 
-/// Hand position and velocity, integrated with semi-implicit Euler.
+impl ArmLimits {
+    /// The limits of a validated `[arm]`.
+    pub fn from_config(cfg: &ArmConfig) -> Self {
+        Self {
+            max_accel: cfg.max_accel,
+            max_speed: cfg.max_speed,
+            workspace_min: cfg.workspace_min,
+            workspace_max: cfg.workspace_max,
+        }
+    }
+}
+
+/// How a non-ideal arm realises what it is given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmDynamics {
+    /// Time constant of the velocity servo, s (0: the hand velocity is the servo's reference).
+    pub velocity_lag_s: f64,
+    /// Factor on the realised acceleration (1 + `arm.accel_gain_error`).
+    pub accel_gain: f64,
+    /// Braking rate when resting, m/s² (None: `max_accel`).
+    pub braking_accel: Option<f64>,
+}
+
+impl ArmDynamics {
+    /// The ideal arm: no lag, no gain error, braking at `max_accel`.
+    pub const IDEAL: Self = Self {
+        velocity_lag_s: 0.0,
+        accel_gain: 1.0,
+        braking_accel: None,
+    };
+
+    /// The dynamics of a validated `[arm]`.
+    pub fn from_config(cfg: &ArmConfig) -> Self {
+        Self {
+            velocity_lag_s: cfg.velocity_lag_ms / 1000.0,
+            accel_gain: 1.0 + cfg.accel_gain_error,
+            braking_accel: (cfg.braking_accel > 0.0).then_some(cfg.braking_accel),
+        }
+    }
+}
+
+/// One step of a velocity reference `v` under `command` (see [`Arm::step`]): |a| is clamped to
+/// `max_accel`, scaled by the gain, v += a·dt and |v| clamped to `max_speed`; without a usable
+/// command the speed falls by the braking rate · dt toward exactly zero.
+fn servo_step(v: V3, l: &ArmLimits, d: &ArmDynamics, dt: f64, command: Option<V3>) -> V3 {
+    match command.filter(|a| vec3::is_finite(*a)) {
+        Some(a) => {
+            let mut a = vec3::clamp_norm(a, l.max_accel);
+            if d.accel_gain != 1.0 {
+                a = vec3::scale(a, d.accel_gain);
+            }
+            vec3::clamp_norm(vec3::add(v, vec3::scale(a, dt)), l.max_speed)
+        }
+        None => {
+            let speed = vec3::norm(v);
+            let dv = d.braking_accel.unwrap_or(l.max_accel) * dt;
+            if speed <= dv + REST_EPSILON {
+                [0.0; 3]
+            } else {
+                vec3::scale(v, (speed - dv) / speed)
+            }
+        }
+    }
+}
+
+/// Clamps `p` into the workspace and zeroes the components of `v` (and of `also`) that push
+/// outward at a face.
+fn clamp_to_workspace(p: &mut V3, v: &mut V3, mut also: Option<&mut V3>, l: &ArmLimits) {
+    for i in 0..3 {
+        let out = if p[i] <= l.workspace_min[i] {
+            p[i] = l.workspace_min[i];
+            -1.0
+        } else if p[i] >= l.workspace_max[i] {
+            p[i] = l.workspace_max[i];
+            1.0
+        } else {
+            continue;
+        };
+        if v[i] * out > 0.0 {
+            v[i] = 0.0;
+        }
+        if let Some(w) = also.as_deref_mut() {
+            if w[i] * out > 0.0 {
+                w[i] = 0.0;
+            }
+        }
+    }
+}
+
+/// The ideal arm: hand position and velocity, integrated with semi-implicit Euler.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Arm {
     /// Hand position, m, base frame.
@@ -38,17 +157,13 @@ pub struct Arm {
 }
 
 impl Arm {
-    /// An arm at rest at the configured start.
+    /// An arm at rest at the configured start (its limits from the configuration; the
+    /// non-ideal keys are [`SimArm`]'s).
     pub fn new(cfg: &ArmConfig) -> Self {
         Self {
             p: cfg.start,
             v: [0.0; 3],
-            limits: ArmLimits {
-                max_accel: cfg.max_accel,
-                max_speed: cfg.max_speed,
-                workspace_min: cfg.workspace_min,
-                workspace_max: cfg.workspace_max,
-            },
+            limits: ArmLimits::from_config(cfg),
         }
     }
 
@@ -66,35 +181,193 @@ impl Arm {
     /// velocity component pushing outward at a face is zeroed.
     pub fn step(&mut self, dt: f64, command: Option<V3>) {
         let l = self.limits;
-        match command.filter(|a| vec3::is_finite(*a)) {
-            Some(a) => {
-                let a = vec3::clamp_norm(a, l.max_accel);
-                self.v = vec3::clamp_norm(vec3::add(self.v, vec3::scale(a, dt)), l.max_speed);
+        self.v = servo_step(self.v, &l, &ArmDynamics::IDEAL, dt, command);
+        self.p = vec3::add(self.p, vec3::scale(self.v, dt));
+        clamp_to_workspace(&mut self.p, &mut self.v, None, &l);
+    }
+}
+
+/// The simulation's arm: a velocity servo whose reference integrates the realised acceleration
+/// commands, and a hand that follows the reference with a first-order lag. With
+/// [`ArmDynamics::IDEAL`] it is [`Arm`] exactly (the same floating-point operations).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimArm {
+    /// Hand position (true), m, base frame.
+    pub p: V3,
+    /// Hand velocity (true), m/s, base frame.
+    pub v: V3,
+    /// The servo's velocity reference, m/s, base frame (= `v` without lag).
+    pub v_ref: V3,
+    /// Limits.
+    pub limits: ArmLimits,
+    /// Lag, gain error, braking rate.
+    pub dynamics: ArmDynamics,
+}
+
+impl SimArm {
+    /// An arm at rest at the configured start, with the configured dynamics.
+    pub fn new(cfg: &ArmConfig) -> Self {
+        Self {
+            p: cfg.start,
+            v: [0.0; 3],
+            v_ref: [0.0; 3],
+            limits: ArmLimits::from_config(cfg),
+            dynamics: ArmDynamics::from_config(cfg),
+        }
+    }
+
+    /// The hand's true position, m, base frame.
+    pub fn position(&self) -> V3 {
+        self.p
+    }
+
+    /// The hand's true velocity, m/s, base frame.
+    pub fn velocity(&self) -> V3 {
+        self.v
+    }
+
+    /// True when the hand is not moving (and its servo asks for no motion).
+    pub fn at_rest(&self) -> bool {
+        self.v == [0.0; 3] && self.v_ref == [0.0; 3]
+    }
+
+    /// Advances by `dt` seconds with `command` (None, or a non-finite one: brake).
+    ///
+    /// The reference steps as [`Arm::step`] does, except that the applied acceleration is
+    /// scaled by `accel_gain` after the `max_accel` clamp and that braking is at
+    /// `braking_accel`. The hand velocity then follows it: v += (v_ref − v)·(1 − exp(−dt/τ))
+    /// (exactly v = v_ref without lag; within 1e-12 m/s it snaps to it), and p += v·dt. Both
+    /// speeds stay within `max_speed` (v is a convex combination of the two). Finally the
+    /// position is clamped into the workspace and velocity components (of both) pushing
+    /// outward at a face are zeroed.
+    pub fn step(&mut self, dt: f64, command: Option<V3>) {
+        let (l, d) = (self.limits, self.dynamics);
+        self.v_ref = servo_step(self.v_ref, &l, &d, dt, command);
+        if d.velocity_lag_s > 0.0 {
+            let gap = vec3::sub(self.v_ref, self.v);
+            if vec3::norm(gap) <= REST_EPSILON {
+                self.v = self.v_ref;
+            } else {
+                let alpha = 1.0 - (-dt / d.velocity_lag_s).exp();
+                self.v = vec3::add(self.v, vec3::scale(gap, alpha));
             }
-            None => {
-                let speed = vec3::norm(self.v);
-                let dv = l.max_accel * dt;
-                if speed <= dv + REST_EPSILON {
-                    self.v = [0.0; 3];
-                } else {
-                    self.v = vec3::scale(self.v, (speed - dv) / speed);
-                }
-            }
+        } else {
+            self.v = self.v_ref;
         }
         self.p = vec3::add(self.p, vec3::scale(self.v, dt));
-        for i in 0..3 {
-            if self.p[i] <= l.workspace_min[i] {
-                self.p[i] = l.workspace_min[i];
-                if self.v[i] < 0.0 {
-                    self.v[i] = 0.0;
-                }
-            } else if self.p[i] >= l.workspace_max[i] {
-                self.p[i] = l.workspace_max[i];
-                if self.v[i] > 0.0 {
-                    self.v[i] = 0.0;
-                }
-            }
+        clamp_to_workspace(&mut self.p, &mut self.v, Some(&mut self.v_ref), &l);
+    }
+}
+
+/// The arm's own controller, between the watchdog and the servo: it delays each physics
+/// step's decision by the command jitter, and steps at its own rate, holding in between the
+/// newest decision or the average since its last step (`arm.command_rule`). With the defaults
+/// (every physics step, no jitter) it passes each decision through unchanged. No allocation
+/// after [`ArmInput::new`].
+#[derive(Debug, Clone)]
+pub struct ArmInput {
+    /// Physics steps per controller step (1: every step).
+    every: u64,
+    rule: CommandRule,
+    max_accel: f64,
+    /// Largest jitter, physics steps (fractional).
+    jitter_steps: f64,
+    /// Decisions in flight: (physics step at which it arrives, decision), in order received.
+    in_flight: VecDeque<(u64, Option<V3>)>,
+    /// The newest decision that has arrived.
+    arrived: Option<V3>,
+    /// Sum and count of the accelerations arrived at each physics step since the last
+    /// controller step (rule "average").
+    sum: V3,
+    count: u32,
+    /// What the servo is given until the next controller step.
+    held: Option<V3>,
+    rng: ChaCha8Rng,
+}
+
+impl PartialEq for ArmInput {
+    fn eq(&self, o: &Self) -> bool {
+        self.every == o.every
+            && self.rule == o.rule
+            && self.in_flight == o.in_flight
+            && self.arrived == o.arrived
+            && self.held == o.held
+            && self.sum == o.sum
+            && self.count == o.count
+    }
+}
+
+impl ArmInput {
+    /// The controller of a validated `[arm]` on a `physics_rate_hz` plant.
+    pub fn new(cfg: &ArmConfig, physics_rate_hz: f64) -> Self {
+        let jitter_steps = cfg.command_jitter_ms * 1e-3 * physics_rate_hz;
+        Self {
+            every: cfg.control_every(physics_rate_hz),
+            rule: cfg.command_rule,
+            max_accel: cfg.max_accel,
+            jitter_steps,
+            in_flight: VecDeque::with_capacity(jitter_steps.ceil() as usize + 2),
+            arrived: None,
+            sum: [0.0; 3],
+            count: 0,
+            held: None,
+            rng: rng(cfg.seed, stream::JITTER),
         }
+    }
+
+    /// Physics steps per step of the arm's controller.
+    pub fn every(&self) -> u64 {
+        self.every
+    }
+
+    /// What the servo applies at physics step `k`, given the watchdog's `decision` of that step
+    /// (None: brake). Call once per physics step, in order.
+    ///
+    /// 1. Jitter: the decision arrives at step k + ceil(u·J) (u uniform in [0, 1), J the jitter
+    ///    in steps); of those that have arrived by step k, the one received last is taken and
+    ///    every one received before it is dropped (never applied).
+    /// 2. At a controller step (k a multiple of `every`) the held command becomes the newest
+    ///    arrived decision ("newest"), or the mean of the accelerations arrived at each physics
+    ///    step since the previous controller step, each clamped to `max_accel` ("average"; None
+    ///    when the newest arrived decision is to rest, or when none was an acceleration);
+    ///    between controller steps the held command is applied unchanged.
+    pub fn next(&mut self, k: u64, decision: Option<V3>) -> Option<V3> {
+        if self.every == 1 && self.jitter_steps == 0.0 {
+            return decision;
+        }
+        if self.jitter_steps > 0.0 {
+            let u: f64 = self.rng.random();
+            let delay = (u * self.jitter_steps).ceil() as u64;
+            if self.in_flight.len() == self.in_flight.capacity() {
+                // Cannot happen (each entry arrives within the jitter); keep the newest.
+                self.in_flight.pop_front();
+            }
+            self.in_flight.push_back((k + delay, decision));
+            if let Some(i) = self.in_flight.iter().rposition(|e| e.0 <= k) {
+                self.arrived = self.in_flight[i].1;
+                self.in_flight.drain(..=i);
+            }
+        } else {
+            self.arrived = decision;
+        }
+        if let Some(a) = self.arrived.filter(|a| vec3::is_finite(*a)) {
+            self.sum = vec3::add(self.sum, vec3::clamp_norm(a, self.max_accel));
+            self.count += 1;
+        }
+        if k.is_multiple_of(self.every) {
+            self.held = match self.rule {
+                CommandRule::Newest => self.arrived,
+                CommandRule::Average => match self.arrived {
+                    Some(_) if self.count > 0 => {
+                        Some(vec3::scale(self.sum, 1.0 / f64::from(self.count)))
+                    }
+                    _ => None,
+                },
+            };
+            self.sum = [0.0; 3];
+            self.count = 0;
+        }
+        self.held
     }
 }
 

@@ -322,6 +322,13 @@ pub struct Camera {
 impl Camera {
     /// A camera per the validated configuration; sizes the latency ring for the worst case.
     pub fn new(cam: &CameraConfig, physics: &PhysicsConfig) -> Self {
+        Self::with_hold(cam, physics, 0.0)
+    }
+
+    /// [`Camera::new`] with a latency ring that also holds the frames captured while
+    /// publication is held up for `hold_s` seconds (the plant-process stalls, [`crate::stall`]).
+    pub fn with_hold(cam: &CameraConfig, physics: &PhysicsConfig, hold_s: f64) -> Self {
+        let hold = latency_steps(hold_s, physics.rate_hz);
         let latency = latency_steps(cam.latency_s(), physics.rate_hz);
         // Frames in flight right after a capture were captured within the longest delay (latency,
         // its jitter, the readout) plus one step; frames are at least `gap` steps apart (the
@@ -334,7 +341,7 @@ impl Camera {
             * physics.rate_hz)
             .floor()
             .max(1.0);
-        let capacity = ((longest + 1) as f64 / gap_steps).ceil() as usize + 2;
+        let capacity = ((longest + hold + 1) as f64 / gap_steps).ceil() as usize + 2;
         let clock = if cam.frame_jitter_ms > 0.0 {
             Clock::Jitter(Box::new(JitterClock::new(
                 physics.rate_hz,

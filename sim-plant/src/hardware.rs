@@ -86,7 +86,8 @@ pub trait CameraSide {
 /// The command watchdog is part of the contract (`docs/plant.md` §5): every arm owns a
 /// [`Watchdog`], the provided [`cycle`](ArmSide::cycle) feeds it each new command and calls
 /// [`apply`](ArmSide::apply) with its decision, so an implementation never sees a raw command
-/// and cannot apply a stale, malformed or Rest one. Do not override `cycle`.
+/// and cannot apply a stale, malformed or Rest one. Do not override `cycle` (the simulation
+/// does, only to put its simulated process stalls in front of the same watchdog).
 pub trait ArmSide {
     /// The arm's command watchdog (its timeout is the plant's `command_timeout`, 50 ms).
     fn watchdog(&self) -> &Watchdog;

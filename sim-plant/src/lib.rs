@@ -2,7 +2,10 @@
 //! pieces can be unit-tested and driven in-process.
 //!
 //! Modules, from the physics up:
-//! - [`arm`]: the translating arm with its acceleration, speed and workspace limits;
+//! - [`arm`]: the translating arm with its acceleration, speed and workspace limits, and the
+//!   non-ideal arm of the simulation (servo lag, gain error, braking rate, its own controller's
+//!   rate, command rule and jitter);
+//! - [`stall`]: stalls of the simulated plant process;
 //! - [`object`]: the stick's trajectory over simulation time;
 //! - [`geometry`]: the mounted camera's projection of the stick into image features;
 //! - [`camera`]: frame timing, sequence numbers, latency and noise;
@@ -26,4 +29,5 @@ pub mod object;
 pub mod replay;
 pub mod run;
 pub mod sim;
+pub mod stall;
 pub mod watchdog;

@@ -13,9 +13,15 @@
 //! (the frame due at that step is captured there, before the arm moves on), and
 //! [`CameraSide::next_frame`] is [`Plant::pop_due`]. Driven through
 //! [`ArmSide::cycle`]`(t, cmd)`, it does exactly what [`Plant::step`] does with a clock reading
-//! t.
+//! t (the simulation overrides `cycle` for that: its process stalls withhold commands before
+//! they reach the same watchdog).
+//!
+//! Between the watchdog and the arm stand the arm's own controller ([`ArmInput`]: control
+//! rate, command rule, jitter) and, around the whole step, the plant-process stalls
+//! ([`Stalls`]); with the default `[arm]` keys both do nothing and the arm is the ideal one.
 
-use crate::arm::Arm;
+use crate::arm::{ArmInput, SimArm};
+use crate::stall::Stalls;
 use crate::camera::Camera;
 use crate::geometry::{Geometry, Scene};
 use crate::hardware::{ArmSide, CameraSide, HardwareError};
@@ -31,8 +37,12 @@ pub use crate::watchdog::Watchdog;
 /// The simulated plant: arm, object, camera and watchdog, advanced one physics step at a time.
 #[derive(Debug, Clone)]
 pub struct Plant {
-    /// The arm.
-    pub arm: Arm,
+    /// The arm (its true state: [`SimArm::position`], [`SimArm::velocity`]).
+    pub arm: SimArm,
+    /// The arm's own controller (control rate, command rule, jitter).
+    pub input: ArmInput,
+    /// The plant-process stalls.
+    pub stalls: Stalls,
     /// The object's trajectory.
     pub trajectory: Trajectory,
     /// The camera geometry.
@@ -51,10 +61,12 @@ impl Plant {
     /// A plant at its start state.
     pub fn new(cfg: &PlantConfig) -> Self {
         Self {
-            arm: Arm::new(&cfg.arm),
+            arm: SimArm::new(&cfg.arm),
+            input: ArmInput::new(&cfg.arm, cfg.physics.rate_hz),
+            stalls: Stalls::new(&cfg.arm, cfg.physics.rate_hz),
             trajectory: Trajectory::new(&cfg.object),
             geometry: Geometry::new(&cfg.camera, &cfg.object),
-            camera: Camera::new(&cfg.camera, &cfg.physics),
+            camera: Camera::with_hold(&cfg.camera, &cfg.physics, cfg.arm.longest_stall_s()),
             watchdog: Watchdog::new(cfg.arm.command_timeout_ns()),
             dt: cfg.physics.dt(),
             stop_after_s: cfg.camera.stop_after_s,
@@ -73,22 +85,25 @@ impl Plant {
     }
 
     /// Runs one physics step from the state at t = step·dt: takes in `received` (the newest
-    /// command, if one arrived since the last step), decides the acceleration, captures a frame
-    /// if one is due at this step (returning the ground truth of that instant), then integrates
+    /// command, if one arrived since the last step; withheld while the process is stalled),
+    /// decides the acceleration (the watchdog, then the arm's controller), captures a frame if
+    /// one is due at this step (returning the ground truth of that instant), then integrates
     /// the arm to t + dt. Publish what [`Plant::pop_due`] yields afterwards.
     pub fn step(&mut self, clock: &impl Clock, received: Option<&Command>) -> Option<GroundTruth> {
         let now = clock.now_ns();
-        if let Some(cmd) = received {
-            self.watchdog.receive(cmd, now);
+        if let Some(cmd) = self.stalls.filter(self.step, received) {
+            self.watchdog.receive(&cmd, now);
         }
-        let accel = self.watchdog.decide(now);
-        self.advance(clock, accel)
+        let decision = self.watchdog.decide(now);
+        self.advance(clock, decision)
     }
 
-    /// The rest of [`Plant::step`] once the watchdog has decided: `accel` is the acceleration to
-    /// apply, or None to brake.
-    fn advance(&mut self, clock: &impl Clock, accel: Option<V3>) -> Option<GroundTruth> {
+    /// The rest of [`Plant::step`] once the watchdog has decided: `decision` is its verdict (the
+    /// acceleration to apply, or None to brake), which the arm's controller turns into what
+    /// the servo applies.
+    fn advance(&mut self, clock: &impl Clock, decision: Option<V3>) -> Option<GroundTruth> {
         let k = self.step;
+        let accel = self.input.next(k, decision);
         let mut truth = None;
         if self.camera.readout_step().is_some_and(|r| r <= k) {
             // Rolling shutter: the feature point's row of the frame being read is read now.
@@ -124,8 +139,12 @@ impl Plant {
         truth
     }
 
-    /// The next feature sample due for publication after the step just run, oldest first.
+    /// The next feature sample due for publication after the step just run, oldest first
+    /// (none while the process is stalled).
     pub fn pop_due(&mut self) -> Option<FeatureSample> {
+        if self.stalls.stalled() {
+            return None;
+        }
         self.camera.pop_due(self.step.saturating_sub(1))
     }
 }
@@ -149,8 +168,10 @@ impl ArmSide for Plant {
         &mut self.watchdog
     }
 
-    /// One physics step stamped `now_ns`: captures the frame due at this step (with the ground
-    /// truth of that instant), then integrates the arm. Never fails.
+    /// One physics step stamped `now_ns` with the watchdog's verdict `accel`: captures the
+    /// frame due at this step (with the ground truth of that instant), then integrates the arm.
+    /// Never fails. (The loop calls [`ArmSide::cycle`], which this plant overrides to model its
+    /// process stalls; called directly, `apply` knows no stalls.)
     #[inline]
     fn apply(
         &mut self,
@@ -163,6 +184,17 @@ impl ArmSide for Plant {
     /// Nothing: the simulation just stops (`docs/plant.md` §5, SIGTERM).
     fn rest(&mut self) -> Result<(), HardwareError> {
         Ok(())
+    }
+
+    /// [`Plant::step`] stamped `now_ns`: the provided `cycle` with the plant-process stalls in
+    /// front of the same watchdog (a stalled process takes in no command).
+    #[inline]
+    fn cycle(
+        &mut self,
+        now_ns: u64,
+        newest: Option<&Command>,
+    ) -> Result<Option<GroundTruth>, HardwareError> {
+        Ok(self.step(&At(now_ns), newest))
     }
 }
 

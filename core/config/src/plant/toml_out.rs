@@ -69,6 +69,29 @@ workspace_min = {workspace_min}
 workspace_max = {workspace_max}
 # Command watchdog, ms: an older command is not applied and the arm brakes to rest.
 command_timeout_ms = {command_timeout_ms}
+# A non-ideal arm (every key below at its default: the ideal arm). Velocity servo time
+# constant, ms: the hand velocity follows the integral of the realised commands as a first-order
+# lag (0 = none).
+velocity_lag_ms = {velocity_lag_ms}
+# Gain error of the realised acceleration, fraction (0.1: the arm realises 1.1·a).
+accel_gain_error = {accel_gain_error}
+# Braking rate when the arm rests itself, m/s², may exceed max_accel (0 = max_accel).
+braking_accel = {braking_accel}
+# Rate of the arm's own controller, Hz (0 = every physics step; physics.rate_hz must be a
+# whole multiple of it), and what it takes at each of its steps: \"newest\" (the command of that
+# step) or \"average\" (the mean of the commands applicable since its last step).
+control_rate_hz = {control_rate_hz}
+command_rule = {command_rule}
+# Command jitter, ms: each command reaches the arm after a uniform delay in [0, this].
+command_jitter_ms = {command_jitter_ms}
+# Stalls of the plant process (no command taken in, no frame published; the arm keeps its last
+# command until the watchdog times it out): timed rows [start_s, duration_s], and random ones,
+# stall_rate_hz per second on average, each stall_ms long.
+stalls = {stalls}
+stall_rate_hz = {stall_rate_hz}
+stall_ms = {stall_ms}
+# Seed of the arm's random streams (jitter, random stalls).
+seed = {arm_seed}
 
 [camera]
 # Frame rate, Hz (1 ..= physics.rate_hz).
@@ -150,6 +173,16 @@ waypoints = {waypoints}
             workspace_min = v(a.workspace_min),
             workspace_max = v(a.workspace_max),
             command_timeout_ms = f(a.command_timeout_ms),
+            velocity_lag_ms = f(a.velocity_lag_ms),
+            accel_gain_error = f(a.accel_gain_error),
+            braking_accel = f(a.braking_accel),
+            control_rate_hz = f(a.control_rate_hz),
+            command_rule = s(a.command_rule.name()),
+            command_jitter_ms = f(a.command_jitter_ms),
+            stalls = rows(&a.stalls),
+            stall_rate_hz = f(a.stall_rate_hz),
+            stall_ms = f(a.stall_ms),
+            arm_seed = a.seed,
             camera_rate = f(k.rate_hz),
             roll_deg = f(k.roll_deg),
             pitch_deg = f(k.pitch_deg),
