@@ -270,8 +270,8 @@ pub struct ArmInput {
     every: u64,
     rule: CommandRule,
     max_accel: f64,
-    /// Largest jitter, physics steps (fractional).
-    jitter_steps: f64,
+    /// Largest jitter, whole physics steps.
+    jitter_steps: u64,
     /// Decisions in flight: (physics step at which it arrives, decision), in order received.
     in_flight: VecDeque<(u64, Option<V3>)>,
     /// The newest decision that has arrived.
@@ -300,13 +300,13 @@ impl PartialEq for ArmInput {
 impl ArmInput {
     /// The controller of a validated `[arm]` on a `physics_rate_hz` plant.
     pub fn new(cfg: &ArmConfig, physics_rate_hz: f64) -> Self {
-        let jitter_steps = cfg.command_jitter_ms * 1e-3 * physics_rate_hz;
+        let jitter_steps = (cfg.command_jitter_ms * 1e-3 * physics_rate_hz + 1e-9).floor() as u64;
         Self {
             every: cfg.control_every(physics_rate_hz),
             rule: cfg.command_rule,
             max_accel: cfg.max_accel,
             jitter_steps,
-            in_flight: VecDeque::with_capacity(jitter_steps.ceil() as usize + 2),
+            in_flight: VecDeque::with_capacity(jitter_steps as usize + 2),
             arrived: None,
             sum: [0.0; 3],
             count: 0,
@@ -323,8 +323,8 @@ impl ArmInput {
     /// What the servo applies at physics step `k`, given the watchdog's `decision` of that step
     /// (None: brake). Call once per physics step, in order.
     ///
-    /// 1. Jitter: the decision arrives at step k + ceil(u·J) (u uniform in [0, 1), J the jitter
-    ///    in steps); of those that have arrived by step k, the one received last is taken and
+    /// 1. Jitter: the decision arrives at step k + d, d drawn uniformly from the whole numbers
+    ///    0 ..= J (J: the jitter in physics steps, rounded down); of those that have arrived by step k, the one received last is taken and
     ///    every one received before it is dropped (never applied).
     /// 2. At a controller step (k a multiple of `every`) the held command becomes the newest
     ///    arrived decision ("newest"), or the mean of the accelerations arrived at each physics
@@ -332,12 +332,11 @@ impl ArmInput {
     ///    when the newest arrived decision is to rest, or when none was an acceleration);
     ///    between controller steps the held command is applied unchanged.
     pub fn next(&mut self, k: u64, decision: Option<V3>) -> Option<V3> {
-        if self.every == 1 && self.jitter_steps == 0.0 {
+        if self.every == 1 && self.jitter_steps == 0 {
             return decision;
         }
-        if self.jitter_steps > 0.0 {
-            let u: f64 = self.rng.random();
-            let delay = (u * self.jitter_steps).ceil() as u64;
+        if self.jitter_steps > 0 {
+            let delay = self.rng.random_range(0..=self.jitter_steps);
             if self.in_flight.len() == self.in_flight.capacity() {
                 // Cannot happen (each entry arrives within the jitter); keep the newest.
                 self.in_flight.pop_front();
@@ -474,5 +473,198 @@ mod tests {
             a.step(DT, Some([3.0, -3.0, 3.0]));
             assert!((0..3).all(|i| a.p[i] >= -1.0 && a.p[i] <= 1.0));
         }
+    }
+
+    // ---- The non-ideal arm (SimArm, ArmInput). Deterministic time: dt = 1 ms steps. ----
+
+    use handeye_config::plant::{PlantConfig, RawArm};
+
+    /// A validated `[arm]` from TOML lines (physics at 1 kHz).
+    fn arm_cfg(toml: &str) -> ArmConfig {
+        PlantConfig::from_toml_str(&format!("[arm]\n{toml}"), "t", &Default::default())
+            .unwrap()
+            .arm
+    }
+
+    fn sim_arm(toml: &str) -> SimArm {
+        let mut a = SimArm::new(&arm_cfg(toml));
+        a.limits = arm().limits;
+        a
+    }
+
+    #[test]
+    fn with_the_defaults_the_sim_arm_is_the_ideal_arm_bit_for_bit() {
+        let cfg = arm_cfg("");
+        assert!(cfg.is_ideal());
+        assert_eq!(RawArm::default().braking_accel, 0.0);
+        let (mut ideal, mut sim) = (Arm::new(&cfg), SimArm::new(&cfg));
+        let mut input = ArmInput::new(&cfg, 1000.0);
+        let mut x = 0.3f64;
+        for k in 0..20_000u64 {
+            // A deterministic mix of accelerations, gaps and non-finite values.
+            x = (x * 3.7 + 0.1).fract();
+            let c = match k % 700 {
+                0..=399 => Some([6.0 * x - 3.0, 2.0 - 4.0 * x, (k as f64 * 0.01).sin()]),
+                400..=409 => Some([f64::NAN, 0.0, 0.0]),
+                _ => None,
+            };
+            let applied = input.next(k, c);
+            // (Compared as text: NaN is not equal to itself.)
+            assert_eq!(
+                format!("{applied:?}"),
+                format!("{c:?}"),
+                "the defaults pass every decision through"
+            );
+            ideal.step(DT, c);
+            sim.step(DT, applied);
+            assert_eq!((sim.p, sim.v), (ideal.p, ideal.v), "step {k}");
+            assert_eq!(sim.v_ref, sim.v);
+        }
+    }
+
+    #[test]
+    fn the_velocity_lag_is_a_first_order_step_response_with_its_time_constant() {
+        let mut a = sim_arm("velocity_lag_ms = 10.0");
+        assert_eq!(a.dynamics.velocity_lag_s, 0.01);
+        // A velocity step of the reference (then zero acceleration: the reference holds).
+        a.v_ref = [0.1, 0.0, -0.05];
+        let mut crossed = None;
+        for n in 1..=100u32 {
+            a.step(DT, Some([0.0; 3]));
+            let expected = 1.0 - (-(f64::from(n)) * DT / 0.01).exp();
+            assert!((a.v[0] - 0.1 * expected).abs() < 1e-12, "step {n}: {:?}", a.v);
+            assert!((a.v[2] + 0.05 * expected).abs() < 1e-12);
+            if crossed.is_none() && a.v[0] >= 0.1 * (1.0 - (-1.0f64).exp()) - 1e-12 {
+                crossed = Some(n);
+            }
+        }
+        // 63.2 % of the step after exactly one time constant (10 steps of 1 ms).
+        assert_eq!(crossed, Some(10));
+        assert!(a.v[0] < 0.1 && 0.1 - a.v[0] < 1e-5, "settled after 10 τ");
+        // Position is the integral of the lagged velocity.
+        assert!(a.p[0] < 0.1 * 100.0 * DT);
+    }
+
+    #[test]
+    fn the_gain_error_scales_the_realised_acceleration_after_the_clamp() {
+        let mut a = sim_arm("accel_gain_error = 0.1");
+        for _ in 0..100 {
+            a.step(DT, Some([1.0, 0.0, 0.0]));
+        }
+        // 100 ms at 1.1 × 1 m/s².
+        assert!((a.v[0] - 0.11).abs() < 1e-12, "{:?}", a.v);
+        let mut b = sim_arm("accel_gain_error = -0.2");
+        b.step(DT, Some([30.0, 40.0, 0.0]));
+        // Clamped to 3 m/s², then 0.8 × 3 = 2.4 m/s² along (0.6, 0.8).
+        assert!((vec3::norm(b.v) - 2.4 * DT).abs() < 1e-15, "{:?}", b.v);
+        // Braking is not scaled: 0.11 m/s at 3 m/s² stops in ceil(0.11 / 0.003) = 37 steps.
+        let mut steps = 0;
+        while !a.at_rest() {
+            a.step(DT, None);
+            steps += 1;
+        }
+        assert_eq!(steps, 37);
+    }
+
+    #[test]
+    fn the_arm_brakes_at_its_own_rate() {
+        for (toml, rate) in [("", 3.0), ("braking_accel = 6.0", 6.0), ("braking_accel = 1.5", 1.5)] {
+            let mut a = sim_arm(toml);
+            a.v = [0.0, 0.3, 0.0];
+            a.v_ref = a.v;
+            let mut steps = 0;
+            while !a.at_rest() {
+                let before = a.v[1];
+                a.step(DT, None);
+                steps += 1;
+                if !a.at_rest() {
+                    assert!((before - a.v[1] - rate * DT).abs() < 1e-12, "{toml}");
+                }
+                assert!(steps < 1000);
+            }
+            assert_eq!(steps, (0.3 / (rate * DT) - 1e-9).ceil() as u32, "{toml}");
+        }
+        // With a lag, the hand follows the braking reference and still comes exactly to rest.
+        let mut a = sim_arm("braking_accel = 6.0\nvelocity_lag_ms = 10.0");
+        a.v = [0.3, 0.0, 0.0];
+        a.v_ref = a.v;
+        for _ in 0..1000 {
+            a.step(DT, None);
+        }
+        assert!(a.at_rest(), "{:?} {:?}", a.v, a.v_ref);
+    }
+
+    #[test]
+    fn the_arms_controller_holds_its_command_between_its_steps() {
+        // 250 Hz on a 1 kHz plant: a new command every 4 physics steps.
+        let cmd = |k: u64| Some([k as f64 * 0.01, -(k as f64) * 0.02, 0.5]);
+        let mut newest = ArmInput::new(&arm_cfg("control_rate_hz = 250.0"), 1000.0);
+        let mut average = ArmInput::new(
+            &arm_cfg("control_rate_hz = 250.0\ncommand_rule = \"average\""),
+            1000.0,
+        );
+        assert_eq!(newest.every(), 4);
+        for k in 0..40u64 {
+            let held = k - k % 4;
+            assert_eq!(newest.next(k, cmd(k)), cmd(held), "newest, step {k}");
+            // Average: the mean of the commands of steps held-3 ..= held (fewer at the start).
+            let from = held.saturating_sub(3);
+            let n = (held - from + 1) as f64;
+            let mean = [
+                (from..=held).map(|j| j as f64 * 0.01).sum::<f64>() / n,
+                (from..=held).map(|j| -(j as f64) * 0.02).sum::<f64>() / n,
+                0.5,
+            ];
+            let got = average.next(k, cmd(k)).unwrap();
+            assert!(
+                (0..3).all(|i| (got[i] - mean[i]).abs() < 1e-12),
+                "average, step {k}: {got:?} vs {mean:?}"
+            );
+        }
+        // A rest at a controller step rests the arm for the whole period, whatever came before.
+        assert_eq!(average.next(40, None), None);
+        assert_eq!(average.next(41, cmd(41)), None);
+        // The average clamps each command to max_accel before averaging.
+        let mut a = ArmInput::new(
+            &arm_cfg("control_rate_hz = 500.0\ncommand_rule = \"average\""),
+            1000.0,
+        );
+        a.next(0, Some([0.0; 3]));
+        a.next(1, Some([300.0, 0.0, 0.0]));
+        assert_eq!(a.next(2, Some([3.0, 0.0, 0.0])), Some([3.0, 0.0, 0.0]));
+    }
+
+    #[test]
+    fn jitter_delays_each_command_within_its_bound_in_order_and_deterministically() {
+        let cfg = arm_cfg("command_jitter_ms = 5.0\nseed = 7");
+        let run = || {
+            let mut input = ArmInput::new(&cfg, 1000.0);
+            (0..5000u64)
+                .map(|k| input.next(k, Some([k as f64, 0.0, 0.0])))
+                .collect::<Vec<_>>()
+        };
+        let out = run();
+        assert_eq!(out, run(), "same seed, same delays");
+        let mut last = None;
+        let mut delays = [0u32; 6];
+        for (k, o) in out.iter().enumerate() {
+            let Some(a) = o else {
+                assert!(k < 5, "nothing has arrived only at the very start ({k})");
+                continue;
+            };
+            let sent = a[0] as usize;
+            assert!(sent <= k && k - sent <= 5, "step {k}: command of step {sent}");
+            assert!(last.is_none_or(|l| sent >= l), "never an older command after a newer one");
+            last = Some(sent);
+            delays[k - sent] += 1;
+        }
+        // Every delay from 0 to 5 ms occurs.
+        assert!(delays.iter().all(|&n| n > 0), "{delays:?}");
+        let other = ArmInput::new(&arm_cfg("command_jitter_ms = 5.0\nseed = 8"), 1000.0);
+        let mut other = other;
+        let out2: Vec<_> = (0..5000u64)
+            .map(|k| other.next(k, Some([k as f64, 0.0, 0.0])))
+            .collect();
+        assert_ne!(out, out2, "another seed, other delays");
     }
 }

@@ -223,6 +223,7 @@ mod tests {
     use handeye_config::plant::PlantConfig;
     use handeye_contract::clock::MockClock;
     use handeye_contract::ipc::{validity, CommandMode};
+    use handeye_contract::vec3;
 
     const MS: u64 = 1_000_000;
 
@@ -404,6 +405,106 @@ mod tests {
             assert_eq!(f.feature, at(k + delay));
             assert_ne!(f.feature, at(k));
         }
+    }
+
+    #[test]
+    fn a_stalled_plant_takes_in_no_command_and_publishes_late() {
+        // A 40 ms stall from t = 100 ms: steps 100 ..= 139.
+        let mut p = plant("[arm]\nstalls = [[0.1, 0.04]]\n");
+        let clock = MockClock::new(0);
+        let mut frames = Vec::new();
+        for k in 0..300u64 {
+            // A new command every step: +x before the stall, -x from step 100 on.
+            let a = if k < 100 { [1.0, 0.0, 0.0] } else { [-1.0, 0.0, 0.0] };
+            p.step(&clock, Some(&cmd(k + 1, CommandMode::Track as u32, a)));
+            assert_eq!(p.stalls.stalled(), (100..140).contains(&k), "step {k}");
+            while let Some(f) = p.pop_due() {
+                frames.push((k, f));
+            }
+            if k == 139 {
+                // Through the stall the arm kept applying the last command taken in (step 99's):
+                // 140 ms at +1 m/s².
+                assert!((p.arm.v[0] - 0.14).abs() < 1e-9, "{:?}", p.arm.v);
+                assert_eq!(p.watchdog.last_applied_seq(), 100);
+            }
+            if k == 140 {
+                // The stall's end takes in the newest command (this step's), not a held one.
+                assert_eq!(p.watchdog.last_applied_seq(), 141);
+            }
+            clock.advance(MS);
+        }
+        assert_eq!(p.stalls.stalled_steps(), 40);
+        // Frames of steps 100, 110, 120, 130 were captured on time and published at step 140.
+        let late: Vec<_> = frames
+            .iter()
+            .filter(|(k, _)| *k == 140)
+            .map(|(_, f)| f.capture_time_ns / MS)
+            .collect();
+        assert_eq!(late, vec![100, 110, 120, 130, 140]);
+        assert_eq!(frames.len(), 30, "no frame lost: the queue holds the stall's frames");
+        assert_eq!(p.camera.queue().dropped(), 0);
+    }
+
+    #[test]
+    fn a_stall_longer_than_the_watchdog_brakes_the_arm() {
+        let mut p = plant("[arm]\nstalls = [[0.05, 0.2]]\n");
+        let clock = MockClock::new(0);
+        for k in 0..200u64 {
+            p.step(&clock, Some(&cmd(k + 1, CommandMode::Track as u32, [1.0, 0.0, 0.0])));
+            clock.advance(MS);
+        }
+        // Accelerated until step 49 + 50 ms of timeout, then braked at 3 m/s²: at rest.
+        assert!(p.arm.at_rest(), "{:?}", p.arm.v);
+    }
+
+    #[test]
+    fn random_stalls_are_deterministic_and_as_frequent_as_configured() {
+        let toml = "[arm]\nstall_rate_hz = 2.0\nstall_ms = 40.0\nseed = 3\n";
+        let run = || {
+            let mut p = plant(toml);
+            let clock = MockClock::new(0);
+            let mut stalled = Vec::new();
+            for k in 0..60_000u64 {
+                p.step(&clock, Some(&cmd(k + 1, CommandMode::Track as u32, [0.0; 3])));
+                stalled.push(p.stalls.stalled());
+                clock.advance(MS);
+            }
+            stalled
+        };
+        let a = run();
+        assert_eq!(a, run());
+        let starts = a.windows(2).filter(|w| !w[0] && w[1]).count();
+        // 60 s at 2 per second outside the stalls (92 % of the time): about 110 stalls.
+        assert!((80..=140).contains(&starts), "{starts} stalls");
+        // Each stall is 40 steps long (the last may be cut by the end of the run; two may
+        // follow back to back and count as one start here).
+        assert!(a.iter().filter(|s| **s).count() >= (starts - 1) * 40);
+    }
+
+    #[test]
+    fn a_realistic_arm_keeps_its_limits_and_runs_identically_through_the_traits() {
+        let toml = "[arm]\nvelocity_lag_ms = 10.0\naccel_gain_error = 0.1\nbraking_accel = 6.0\n\
+                    control_rate_hz = 500.0\ncommand_rule = \"average\"\ncommand_jitter_ms = 3.0\n\
+                    stalls = [[0.5, 0.04]]\nstall_rate_hz = 1.0\n\
+                    [object]\nmotion = \"sinusoidal\"\n";
+        let (mut a, mut b) = (plant(toml), plant(toml));
+        let clock = MockClock::new(5_000 * MS);
+        for k in 0..3000u64 {
+            let c = match k % 400 {
+                0..=199 => Some(cmd(k + 1, CommandMode::Track as u32, [2.0, -2.0, 1.0])),
+                250 => Some(cmd(k + 1, CommandMode::Rest as u32, [0.0; 3])),
+                _ => None,
+            };
+            let t = clock.now_ns();
+            let ga = a.step(&clock, c.as_ref());
+            let gb = b.cycle(t, c.as_ref()).unwrap();
+            assert_eq!(ga, gb);
+            assert_eq!(a.pop_due(), b.next_frame().unwrap());
+            assert!(vec3::norm(a.arm.v) <= 0.5 + 1e-12 && vec3::norm(a.arm.v_ref) <= 0.5 + 1e-12);
+            assert!(vec3::is_finite(a.arm.p) && vec3::is_finite(a.arm.v));
+            clock.advance(MS);
+        }
+        assert_eq!(a.arm, b.arm);
     }
 
     fn deterministic(toml: &str) {

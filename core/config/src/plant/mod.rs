@@ -124,7 +124,7 @@ pub struct RawArm {
     /// Default "newest".
     pub command_rule: CommandRule,
     /// Command jitter, ms: each physics step's command reaches the arm's controller after a
-    /// uniform random delay in [0, this] (a later command that arrives first supersedes the
+    /// random delay drawn uniformly from the whole physics steps in [0, this] (a later command that arrives first supersedes the
     /// earlier one, which is then never applied); 0 = none. 0 ..= 1000. Default 0.0.
     pub command_jitter_ms: f64,
     /// Timed stalls of the plant process: rows [start_s, duration_s] (simulation time, s); while

@@ -82,7 +82,8 @@ braking_accel = {braking_accel}
 # step) or \"average\" (the mean of the commands applicable since its last step).
 control_rate_hz = {control_rate_hz}
 command_rule = {command_rule}
-# Command jitter, ms: each command reaches the arm after a uniform delay in [0, this].
+# Command jitter, ms: each command reaches the arm after a uniform delay in [0, this] (whole
+# physics steps).
 command_jitter_ms = {command_jitter_ms}
 # Stalls of the plant process (no command taken in, no frame published; the arm keeps its last
 # command until the watchdog times it out): timed rows [start_s, duration_s], and random ones,
