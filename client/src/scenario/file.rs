@@ -431,6 +431,8 @@ mod tests {
             // None of them names a key added for real cameras: the camera is the ideal one
             // and the sinusoid has no phase or drift.
             assert!(p.camera.is_ideal_timing(), "{f:?}");
+            // Nor one added for real arms: the arm is the ideal one.
+            assert!(p.arm.is_ideal(), "{f:?}");
             assert!(!p.camera.quantise, "{f:?}");
             assert_eq!(
                 p.camera.units,
@@ -478,6 +480,50 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("targets[0].feature"), "{e}");
+    }
+
+    #[test]
+    fn the_real_arm_scenarios_load_and_their_arms_are_not_ideal() {
+        let files = committed("scenarios/real-arm");
+        assert!(files.len() >= 7, "{files:?}");
+        let mut real = 0;
+        for f in files {
+            let s = Scenario::load(&f, None, Path::new("/tmp/p.toml")).unwrap();
+            assert_eq!(s.lockstep_every().unwrap(), 1, "{f:?}");
+            real += usize::from(!s.plant.arm.is_ideal());
+            // The generated sim-plant.toml carries the arm's keys.
+            let p =
+                PlantConfig::from_toml_str(&s.plant_toml(), "p", &Default::default()).unwrap();
+            assert_eq!(p.to_raw(), s.plant.to_raw(), "{f:?}");
+        }
+        assert!(real >= 5, "{real} non-ideal arms");
+    }
+
+    #[test]
+    fn bad_real_arm_values_name_the_scenario_key() {
+        for (extra, key) in [
+            (
+                "[plant.arm]
+velocity_lag_ms = -10.0
+",
+                "plant.arm.velocity_lag_ms",
+            ),
+            (
+                "[plant.arm]
+control_rate_hz = 333.0
+",
+                "plant.arm.control_rate_hz",
+            ),
+            ("[plant.arm]
+stalls = [[1.0, inf]]
+", "plant.arm.stalls[0][1]"),
+            ("[plant.arm]
+command_rule = \"mean\"
+", "command_rule"),
+        ] {
+            let e = load(&format!("{OK}{extra}")).unwrap_err().to_string();
+            assert!(e.contains("s.toml") && e.contains(key), "{extra}: {e}");
+        }
     }
 
     #[test]

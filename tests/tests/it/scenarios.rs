@@ -141,6 +141,69 @@ fn lockstep_waypoints_with_a_target_change() {
     );
 }
 
+/// Runs `scenarios/real-arm/{name}.toml` in lockstep into `inst.dir/{name}`.
+fn lockstep_real_arm(inst: &Instance, name: &str) -> (serde_json::Value, PathBuf) {
+    let file = repo_root().join(format!("scenarios/real-arm/{name}.toml"));
+    let dir = inst.dir.join(name);
+    let run = inst.ctl_in(
+        &repo_root(),
+        &[
+            "scenario",
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--lockstep",
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{name}: {}\n{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    (read_metrics(&dir), dir)
+}
+
+/// Issue 12: realistic arms (the measured-goal arm: 10 ms lag, +10 % gain, braking 3 m/s²,
+/// 500 Hz newest; and 40 ms plant stalls) run in lockstep, and every command the daemon sends
+/// stays finite and within its `limits.max_accel` (2 m/s², the default), with no mapping fault;
+/// the hand stays within the arm's speed limit and the object in view. Tracking is no worse
+/// than 1.3 × the ideal arm's RMS (measured: 1.14 × for the goal arm, 1.00 × for the stalls;
+/// before the daemon uses a measured hand state).
+#[test]
+fn lockstep_real_arms_keep_commands_finite_and_within_limits() {
+    let inst = Instance::new("lsarm");
+    let (ideal, _) = lockstep_real_arm(&inst, "5b-ideal-arm");
+    for name in ["5b-goal-arm", "5b-stall-40ms"] {
+        let (m, dir) = lockstep_real_arm(&inst, name);
+        assert_eq!(m["metrics"]["stayed_in_view"], true, "{name} {m}");
+        assert_eq!(m["daemon"]["faults"], 0, "{name} {m}");
+        let peak = metric(&m, "peak_accel");
+        assert!(peak.is_finite() && peak <= 2.0 + 1e-9, "{name}: {peak}");
+        assert!(
+            metric(&m, "rms_error") <= 1.3 * metric(&ideal, "rms_error"),
+            "{name} {m}\nideal {ideal}"
+        );
+        let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+        let mut lines = trace.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+        let (ax, vx) = (col("ax"), col("hand_vx"));
+        let mut rows = 0;
+        for line in lines {
+            let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+            let a = [f[ax], f[ax + 1], f[ax + 2]];
+            let v = [f[vx], f[vx + 1], f[vx + 2]];
+            assert!(a.iter().chain(&v).all(|x| x.is_finite()), "{name}: {line}");
+            assert!(handeye_contract::vec3::norm(a) <= 2.0 + 1e-9, "{name}: {line}");
+            assert!(handeye_contract::vec3::norm(v) <= 0.5 + 1e-9, "{name}: {line}");
+            rows += 1;
+        }
+        assert_eq!(rows, 3001, "{name}: one row per frame");
+    }
+}
+
 /// Lockstep is deterministic: two runs of one scenario write byte-identical traces.
 #[test]
 fn two_lockstep_runs_give_identical_traces() {

@@ -60,7 +60,8 @@ rate_hz = {physics_rate}
 [arm]
 # Hand start position, m, base frame (inside the workspace).
 start = {start}
-# Norm limit on the hand acceleration, m/s²; also the braking rate when resting.
+# Norm limit on the hand acceleration, m/s²; also the braking rate when resting, unless
+# braking_accel is set.
 max_accel = {max_accel}
 # Norm limit on the hand speed, m/s.
 max_speed = {max_speed}
