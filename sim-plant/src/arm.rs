@@ -532,7 +532,11 @@ mod tests {
         for n in 1..=100u32 {
             a.step(DT, Some([0.0; 3]));
             let expected = 1.0 - (-(f64::from(n)) * DT / 0.01).exp();
-            assert!((a.v[0] - 0.1 * expected).abs() < 1e-12, "step {n}: {:?}", a.v);
+            assert!(
+                (a.v[0] - 0.1 * expected).abs() < 1e-12,
+                "step {n}: {:?}",
+                a.v
+            );
             assert!((a.v[2] + 0.05 * expected).abs() < 1e-12);
             if crossed.is_none() && a.v[0] >= 0.1 * (1.0 - (-1.0f64).exp()) - 1e-12 {
                 crossed = Some(n);
@@ -568,7 +572,11 @@ mod tests {
 
     #[test]
     fn the_arm_brakes_at_its_own_rate() {
-        for (toml, rate) in [("", 3.0), ("braking_accel = 6.0", 6.0), ("braking_accel = 1.5", 1.5)] {
+        for (toml, rate) in [
+            ("", 3.0),
+            ("braking_accel = 6.0", 6.0),
+            ("braking_accel = 1.5", 1.5),
+        ] {
             let mut a = sim_arm(toml);
             a.v = [0.0, 0.3, 0.0];
             a.v_ref = a.v;
@@ -653,8 +661,14 @@ mod tests {
                 continue;
             };
             let sent = a[0] as usize;
-            assert!(sent <= k && k - sent <= 5, "step {k}: command of step {sent}");
-            assert!(last.is_none_or(|l| sent >= l), "never an older command after a newer one");
+            assert!(
+                sent <= k && k - sent <= 5,
+                "step {k}: command of step {sent}"
+            );
+            assert!(
+                last.is_none_or(|l| sent >= l),
+                "never an older command after a newer one"
+            );
             last = Some(sent);
             delays[k - sent] += 1;
         }

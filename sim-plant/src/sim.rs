@@ -21,11 +21,11 @@
 //! ([`Stalls`]); with the default `[arm]` keys both do nothing and the arm is the ideal one.
 
 use crate::arm::{ArmInput, SimArm};
-use crate::stall::Stalls;
 use crate::camera::Camera;
 use crate::geometry::{Geometry, Scene};
 use crate::hardware::{ArmSide, CameraSide, HardwareError};
 use crate::object::Trajectory;
+use crate::stall::Stalls;
 use handeye_config::plant::PlantConfig;
 use handeye_contract::clock::Clock;
 use handeye_contract::ipc::{Command, FeatureSample, GroundTruth};
@@ -415,7 +415,11 @@ mod tests {
         let mut frames = Vec::new();
         for k in 0..300u64 {
             // A new command every step: +x before the stall, -x from step 100 on.
-            let a = if k < 100 { [1.0, 0.0, 0.0] } else { [-1.0, 0.0, 0.0] };
+            let a = if k < 100 {
+                [1.0, 0.0, 0.0]
+            } else {
+                [-1.0, 0.0, 0.0]
+            };
             p.step(&clock, Some(&cmd(k + 1, CommandMode::Track as u32, a)));
             assert_eq!(p.stalls.stalled(), (100..140).contains(&k), "step {k}");
             while let Some(f) = p.pop_due() {
@@ -441,7 +445,11 @@ mod tests {
             .map(|(_, f)| f.capture_time_ns / MS)
             .collect();
         assert_eq!(late, vec![100, 110, 120, 130, 140]);
-        assert_eq!(frames.len(), 30, "no frame lost: the queue holds the stall's frames");
+        assert_eq!(
+            frames.len(),
+            30,
+            "no frame lost: the queue holds the stall's frames"
+        );
         assert_eq!(p.camera.queue().dropped(), 0);
     }
 
@@ -450,7 +458,10 @@ mod tests {
         let mut p = plant("[arm]\nstalls = [[0.05, 0.2]]\n");
         let clock = MockClock::new(0);
         for k in 0..200u64 {
-            p.step(&clock, Some(&cmd(k + 1, CommandMode::Track as u32, [1.0, 0.0, 0.0])));
+            p.step(
+                &clock,
+                Some(&cmd(k + 1, CommandMode::Track as u32, [1.0, 0.0, 0.0])),
+            );
             clock.advance(MS);
         }
         // Accelerated until step 49 + 50 ms of timeout, then braked at 3 m/s²: at rest.
@@ -465,7 +476,10 @@ mod tests {
             let clock = MockClock::new(0);
             let mut stalled = Vec::new();
             for k in 0..60_000u64 {
-                p.step(&clock, Some(&cmd(k + 1, CommandMode::Track as u32, [0.0; 3])));
+                p.step(
+                    &clock,
+                    Some(&cmd(k + 1, CommandMode::Track as u32, [0.0; 3])),
+                );
                 stalled.push(p.stalls.stalled());
                 clock.advance(MS);
             }

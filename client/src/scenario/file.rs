@@ -492,8 +492,7 @@ mod tests {
             assert_eq!(s.lockstep_every().unwrap(), 1, "{f:?}");
             real += usize::from(!s.plant.arm.is_ideal());
             // The generated sim-plant.toml carries the arm's keys.
-            let p =
-                PlantConfig::from_toml_str(&s.plant_toml(), "p", &Default::default()).unwrap();
+            let p = PlantConfig::from_toml_str(&s.plant_toml(), "p", &Default::default()).unwrap();
             assert_eq!(p.to_raw(), s.plant.to_raw(), "{f:?}");
         }
         assert!(real >= 5, "{real} non-ideal arms");
@@ -514,12 +513,18 @@ control_rate_hz = 333.0
 ",
                 "plant.arm.control_rate_hz",
             ),
-            ("[plant.arm]
+            (
+                "[plant.arm]
 stalls = [[1.0, inf]]
-", "plant.arm.stalls[0][1]"),
-            ("[plant.arm]
+",
+                "plant.arm.stalls[0][1]",
+            ),
+            (
+                "[plant.arm]
 command_rule = \"mean\"
-", "command_rule"),
+",
+                "command_rule",
+            ),
         ] {
             let e = load(&format!("{OK}{extra}")).unwrap_err().to_string();
             assert!(e.contains("s.toml") && e.contains(key), "{extra}: {e}");

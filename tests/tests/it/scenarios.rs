@@ -196,8 +196,14 @@ fn lockstep_real_arms_keep_commands_finite_and_within_limits() {
             let a = [f[ax], f[ax + 1], f[ax + 2]];
             let v = [f[vx], f[vx + 1], f[vx + 2]];
             assert!(a.iter().chain(&v).all(|x| x.is_finite()), "{name}: {line}");
-            assert!(handeye_contract::vec3::norm(a) <= 2.0 + 1e-9, "{name}: {line}");
-            assert!(handeye_contract::vec3::norm(v) <= 0.5 + 1e-9, "{name}: {line}");
+            assert!(
+                handeye_contract::vec3::norm(a) <= 2.0 + 1e-9,
+                "{name}: {line}"
+            );
+            assert!(
+                handeye_contract::vec3::norm(v) <= 0.5 + 1e-9,
+                "{name}: {line}"
+            );
             rows += 1;
         }
         assert_eq!(rows, 3001, "{name}: one row per frame");

@@ -423,7 +423,10 @@ fn the_ideal_arm_is_the_default_and_real_arm_keys_load_and_round_trip() {
     assert!(!a.is_ideal());
     assert_eq!((a.velocity_lag_ms, a.accel_gain_error), (10.0, 0.1));
     assert_eq!((a.braking_rate(), a.control_every(1000.0)), (6.0, 2));
-    assert_eq!((a.command_rule, a.command_jitter_ms), (CommandRule::Average, 3.0));
+    assert_eq!(
+        (a.command_rule, a.command_jitter_ms),
+        (CommandRule::Average, 3.0)
+    );
     assert_eq!(a.stalls, vec![[10.0, 0.04], [20.0, 0.1]]);
     assert_eq!((a.stall_rate_hz, a.stall_ms, a.seed), (0.5, 25.0, 9));
     assert_eq!(a.longest_stall_s(), 0.1);
@@ -440,7 +443,10 @@ fn the_ideal_arm_is_the_default_and_real_arm_keys_load_and_round_trip() {
     assert_eq!(again.to_raw(), c.to_raw());
     // 250 Hz on a 1 kHz plant; 400 Hz is not a divisor of 1 kHz, but of 2 kHz.
     assert_eq!(
-        load("[arm]\ncontrol_rate_hz = 250.0\n").unwrap().arm.control_every(1000.0),
+        load("[arm]\ncontrol_rate_hz = 250.0\n")
+            .unwrap()
+            .arm
+            .control_every(1000.0),
         4
     );
     assert!(load("[physics]\nrate_hz = 2000.0\n[arm]\ncontrol_rate_hz = 400.0\n").is_ok());
@@ -449,27 +455,111 @@ fn the_ideal_arm_is_the_default_and_real_arm_keys_load_and_round_trip() {
 #[test]
 fn real_arm_values_are_refused_with_file_key_and_reason() {
     for (text, key, why) in [
-        ("[arm]\nvelocity_lag_ms = -1.0\n", "arm.velocity_lag_ms", "outside"),
-        ("[arm]\nvelocity_lag_ms = nan\n", "arm.velocity_lag_ms", "not finite"),
-        ("[arm]\nvelocity_lag_ms = 5000.0\n", "arm.velocity_lag_ms", "outside"),
-        ("[arm]\naccel_gain_error = -1.0\n", "arm.accel_gain_error", "outside"),
-        ("[arm]\naccel_gain_error = inf\n", "arm.accel_gain_error", "not finite"),
-        ("[arm]\nbraking_accel = -3.0\n", "arm.braking_accel", "outside"),
-        ("[arm]\nbraking_accel = 1e9\n", "arm.braking_accel", "outside"),
-        ("[arm]\ncontrol_rate_hz = -250.0\n", "arm.control_rate_hz", "outside"),
-        ("[arm]\ncontrol_rate_hz = 2000.0\n", "arm.control_rate_hz", "outside"),
-        ("[arm]\ncontrol_rate_hz = 0.5\n", "arm.control_rate_hz", "at least 1 Hz"),
-        ("[arm]\ncontrol_rate_hz = 300.0\n", "arm.control_rate_hz", "whole multiple"),
-        ("[arm]\ncontrol_rate_hz = nan\n", "arm.control_rate_hz", "not finite"),
-        ("[arm]\ncommand_rule = \"oldest\"\n", "command_rule", "oldest"),
-        ("[arm]\ncommand_jitter_ms = -0.1\n", "arm.command_jitter_ms", "outside"),
-        ("[arm]\ncommand_jitter_ms = inf\n", "arm.command_jitter_ms", "not finite"),
-        ("[arm]\nstalls = [[-1.0, 0.04]]\n", "arm.stalls[0][0]", "outside"),
-        ("[arm]\nstalls = [[1.0, 0.04], [2.0, 0.0]]\n", "arm.stalls[1][1]", "> 0"),
-        ("[arm]\nstalls = [[1.0, 60.0]]\n", "arm.stalls[0][1]", "<= 10"),
-        ("[arm]\nstalls = [[1.0, nan]]\n", "arm.stalls[0][1]", "not finite"),
-        ("[arm]\nstall_rate_hz = -1.0\n", "arm.stall_rate_hz", "outside"),
-        ("[arm]\nstall_rate_hz = 1000.0\n", "arm.stall_rate_hz", "outside"),
+        (
+            "[arm]\nvelocity_lag_ms = -1.0\n",
+            "arm.velocity_lag_ms",
+            "outside",
+        ),
+        (
+            "[arm]\nvelocity_lag_ms = nan\n",
+            "arm.velocity_lag_ms",
+            "not finite",
+        ),
+        (
+            "[arm]\nvelocity_lag_ms = 5000.0\n",
+            "arm.velocity_lag_ms",
+            "outside",
+        ),
+        (
+            "[arm]\naccel_gain_error = -1.0\n",
+            "arm.accel_gain_error",
+            "outside",
+        ),
+        (
+            "[arm]\naccel_gain_error = inf\n",
+            "arm.accel_gain_error",
+            "not finite",
+        ),
+        (
+            "[arm]\nbraking_accel = -3.0\n",
+            "arm.braking_accel",
+            "outside",
+        ),
+        (
+            "[arm]\nbraking_accel = 1e9\n",
+            "arm.braking_accel",
+            "outside",
+        ),
+        (
+            "[arm]\ncontrol_rate_hz = -250.0\n",
+            "arm.control_rate_hz",
+            "outside",
+        ),
+        (
+            "[arm]\ncontrol_rate_hz = 2000.0\n",
+            "arm.control_rate_hz",
+            "outside",
+        ),
+        (
+            "[arm]\ncontrol_rate_hz = 0.5\n",
+            "arm.control_rate_hz",
+            "at least 1 Hz",
+        ),
+        (
+            "[arm]\ncontrol_rate_hz = 300.0\n",
+            "arm.control_rate_hz",
+            "whole multiple",
+        ),
+        (
+            "[arm]\ncontrol_rate_hz = nan\n",
+            "arm.control_rate_hz",
+            "not finite",
+        ),
+        (
+            "[arm]\ncommand_rule = \"oldest\"\n",
+            "command_rule",
+            "oldest",
+        ),
+        (
+            "[arm]\ncommand_jitter_ms = -0.1\n",
+            "arm.command_jitter_ms",
+            "outside",
+        ),
+        (
+            "[arm]\ncommand_jitter_ms = inf\n",
+            "arm.command_jitter_ms",
+            "not finite",
+        ),
+        (
+            "[arm]\nstalls = [[-1.0, 0.04]]\n",
+            "arm.stalls[0][0]",
+            "outside",
+        ),
+        (
+            "[arm]\nstalls = [[1.0, 0.04], [2.0, 0.0]]\n",
+            "arm.stalls[1][1]",
+            "> 0",
+        ),
+        (
+            "[arm]\nstalls = [[1.0, 60.0]]\n",
+            "arm.stalls[0][1]",
+            "<= 10",
+        ),
+        (
+            "[arm]\nstalls = [[1.0, nan]]\n",
+            "arm.stalls[0][1]",
+            "not finite",
+        ),
+        (
+            "[arm]\nstall_rate_hz = -1.0\n",
+            "arm.stall_rate_hz",
+            "outside",
+        ),
+        (
+            "[arm]\nstall_rate_hz = 1000.0\n",
+            "arm.stall_rate_hz",
+            "outside",
+        ),
         (
             "[physics]\nrate_hz = 50.0\n[camera]\nrate_hz = 10.0\n[arm]\nstall_rate_hz = 60.0\n",
             "arm.stall_rate_hz",
