@@ -6,10 +6,12 @@
 //! and taken in at the first step after the stall, with that step's receipt time), so the arm
 //! keeps applying the last command it had until the watchdog times it out; and it publishes no
 //! frame (frames captured meanwhile wait in the camera's queue and are published, late, when
-//! the stall ends; the queue is sized for the longest stall). The world goes on: the arm, the
+//! the stall ends; the queue is sized for the longest stall, and timed stalls back to back
+//! beyond it lose their oldest frames, counted as dropped). The world goes on: the arm, the
 //! object, the camera's captures and the ground truth (the simulation's instrument, not the
 //! plant's output). Deterministic: timed stalls are fixed steps, random ones draw from their
-//! own seeded stream, one draw per physics step outside a stall.
+//! own seeded stream, one draw per physics step outside a stall (a draw at the step right after
+//! a stall is made but cannot start one).
 
 use crate::arm::{rng, stream};
 use handeye_config::plant::ArmConfig;
@@ -69,14 +71,16 @@ impl Stalls {
     }
 
     /// Judges physics step `k` (call once per step, in order) with the command `received` at
-    /// it: returns the command the plant takes in at this step (None while stalled; after a
+    /// it (a random stall starts only after a step that was not stalled): returns the command the plant takes in at this step (None while stalled; after a
     /// stall, the newest of `received` and the one held during it).
     pub fn filter(&mut self, k: u64, received: Option<&Command>) -> Option<Command> {
         let timed = self.timed.iter().any(|&(a, b)| k >= a && k < b);
         let mut random = k < self.random_until;
+        // A random stall starts only at a step after a step that ran, so that the frames held
+        // by one stall are published before the next (the camera's queue holds one stall's).
         if !timed && !random && self.probability > 0.0 {
             let u: f64 = self.rng.random();
-            if u < self.probability {
+            if u < self.probability && !self.stalled {
                 self.random_until = k + self.random_steps;
                 random = true;
             }

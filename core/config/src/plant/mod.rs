@@ -134,7 +134,8 @@ pub struct RawArm {
     /// (0, 10], at most [`MAX_STALLS`] rows. Default [].
     pub stalls: Vec<[f64; 2]>,
     /// Random stalls of the plant process: mean number per second of simulated time (a stall
-    /// starts at each physics step outside a stall with probability stall_rate_hz·dt), each
+    /// starts at each physics step outside a stall, but the first after one, with probability
+    /// stall_rate_hz·dt), each
     /// `stall_ms` long; 0 = none. 0 ..= 100, and stall_rate_hz·dt < 1. Default 0.0.
     pub stall_rate_hz: f64,
     /// Duration of each random stall, ms; > 0, <= 10000. Default 40.0.
