@@ -22,19 +22,19 @@ pub(crate) fn ipc_md() -> String {
 
 /// One field as this build lays it out; `ty` is the Rust type without paths ("[f64; 3]").
 #[derive(Debug, PartialEq)]
-struct Field {
-    offset: usize,
-    name: String,
+pub(super) struct Field {
+    pub(super) offset: usize,
+    pub(super) name: String,
     ty: String,
 }
 
 /// One payload as this build lays it out.
-struct Layout {
-    name: &'static str,
+pub(super) struct Layout {
+    pub(super) name: &'static str,
     type_name: Option<&'static str>,
-    size: usize,
-    align: usize,
-    fields: Vec<Field>,
+    pub(super) size: usize,
+    pub(super) align: usize,
+    pub(super) fields: Vec<Field>,
     /// Sum of the field sizes (equal to `size` when there is no padding).
     field_bytes: usize,
 }
@@ -72,7 +72,7 @@ macro_rules! layout {
     }};
 }
 
-fn layouts() -> Vec<Layout> {
+pub(super) fn layouts() -> Vec<Layout> {
     vec![
         layout!(FeatureSample, true; seq, capture_time_ns, feature, valid, reserved),
         layout!(Command, true; seq, feature_seq, feature_capture_time_ns, send_time_ns, accel,

@@ -663,4 +663,6 @@ impl Default for ReportResponse {
 }
 
 #[cfg(test)]
+mod doc_facts_tests;
+#[cfg(test)]
 pub(crate) mod layout_tests;

@@ -142,7 +142,8 @@ pub enum HistogramError {
     Base64(#[source] base64::DecodeError),
 }
 
-/// Decodes a histogram in any standard HdrHistogram encoding (V2, V2 compressed).
+/// Decodes a histogram in any standard HdrHistogram V2 encoding, plain or compressed: what the
+/// Rust, C, Java and Python implementations write (cookies `0x1c849313` / `0x1c849314`).
 pub fn decode(bytes: &[u8]) -> Result<Hist, HistogramError> {
     Deserializer::new()
         .deserialize::<u64, _>(&mut &bytes[..])

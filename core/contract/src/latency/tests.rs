@@ -168,3 +168,42 @@ fn report_json_names_every_histogram() {
         assert!(j["last_interval"]["histograms"][name]["p99_99"].is_u64());
     }
 }
+
+/// What Python's `hdrh` (PyPI `hdrhistogram` 0.10.8) writes for the values 1000, 3 × 2000 and
+/// 30000 ns (`HdrHistogram(1, 60e9, 3)`, `encode()`): base64 of the V2 compressed encoding
+/// with the cookies 0x1c849314 (outer) / 0x1c849313 (inner) that every implementation
+/// writes. Made with that package; a plant in Python
+/// base64-decodes `encode()`'s result and puts those bytes in `PlantLatency.data`.
+const PYTHON_HDRH: &str = "HISTFAAAACp4nJNpmSzMwMDAyQABzFCaEYh5f7hHMNh/gAic52c6y8/WbMcEAIJsBqw=";
+
+#[test]
+fn decodes_the_cookies_java_and_python_write() {
+    use base64::Engine;
+    let bytes = base64::engine::general_purpose::STANDARD
+        .decode(PYTHON_HDRH)
+        .unwrap();
+    assert_eq!(bytes[..4], [0x1c, 0x84, 0x93, 0x14], "Java/Python cookie");
+    let h = decode(&bytes).expect("Python hdrh encoding");
+    assert_eq!(h.len(), 5);
+    assert_eq!(h.min(), 1000);
+    assert_eq!(h.value_at_quantile(0.5), 2000);
+    assert!(h.max() >= 30_000 && h.max() <= 30_015 + 15, "{}", h.max());
+    // Ours writes the same cookie, and docs/ipc.md §3.9 states it.
+    let mut ours = new_histogram();
+    ours.saturating_record(1234);
+    let enc = encode(&ours);
+    assert_eq!(enc[..4], bytes[..4], "the Rust encoder's cookie");
+    assert_eq!(decode(&enc).unwrap().len(), 1);
+    let cookie = format!(
+        "cookie `0x{:08x}`",
+        u32::from_be_bytes(enc[..4].try_into().unwrap())
+    );
+    assert!(
+        crate::ipc::layout_tests::ipc_md().contains(&cookie),
+        "docs/ipc.md §3.9 must state the {cookie}"
+    );
+    // Garbage and a cut-short compressed stream are errors, not panics.
+    assert!(decode(&bytes[..20]).is_err());
+    assert!(decode(&[0x1c, 0x84, 0x93, 0x24, 0, 0, 0, 0]).is_err());
+    assert!(decode(&[]).is_err());
+}
