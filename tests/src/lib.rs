@@ -145,7 +145,7 @@ impl Instance {
 
     /// The config text a daemon of this instance is started with: `config`, plus [`NO_RT`]
     /// unless this is a [`Instance::realtime`] instance. Empty: the daemon's defaults.
-    fn daemon_config(&self, config: &str) -> String {
+    pub fn daemon_config(&self, config: &str) -> String {
         if self.realtime.is_some() {
             config.to_string()
         } else {
@@ -216,12 +216,24 @@ impl Instance {
         program: impl AsRef<std::ffi::OsStr>,
         args: &[String],
     ) -> Pid {
+        self.start_program_env(name, program, args, &[])
+    }
+
+    /// [`Instance::start_program`] with extra environment variables.
+    pub fn start_program_env(
+        &mut self,
+        name: &str,
+        program: impl AsRef<std::ffi::OsStr>,
+        args: &[String],
+        env: &[(&str, &str)],
+    ) -> Pid {
         let log =
             std::fs::File::create(self.dir.join(format!("{name}-{}.log", self.children.len())))
                 .expect("log file");
         let child = Command::new(program.as_ref())
             .args(args)
             .args(self.common_args())
+            .envs(env.iter().copied())
             .current_dir(&self.dir)
             .stdout(Stdio::null())
             .stderr(log)

@@ -6,6 +6,7 @@ mod collect_train;
 mod faults;
 mod faults_loop;
 mod layering;
+mod plant_guide;
 mod python_plant;
 mod realtime;
 mod record_replay;

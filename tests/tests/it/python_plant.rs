@@ -89,7 +89,7 @@ fn local_venv() -> PathBuf {
 }
 
 /// The Python interpreter with the pinned `iceoryx2` package; panics (never skips) without one.
-fn python() -> PathBuf {
+pub(crate) fn python() -> PathBuf {
     let (python, origin) = match std::env::var_os("HANDEYE_PYTHON").filter(|v| !v.is_empty()) {
         Some(p) => {
             let p = PathBuf::from(p);
