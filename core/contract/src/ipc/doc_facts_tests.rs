@@ -305,3 +305,25 @@ fn python_plants_contract_module_matches() {
     }
     assert_none("examples/python-plant/contract.py", bad);
 }
+
+#[test]
+fn stated_type_names_exist() {
+    let names: Vec<&str> = layouts().iter().filter_map(|l| l.type_name).collect();
+    let stated = Regex::new(r"\bhandeye::([A-Z][A-Za-z]+)\b").unwrap();
+    let mut bad = Vec::new();
+    let mut seen = 0;
+    for (name, text) in documents() {
+        for m in stated.captures_iter(&text) {
+            seen += 1;
+            if !names.contains(&m.get(0).unwrap().as_str()) {
+                let line = line_of(&text, m.get(0).unwrap().start());
+                bad.push(format!(
+                    "{name}:{line}: {} is no payload type name ({names:?})",
+                    &m[0]
+                ));
+            }
+        }
+    }
+    assert_none("type names", bad);
+    assert!(seen >= 5, "only {seen} type names found");
+}

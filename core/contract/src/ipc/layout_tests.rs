@@ -31,7 +31,7 @@ pub(super) struct Field {
 /// One payload as this build lays it out.
 pub(super) struct Layout {
     pub(super) name: &'static str,
-    type_name: Option<&'static str>,
+    pub(super) type_name: Option<&'static str>,
     pub(super) size: usize,
     pub(super) align: usize,
     pub(super) fields: Vec<Field>,
