@@ -11,7 +11,7 @@ bin="$CARGO_TARGET_DIR/release"
 root=..
 "$bin/daemon_config" "$root/config/handeyed.toml"
 "$bin/plant_config" "$root/config/sim-plant.toml" "$root/config/demo-fig5a.toml" \
-    "$root/config/collect-plant.toml"
+    "$root/config/collect-plant.toml" seeds/plant-config-renormalise.toml
 "$bin/weights" "$root/config/weights/default.json"
 "$bin/samples" "$root/config/weights/default-samples.csv"
 "$bin/request" "$root/config/handeyed.toml"

@@ -3,6 +3,9 @@
 # libFuzzer's closing line per target. Seeds each corpus from the repository's own files.
 #
 #   fuzz/run.sh [RUNS] [TARGET...]
+#   FUZZ_SEED=N fuzz/run.sh ...    libFuzzer's random seed (default: libFuzzer picks one and
+#                                  prints it), so that two runs explore differently and a run
+#                                  can be repeated
 #
 # cargo-fuzz needs nightly compiler flags; on a stable toolchain RUSTC_BOOTSTRAP=1 enables them.
 # Needs `cargo install cargo-fuzz`. A crash leaves its input in fuzz/artifacts/<target>/ and
@@ -29,6 +32,8 @@ seed() {
         for f in sim-plant.toml demo-fig5a.toml collect-plant.toml; do
             cp "$root/config/$f" "corpus/$t/$f"
         done
+        # The input of issue 15's crash: one digit of stick_direction changed.
+        cp seeds/plant-config-renormalise.toml "corpus/$t/"
         ;;
     weights)
         cp "$root/config/weights/default.json" "corpus/$t/default.json"
@@ -57,8 +62,12 @@ status=0
 for t in "${targets[@]}"; do
     seed "$t"
     log="$(mktemp)"
-    if cargo fuzz run -O "$t" "corpus/$t" -- -runs="$runs" -max_len=65536 -print_final_stats=1 >"$log" 2>&1; then
-        printf '%-14s ok: %s\n' "$t" "$(grep -E '^Done [0-9]+ runs' "$log" | tail -n 1)"
+    seed_arg=()
+    if [ -n "${FUZZ_SEED:-}" ]; then seed_arg=(-seed="$FUZZ_SEED"); fi
+    if cargo fuzz run -O "$t" "corpus/$t" -- -runs="$runs" -max_len=65536 -print_final_stats=1 \
+        "${seed_arg[@]}" >"$log" 2>&1; then
+        printf '%-14s ok (seed %s): %s\n' "$t" "$(grep -oE 'Seed: [0-9]+' "$log" | head -n 1 | cut -d' ' -f2)" \
+            "$(grep -E '^Done [0-9]+ runs' "$log" | tail -n 1)"
     else
         printf '%-14s FAILED (log: %s)\n' "$t" "$log"
         grep -E 'panicked|ERROR|SUMMARY|Test unit written' "$log" | head -n 10 || true

@@ -523,8 +523,12 @@ pub struct ObjectConfig {
     pub stick_length: f64,
     /// Home of the feature point, m.
     pub home: V3,
-    /// Unit stick direction.
+    /// Unit stick direction (`object.stick_direction` divided by its length).
     pub stick_direction: V3,
+    /// `object.stick_direction` as written, which [`PlantConfig::to_raw`] prints back. Printing
+    /// the unit vector instead would not round-trip: normalising a normalised vector again can
+    /// change its last bits (the fuzz finding of issue 15).
+    pub stick_direction_given: V3,
     /// Offset added to home from t = 0, m.
     pub initial_offset: V3,
     /// Motion kind.
@@ -705,6 +709,7 @@ impl RawPlantConfig {
             stick_length: c.positive("object.stick_length", o.stick_length, 10.0)?,
             home: c.vec3("object.home", o.home, -1000.0, 1000.0)?,
             stick_direction: vec3::scale(dir, 1.0 / n),
+            stick_direction_given: dir,
             initial_offset: c.vec3("object.initial_offset", o.initial_offset, -1000.0, 1000.0)?,
             motion: o.motion,
             start_delay_s: c.range("object.start_delay_s", o.start_delay_s, 0.0, 1e6)?,
@@ -897,7 +902,8 @@ impl PlantConfig {
         raw.validate(&file)
     }
 
-    /// The raw document this configuration is equivalent to (stick direction normalised).
+    /// The raw document this configuration was validated from: every value as the user wrote
+    /// it (none is stored only in a derived form), so that it validates to an equal config.
     pub fn to_raw(&self) -> RawPlantConfig {
         RawPlantConfig {
             ipc: RawIpc {
@@ -943,7 +949,7 @@ impl PlantConfig {
             object: RawObject {
                 stick_length: self.object.stick_length,
                 home: self.object.home,
-                stick_direction: self.object.stick_direction,
+                stick_direction: self.object.stick_direction_given,
                 initial_offset: self.object.initial_offset,
                 motion: self.object.motion,
                 start_delay_s: self.object.start_delay_s,

@@ -218,6 +218,30 @@ fn stick_direction_is_normalised() {
     assert!(close(c.object.stick_direction, [0.0, 0.6, 0.8]));
 }
 
+/// Issue 15: `config/sim-plant.toml` with one digit of `stick_direction` changed printed a
+/// normalised vector that normalised again to different last bits, so `--print-config` did
+/// not reproduce the config. Every derived value now prints what the user wrote.
+#[test]
+fn printed_config_parses_back_equal_after_renormalising_input() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fuzz/seeds/plant-config-renormalise.toml"
+    );
+    let text = std::fs::read_to_string(path).expect("the fuzz seed");
+    let ov = IpcOverrides::default();
+    let c = PlantConfig::from_toml_str(&text, "seed.toml", &ov).unwrap();
+    let printed = c.to_toml();
+    let c2 = PlantConfig::from_toml_str(&printed, "seed.toml", &ov).unwrap();
+    assert_eq!(c, c2);
+    assert_eq!(c2.to_toml(), printed, "printing is a fixed point");
+    // The direction as written is kept; the unit vector is derived from it the same way.
+    assert_eq!(
+        c.object.stick_direction_given,
+        [0.17101007166283433, 0.8660254037844386, 0.46984631039295416]
+    );
+    assert!((vec3::norm(c.object.stick_direction) - 1.0).abs() < 1e-15);
+}
+
 #[test]
 fn overrides_apply() {
     let ov = IpcOverrides {
