@@ -33,7 +33,7 @@ seed() {
             cp "$root/config/$f" "corpus/$t/$f"
         done
         # The input of issue 15's crash: one digit of stick_direction changed.
-        cp seeds/plant-config-renormalise.toml "corpus/$t/"
+        cp seeds/plant-config-renormalise.toml seeds/plant-real-arm.toml "corpus/$t/"
         ;;
     weights)
         cp "$root/config/weights/default.json" "corpus/$t/default.json"
