@@ -13,13 +13,19 @@
 //! (the frame due at that step is captured there, before the arm moves on), and
 //! [`CameraSide::next_frame`] is [`Plant::pop_due`]. Driven through
 //! [`ArmSide::cycle`]`(t, cmd)`, it does exactly what [`Plant::step`] does with a clock reading
-//! t.
+//! t (the simulation overrides `cycle` for that: its process stalls withhold commands before
+//! they reach the same watchdog).
+//!
+//! Between the watchdog and the arm stand the arm's own controller ([`ArmInput`]: control
+//! rate, command rule, jitter) and, around the whole step, the plant-process stalls
+//! ([`Stalls`]); with the default `[arm]` keys both do nothing and the arm is the ideal one.
 
-use crate::arm::Arm;
+use crate::arm::{ArmInput, SimArm};
 use crate::camera::Camera;
 use crate::geometry::{Geometry, Scene};
 use crate::hardware::{ArmSide, CameraSide, HardwareError};
 use crate::object::Trajectory;
+use crate::stall::Stalls;
 use handeye_config::plant::PlantConfig;
 use handeye_contract::clock::Clock;
 use handeye_contract::ipc::{Command, FeatureSample, GroundTruth};
@@ -31,8 +37,12 @@ pub use crate::watchdog::Watchdog;
 /// The simulated plant: arm, object, camera and watchdog, advanced one physics step at a time.
 #[derive(Debug, Clone)]
 pub struct Plant {
-    /// The arm.
-    pub arm: Arm,
+    /// The arm (its true state: [`SimArm::position`], [`SimArm::velocity`]).
+    pub arm: SimArm,
+    /// The arm's own controller (control rate, command rule, jitter).
+    pub input: ArmInput,
+    /// The plant-process stalls.
+    pub stalls: Stalls,
     /// The object's trajectory.
     pub trajectory: Trajectory,
     /// The camera geometry.
@@ -51,10 +61,12 @@ impl Plant {
     /// A plant at its start state.
     pub fn new(cfg: &PlantConfig) -> Self {
         Self {
-            arm: Arm::new(&cfg.arm),
+            arm: SimArm::new(&cfg.arm),
+            input: ArmInput::new(&cfg.arm, cfg.physics.rate_hz),
+            stalls: Stalls::new(&cfg.arm, cfg.physics.rate_hz),
             trajectory: Trajectory::new(&cfg.object),
             geometry: Geometry::new(&cfg.camera, &cfg.object),
-            camera: Camera::new(&cfg.camera, &cfg.physics),
+            camera: Camera::with_hold(&cfg.camera, &cfg.physics, cfg.arm.longest_stall_s()),
             watchdog: Watchdog::new(cfg.arm.command_timeout_ns()),
             dt: cfg.physics.dt(),
             stop_after_s: cfg.camera.stop_after_s,
@@ -73,22 +85,25 @@ impl Plant {
     }
 
     /// Runs one physics step from the state at t = step·dt: takes in `received` (the newest
-    /// command, if one arrived since the last step), decides the acceleration, captures a frame
-    /// if one is due at this step (returning the ground truth of that instant), then integrates
+    /// command, if one arrived since the last step; withheld while the process is stalled),
+    /// decides the acceleration (the watchdog, then the arm's controller), captures a frame if
+    /// one is due at this step (returning the ground truth of that instant), then integrates
     /// the arm to t + dt. Publish what [`Plant::pop_due`] yields afterwards.
     pub fn step(&mut self, clock: &impl Clock, received: Option<&Command>) -> Option<GroundTruth> {
         let now = clock.now_ns();
-        if let Some(cmd) = received {
-            self.watchdog.receive(cmd, now);
+        if let Some(cmd) = self.stalls.filter(self.step, received) {
+            self.watchdog.receive(&cmd, now);
         }
-        let accel = self.watchdog.decide(now);
-        self.advance(clock, accel)
+        let decision = self.watchdog.decide(now);
+        self.advance(clock, decision)
     }
 
-    /// The rest of [`Plant::step`] once the watchdog has decided: `accel` is the acceleration to
-    /// apply, or None to brake.
-    fn advance(&mut self, clock: &impl Clock, accel: Option<V3>) -> Option<GroundTruth> {
+    /// The rest of [`Plant::step`] once the watchdog has decided: `decision` is its verdict (the
+    /// acceleration to apply, or None to brake), which the arm's controller turns into what
+    /// the servo applies.
+    fn advance(&mut self, clock: &impl Clock, decision: Option<V3>) -> Option<GroundTruth> {
         let k = self.step;
+        let accel = self.input.next(k, decision);
         let mut truth = None;
         if self.camera.readout_step().is_some_and(|r| r <= k) {
             // Rolling shutter: the feature point's row of the frame being read is read now.
@@ -124,8 +139,12 @@ impl Plant {
         truth
     }
 
-    /// The next feature sample due for publication after the step just run, oldest first.
+    /// The next feature sample due for publication after the step just run, oldest first
+    /// (none while the process is stalled).
     pub fn pop_due(&mut self) -> Option<FeatureSample> {
+        if self.stalls.stalled() {
+            return None;
+        }
         self.camera.pop_due(self.step.saturating_sub(1))
     }
 }
@@ -149,8 +168,10 @@ impl ArmSide for Plant {
         &mut self.watchdog
     }
 
-    /// One physics step stamped `now_ns`: captures the frame due at this step (with the ground
-    /// truth of that instant), then integrates the arm. Never fails.
+    /// One physics step stamped `now_ns` with the watchdog's verdict `accel`: captures the
+    /// frame due at this step (with the ground truth of that instant), then integrates the arm.
+    /// Never fails. (The loop calls [`ArmSide::cycle`], which this plant overrides to model its
+    /// process stalls; called directly, `apply` knows no stalls.)
     #[inline]
     fn apply(
         &mut self,
@@ -163,6 +184,17 @@ impl ArmSide for Plant {
     /// Nothing: the simulation just stops (`docs/plant.md` §5, SIGTERM).
     fn rest(&mut self) -> Result<(), HardwareError> {
         Ok(())
+    }
+
+    /// [`Plant::step`] stamped `now_ns`: the provided `cycle` with the plant-process stalls in
+    /// front of the same watchdog (a stalled process takes in no command).
+    #[inline]
+    fn cycle(
+        &mut self,
+        now_ns: u64,
+        newest: Option<&Command>,
+    ) -> Result<Option<GroundTruth>, HardwareError> {
+        Ok(self.step(&At(now_ns), newest))
     }
 }
 
@@ -191,6 +223,7 @@ mod tests {
     use handeye_config::plant::PlantConfig;
     use handeye_contract::clock::MockClock;
     use handeye_contract::ipc::{validity, CommandMode};
+    use handeye_contract::vec3;
 
     const MS: u64 = 1_000_000;
 
@@ -372,6 +405,120 @@ mod tests {
             assert_eq!(f.feature, at(k + delay));
             assert_ne!(f.feature, at(k));
         }
+    }
+
+    #[test]
+    fn a_stalled_plant_takes_in_no_command_and_publishes_late() {
+        // A 40 ms stall from t = 100 ms: steps 100 ..= 139.
+        let mut p = plant("[arm]\nstalls = [[0.1, 0.04]]\n");
+        let clock = MockClock::new(0);
+        let mut frames = Vec::new();
+        for k in 0..300u64 {
+            // A new command every step: +x before the stall, -x from step 100 on.
+            let a = if k < 100 {
+                [1.0, 0.0, 0.0]
+            } else {
+                [-1.0, 0.0, 0.0]
+            };
+            p.step(&clock, Some(&cmd(k + 1, CommandMode::Track as u32, a)));
+            assert_eq!(p.stalls.stalled(), (100..140).contains(&k), "step {k}");
+            while let Some(f) = p.pop_due() {
+                frames.push((k, f));
+            }
+            if k == 139 {
+                // Through the stall the arm kept applying the last command taken in (step 99's):
+                // 140 ms at +1 m/s².
+                assert!((p.arm.v[0] - 0.14).abs() < 1e-9, "{:?}", p.arm.v);
+                assert_eq!(p.watchdog.last_applied_seq(), 100);
+            }
+            if k == 140 {
+                // The stall's end takes in the newest command (this step's), not a held one.
+                assert_eq!(p.watchdog.last_applied_seq(), 141);
+            }
+            clock.advance(MS);
+        }
+        assert_eq!(p.stalls.stalled_steps(), 40);
+        // Frames of steps 100, 110, 120, 130 were captured on time and published at step 140.
+        let late: Vec<_> = frames
+            .iter()
+            .filter(|(k, _)| *k == 140)
+            .map(|(_, f)| f.capture_time_ns / MS)
+            .collect();
+        assert_eq!(late, vec![100, 110, 120, 130, 140]);
+        assert_eq!(
+            frames.len(),
+            30,
+            "no frame lost: the queue holds the stall's frames"
+        );
+        assert_eq!(p.camera.queue().dropped(), 0);
+    }
+
+    #[test]
+    fn a_stall_longer_than_the_watchdog_brakes_the_arm() {
+        let mut p = plant("[arm]\nstalls = [[0.05, 0.2]]\n");
+        let clock = MockClock::new(0);
+        for k in 0..200u64 {
+            p.step(
+                &clock,
+                Some(&cmd(k + 1, CommandMode::Track as u32, [1.0, 0.0, 0.0])),
+            );
+            clock.advance(MS);
+        }
+        // Accelerated until step 49 + 50 ms of timeout, then braked at 3 m/s²: at rest.
+        assert!(p.arm.at_rest(), "{:?}", p.arm.v);
+    }
+
+    #[test]
+    fn random_stalls_are_deterministic_and_as_frequent_as_configured() {
+        let toml = "[arm]\nstall_rate_hz = 2.0\nstall_ms = 40.0\nseed = 3\n";
+        let run = || {
+            let mut p = plant(toml);
+            let clock = MockClock::new(0);
+            let mut stalled = Vec::new();
+            for k in 0..60_000u64 {
+                p.step(
+                    &clock,
+                    Some(&cmd(k + 1, CommandMode::Track as u32, [0.0; 3])),
+                );
+                stalled.push(p.stalls.stalled());
+                clock.advance(MS);
+            }
+            stalled
+        };
+        let a = run();
+        assert_eq!(a, run());
+        let starts = a.windows(2).filter(|w| !w[0] && w[1]).count();
+        // 60 s at 2 per second outside the stalls (92 % of the time): about 110 stalls.
+        assert!((80..=140).contains(&starts), "{starts} stalls");
+        // Each stall is 40 steps long (the last may be cut by the end of the run; two may
+        // follow back to back and count as one start here).
+        assert!(a.iter().filter(|s| **s).count() >= (starts - 1) * 40);
+    }
+
+    #[test]
+    fn a_realistic_arm_keeps_its_limits_and_runs_identically_through_the_traits() {
+        let toml = "[arm]\nvelocity_lag_ms = 10.0\naccel_gain_error = 0.1\nbraking_accel = 6.0\n\
+                    control_rate_hz = 500.0\ncommand_rule = \"average\"\ncommand_jitter_ms = 3.0\n\
+                    stalls = [[0.5, 0.04]]\nstall_rate_hz = 1.0\n\
+                    [object]\nmotion = \"sinusoidal\"\n";
+        let (mut a, mut b) = (plant(toml), plant(toml));
+        let clock = MockClock::new(5_000 * MS);
+        for k in 0..3000u64 {
+            let c = match k % 400 {
+                0..=199 => Some(cmd(k + 1, CommandMode::Track as u32, [2.0, -2.0, 1.0])),
+                250 => Some(cmd(k + 1, CommandMode::Rest as u32, [0.0; 3])),
+                _ => None,
+            };
+            let t = clock.now_ns();
+            let ga = a.step(&clock, c.as_ref());
+            let gb = b.cycle(t, c.as_ref()).unwrap();
+            assert_eq!(ga, gb);
+            assert_eq!(a.pop_due(), b.next_frame().unwrap());
+            assert!(vec3::norm(a.arm.v) <= 0.5 + 1e-12 && vec3::norm(a.arm.v_ref) <= 0.5 + 1e-12);
+            assert!(vec3::is_finite(a.arm.p) && vec3::is_finite(a.arm.v));
+            clock.advance(MS);
+        }
+        assert_eq!(a.arm, b.arm);
     }
 
     fn deterministic(toml: &str) {

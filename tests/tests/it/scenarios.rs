@@ -21,6 +21,17 @@ fn lockstep(
     out: &str,
 ) -> (serde_json::Value, PathBuf) {
     let file = repo_root().join(format!("scenarios/paper/{name}.toml"));
+    lockstep_file(inst, &file, controller, out)
+}
+
+/// Runs the scenario `file` in lockstep from the repository root into `inst.dir/{out}`.
+fn lockstep_file(
+    inst: &Instance,
+    file: &Path,
+    controller: Option<&str>,
+    out: &str,
+) -> (serde_json::Value, PathBuf) {
+    let name = file.display().to_string();
     let dir = inst.dir.join(out);
     let mut args = vec![
         "scenario".to_string(),
@@ -106,6 +117,61 @@ fn lockstep_paper_5b_5c_5d_against_the_calibrated_oracle() {
     }
 }
 
+/// The circle of 0.1 m at 0.2 Hz (issue 11), network, in lockstep. Measured: RMS 4.24e-4
+/// (goal 3e-4, missed: docs/method.md §3a), steady-state mean 2.47e-4, always in the PI regime
+/// after the onset. Before the switching rules of docs/method.md §3 the loop sat at the d1
+/// boundary in regimes 1-2: steady-state mean 3.000e-3 = d1, RMS 3.10e-3.
+#[test]
+fn lockstep_circle_is_tracked_in_the_pi_regime() {
+    let inst = Instance::new("lscircle");
+    let file = repo_root().join("scenarios/real-camera/circle-0.1m-0.2hz.toml");
+    let (m, dir) = lockstep_file(&inst, &file, None, "circle");
+    assert!(metric(&m, "rms_error") < 5e-4, "{m}");
+    assert!(metric(&m, "steady_state_mean") < 3.5e-4, "{m}");
+    // From 1 s after the onset on, every tracked row is in the PI regime.
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let mut lines = trace.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let (t, regime) = (col("t"), col("regime"));
+    let mut rows = 0;
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[t].parse::<f64>().unwrap() >= 6.0 {
+            assert_eq!(f[regime], "3", "{line}");
+            rows += 1;
+        }
+    }
+    assert!(rows > 2000, "{rows} rows");
+}
+
+/// The static object seen by a 0.5 px, 50 Hz, 15 ms camera (issue 11), with the camera's noise
+/// configured, in lockstep: the network trained on noisy samples (`noisy-50hz.json`) against
+/// the calibrated controller. Measured: mean true error over the final 5 s 3.64e-4 against
+/// 3.46e-4 (1.05x; goal <= 1.5x). Before the feed-forward time rule of docs/method.md §3a the
+/// network was lost (6.2e-2).
+#[test]
+fn lockstep_noisy_static_network_is_within_1_5x_of_the_calibrated_controller() {
+    let inst = Instance::new("lsnoisy");
+    let committed =
+        std::fs::read_to_string(repo_root().join("scenarios/real-camera/static-noisy-50hz.toml"))
+            .unwrap();
+    let file = inst.dir.join("static-noisy-configured.toml");
+    std::fs::write(
+        &file,
+        format!("{committed}\n[daemon.estimator]\nnoise_xy = 6.25e-4\nnoise_z = 8.8e-4\n"),
+    )
+    .unwrap();
+    let (net, _) = lockstep_file(&inst, &file, None, "network");
+    let (cal, _) = lockstep_file(&inst, &file, Some("jacobian-oracle"), "calibrated");
+    let mean = |m: &serde_json::Value| metric(m, "steady_state_mean");
+    assert!(mean(&cal) < 4e-4, "{cal}");
+    assert!(
+        mean(&net) <= 1.5 * mean(&cal),
+        "network {net}\ncalibrated {cal}"
+    );
+}
+
 /// A waypoint trajectory (four legs, a velocity step at each corner) and a target change, in
 /// lockstep. Measured: in view throughout, two target segments, the error below 1e-6 from
 /// t = 20.95 s (the object stops at 20 s), steady-state max 6.6e-7, peak accel 0.39 m/s².
@@ -139,6 +205,75 @@ fn lockstep_waypoints_with_a_target_change() {
         metric(&m, "object_max_axis_excursion_m") > 0.029,
         "the object moved: {m}"
     );
+}
+
+/// Runs `scenarios/real-arm/{name}.toml` in lockstep into `inst.dir/{name}`.
+fn lockstep_real_arm(inst: &Instance, name: &str) -> (serde_json::Value, PathBuf) {
+    let file = repo_root().join(format!("scenarios/real-arm/{name}.toml"));
+    let dir = inst.dir.join(name);
+    let run = inst.ctl_in(
+        &repo_root(),
+        &[
+            "scenario",
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--lockstep",
+        ],
+    );
+    assert!(
+        run.status.success(),
+        "{name}: {}\n{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    (read_metrics(&dir), dir)
+}
+
+/// Issue 12: realistic arms (the measured-goal arm: 10 ms lag, +10 % gain, braking 3 m/s²,
+/// 500 Hz newest; and 40 ms plant stalls) run in lockstep, and every command the daemon sends
+/// stays finite and within its `limits.max_accel` (2 m/s², the default), with no mapping fault;
+/// the hand stays within the arm's speed limit and the object in view. Tracking is no worse
+/// than 1.3 × the ideal arm's RMS (measured: 1.14 × for the goal arm, 1.00 × for the stalls;
+/// before the daemon uses a measured hand state).
+#[test]
+fn lockstep_real_arms_keep_commands_finite_and_within_limits() {
+    let inst = Instance::new("lsarm");
+    let (ideal, _) = lockstep_real_arm(&inst, "5b-ideal-arm");
+    for name in ["5b-goal-arm", "5b-stall-40ms"] {
+        let (m, dir) = lockstep_real_arm(&inst, name);
+        assert_eq!(m["metrics"]["stayed_in_view"], true, "{name} {m}");
+        assert_eq!(m["daemon"]["faults"], 0, "{name} {m}");
+        let peak = metric(&m, "peak_accel");
+        assert!(peak.is_finite() && peak <= 2.0 + 1e-9, "{name}: {peak}");
+        assert!(
+            metric(&m, "rms_error") <= 1.3 * metric(&ideal, "rms_error"),
+            "{name} {m}\nideal {ideal}"
+        );
+        let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+        let mut lines = trace.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+        let (ax, vx) = (col("ax"), col("hand_vx"));
+        let mut rows = 0;
+        for line in lines {
+            let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+            let a = [f[ax], f[ax + 1], f[ax + 2]];
+            let v = [f[vx], f[vx + 1], f[vx + 2]];
+            assert!(a.iter().chain(&v).all(|x| x.is_finite()), "{name}: {line}");
+            assert!(
+                handeye_contract::vec3::norm(a) <= 2.0 + 1e-9,
+                "{name}: {line}"
+            );
+            assert!(
+                handeye_contract::vec3::norm(v) <= 0.5 + 1e-9,
+                "{name}: {line}"
+            );
+            rows += 1;
+        }
+        assert_eq!(rows, 3001, "{name}: one row per frame");
+    }
 }
 
 /// Lockstep is deterministic: two runs of one scenario write byte-identical traces.
