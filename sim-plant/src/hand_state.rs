@@ -1,10 +1,10 @@
 //! The simulated arm's measured state, published on `hand_state` (contract 6,
 //! `docs/ipc.md` §3.12): what a real arm controller reports from its encoders, here read from the
-//! simulated arm's public state ([`crate::arm::Arm::p`], [`crate::arm::Arm::v`]) at the start of
+//! simulated arm's public state ([`crate::arm::SimArm::p`], [`crate::arm::SimArm::v`]) at the start of
 //! a physics step, stamped with that step's time. Off (`hand_state.publish = false`), the plant
 //! is a plant of contract 5.
 
-use crate::arm::Arm;
+use crate::arm::SimArm;
 use handeye_config::plant::HandStateConfig;
 use handeye_contract::ipc::{hand_valid, HandState};
 
@@ -23,7 +23,7 @@ impl HandStatePublisher {
 
     /// The state of `arm` at physics step `step`, time `time_ns`, when one is due (every
     /// `every_steps` steps, when publishing).
-    pub fn measure(&mut self, step: u64, time_ns: u64, arm: &Arm) -> Option<HandState> {
+    pub fn measure(&mut self, step: u64, time_ns: u64, arm: &SimArm) -> Option<HandState> {
         if !self.cfg.publish
             || !step.is_multiple_of(self.cfg.every_steps)
             || self.cfg.stop_after_step.is_some_and(|s| step >= s)
@@ -58,7 +58,7 @@ mod tests {
         let mut raw = RawPlantConfig::default();
         raw.hand_state.rate_hz = 250.0;
         let cfg = raw.validate("t").unwrap();
-        let mut arm = Arm::new(&cfg.arm);
+        let mut arm = SimArm::new(&cfg.arm);
         arm.v = [0.1, 0.0, 0.0];
         let mut p = HandStatePublisher::new(&cfg.hand_state);
         let got: Vec<HandState> = (0..12)

@@ -257,6 +257,13 @@ impl Scenario {
         })
     }
 
+    /// What keeps the `[daemon]` config from tracking the `[plant.camera]` well, worst first
+    /// (`docs/method.md` §3a, "Checking a config against a camera").
+    pub fn camera_warnings(&self) -> Vec<handeye_config::daemon::camera::CameraWarning> {
+        let cam = handeye_config::daemon::camera::CameraSpec::from_plant(&self.plant.camera);
+        self.daemon.camera_warnings(&cam)
+    }
+
     /// The controller this run uses.
     pub fn controller(&self) -> ControllerKind {
         self.daemon.mapping.controller
@@ -431,6 +438,8 @@ mod tests {
             // None of them names a key added for real cameras: the camera is the ideal one
             // and the sinusoid has no phase or drift.
             assert!(p.camera.is_ideal_timing(), "{f:?}");
+            // Nor one added for real arms: the arm is the ideal one.
+            assert!(p.arm.is_ideal(), "{f:?}");
             assert!(!p.camera.quantise, "{f:?}");
             assert_eq!(
                 p.camera.units,
@@ -478,6 +487,97 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("targets[0].feature"), "{e}");
+    }
+
+    /// `scenario check` on the committed real-camera scenarios: none is a config that cannot
+    /// track its camera; the two with a noisy camera are told that the estimator's noise is the
+    /// ideal camera's (they keep the default, `docs/results.md`).
+    #[test]
+    fn the_real_camera_scenarios_are_checked_against_their_cameras() {
+        use handeye_config::daemon::camera::Severity;
+        let files = committed("scenarios/real-camera");
+        assert!(files.len() >= 6, "{files:?}");
+        for f in files {
+            // The calibrated controller: the weights paths are relative to the repository root.
+            let kind = Some(ControllerKind::JacobianOracle);
+            let s = Scenario::load(&f, kind, Path::new("/tmp/p.toml")).unwrap();
+            let w = s.camera_warnings();
+            assert!(
+                w.iter().all(|w| w.severity != Severity::CannotTrack),
+                "{f:?}: {w:?}"
+            );
+            let noisy = s.plant.camera.noise_std > 0.0;
+            let told = w
+                .iter()
+                .any(|w| w.text.contains("daemon.estimator.noise_xy"));
+            let configured = s.daemon.estimator.filter.noise[0] > 1e-5;
+            assert_eq!(told, noisy && !configured, "{f:?}: {w:?}");
+        }
+        // A scenario whose daemon cannot serve its camera is told so, with the keys.
+        let s = load(&format!(
+            "{OK}[plant.camera]\nrate_hz = 15.0\nlatency_ms = 100.0\n\
+             [daemon.servo]\nmax_feature_age_ms = 120.0\n"
+        ))
+        .unwrap();
+        let w = s.camera_warnings();
+        assert_eq!(w[0].severity, Severity::CannotTrack, "{w:?}");
+        assert!(
+            w[0].text.contains("plant.camera.rate_hz")
+                && w[0]
+                    .text
+                    .contains("Raise daemon.servo.max_feature_age_ms above 168 ms"),
+            "{}",
+            w[0]
+        );
+    }
+
+    #[test]
+    fn the_real_arm_scenarios_load_and_their_arms_are_not_ideal() {
+        let files = committed("scenarios/real-arm");
+        assert!(files.len() >= 7, "{files:?}");
+        let mut real = 0;
+        for f in files {
+            let s = Scenario::load(&f, None, Path::new("/tmp/p.toml")).unwrap();
+            assert_eq!(s.lockstep_every().unwrap(), 1, "{f:?}");
+            real += usize::from(!s.plant.arm.is_ideal());
+            // The generated sim-plant.toml carries the arm's keys.
+            let p = PlantConfig::from_toml_str(&s.plant_toml(), "p", &Default::default()).unwrap();
+            assert_eq!(p.to_raw(), s.plant.to_raw(), "{f:?}");
+        }
+        assert!(real >= 5, "{real} non-ideal arms");
+    }
+
+    #[test]
+    fn bad_real_arm_values_name_the_scenario_key() {
+        for (extra, key) in [
+            (
+                "[plant.arm]
+velocity_lag_ms = -10.0
+",
+                "plant.arm.velocity_lag_ms",
+            ),
+            (
+                "[plant.arm]
+control_rate_hz = 333.0
+",
+                "plant.arm.control_rate_hz",
+            ),
+            (
+                "[plant.arm]
+stalls = [[1.0, inf]]
+",
+                "plant.arm.stalls[0][1]",
+            ),
+            (
+                "[plant.arm]
+command_rule = \"mean\"
+",
+                "command_rule",
+            ),
+        ] {
+            let e = load(&format!("{OK}{extra}")).unwrap_err().to_string();
+            assert!(e.contains("s.toml") && e.contains(key), "{extra}: {e}");
+        }
     }
 
     #[test]

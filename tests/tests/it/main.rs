@@ -7,6 +7,7 @@ mod faults;
 mod faults_loop;
 mod hand_state;
 mod layering;
+mod plant_guide;
 mod python_plant;
 mod realtime;
 mod record_replay;

@@ -89,7 +89,7 @@ fn local_venv() -> PathBuf {
 }
 
 /// The Python interpreter with the pinned `iceoryx2` package; panics (never skips) without one.
-fn python() -> PathBuf {
+pub(crate) fn python() -> PathBuf {
     let (python, origin) = match std::env::var_os("HANDEYE_PYTHON").filter(|v| !v.is_empty()) {
         Some(p) => {
             let p = PathBuf::from(p);
@@ -368,5 +368,231 @@ fn python_plant_collects_trains_and_tracks() {
     let later = obs.newest(Duration::from_secs(5));
     assert_eq!(later.hand_pos, g.hand_pos, "at rest means staying put");
     assert!(later.step > g.step);
+    stop(&mut inst, plant, "the Python plant");
+}
+
+/// The daemon's config for the Python plant in pixel mode: the one key that makes every
+/// feature-unit setting pixels (`features.unit_scale` = the focal length), the camera's noise
+/// (0.5 px at 800 px, normalised like every estimator key) and the camera's rate.
+const PIXEL_DAEMON: &str = "[features]\nunit_scale = 800.0\ncamera_rate_hz = 50.0\n\
+                            [estimator]\nnoise_xy = 6.25e-4\nnoise_z = 6.25e-4\n";
+
+/// The Python plant's pixel camera: 50 Hz, 0.5 px of noise, f = 800 px, principal point
+/// (320, 240) (the defaults of `--focal-px` and `--principal-point`).
+const PIXEL_PLANT: [&str; 6] = [
+    "--units",
+    "pixels",
+    "--camera-rate",
+    "50",
+    "--noise-px",
+    "0.5",
+];
+
+/// Bound on the true feature error (ground truth projected with the plant's geometry),
+/// normalised units, averaged over a 5 s hold. Measured on the development VM in real time
+/// (`docs/results.md`, "The Python plant in pixels, in real time"), for frames with 6.25e-4
+/// (0.5 px) of noise, in five runs: 3.9e-4 to 4.6e-4 (static), 3.8e-4 to 4.5e-4 (constant
+/// velocity); the same run with normalised features gave 3.8e-4 for both. The bound is the PI regime's threshold d2 (0.8 px): a network that
+/// does not track (issue 11's noisy-trained one lost the object) stays far above it.
+const PIXEL_MEAN_BOUND: f64 = 1e-3;
+
+/// Samples the true feature error for `hold` from the plant's ground truth (one per frame);
+/// requires the daemon to track (not rest) throughout. Returns (mean, RMS, max), normalised,
+/// and the hand's mean velocity over the hold, m/s.
+fn true_error(
+    inst: &Instance,
+    obs: &handeye_tests::Observer,
+    plant: &handeye_config::plant::PlantConfig,
+    target: vec3::V3,
+    hold: Duration,
+) -> (f64, f64, f64, vec3::V3) {
+    let until = Instant::now() + hold;
+    let mut errs = Vec::new();
+    let mut next_status = Instant::now();
+    let first = obs.newest(Duration::from_secs(5));
+    let mut last = first;
+    while Instant::now() < until {
+        let g = obs.newest(Duration::from_secs(5));
+        last = g;
+        let v = plant.camera.view(g.hand_pos, g.object_pos, &plant.object);
+        errs.push(vec3::norm(vec3::sub([v.x, v.y, v.z], target)));
+        if Instant::now() >= next_status {
+            let s = inst.status().expect("status");
+            assert_eq!(s["mode"], "track", "tracks throughout the hold: {s}");
+            next_status = Instant::now() + Duration::from_millis(250);
+        }
+    }
+    assert!(errs.len() > 50, "{} ground-truth samples", errs.len());
+    let n = errs.len() as f64;
+    let mean = errs.iter().sum::<f64>() / n;
+    let rms = (errs.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+    let dt = (last.time_ns - first.time_ns) as f64 * 1e-9;
+    let vel = vec3::scale(vec3::sub(last.hand_pos, first.hand_pos), 1.0 / dt);
+    (mean, rms, errs.iter().fold(0.0, |a: f64, &b| a.max(b)), vel)
+}
+
+/// Issue 11, pixels: the Python plant publishing raw pixel features (origin at the image
+/// corner, z the stick's length in pixels) at 50 Hz with 0.5 px of noise; the daemon with
+/// `features.unit_scale` = the focal length. Collect, train and track a static object and one
+/// at constant velocity, in real time; the true feature error comes from the plant's ground
+/// truth, projected with its geometry (the Python plant's defaults are sim-plant's). Then the
+/// static object with `features.unit_scale` at half the focal length.
+#[test]
+fn python_plant_in_pixels_collects_trains_and_tracks() {
+    let python = python();
+    let mut inst = Instance::new("pyplantpx");
+    let plant_cfg = handeye_config::plant::PlantConfig::from_file(None, &Default::default())
+        .expect("default plant config");
+    let csv = inst.dir.join("samples.csv");
+    for attempt in 1..=COLLECT_ATTEMPTS {
+        let daemon = inst.start_daemon(PIXEL_DAEMON, &["--weights", "none"]);
+        let plant = start_python_plant(&mut inst, &python, &PIXEL_PLANT);
+        wait_connected(&mut inst, plant);
+        let s = inst.status().expect("status");
+        assert_eq!(s["estimator"]["unit_scale"].as_f64(), Some(800.0), "{s}");
+        ctl_ok(
+            &inst,
+            &[
+                "collect",
+                "--samples",
+                "600",
+                "--out",
+                csv.to_str().unwrap(),
+                "--seed",
+                "3",
+            ],
+        );
+        let rows = handeye_train::samples::load(&csv).expect("sample file");
+        assert_eq!(rows.len(), 600);
+        // The samples are in pixels: z about the stick's 80 px at 1 m (0.1 in normalised
+        // units). (x and y spread around the principal point; a collection with a stall may
+        // drift, see `longest_stall_ms`.)
+        let mean_z = rows.iter().map(|r| r.input[2]).sum::<f64>() / 600.0;
+        assert!((20.0..400.0).contains(&mean_z), "pixel z: {mean_z}");
+        stop(&mut inst, daemon, "handeyed");
+        stop(&mut inst, plant, "the Python plant");
+        let stall = longest_stall_ms(&inst.log(plant));
+        if stall < STALE_MS || attempt == COLLECT_ATTEMPTS {
+            break;
+        }
+        eprintln!("python plant (pixels): collect attempt {attempt}: held up {stall:.0} ms, again");
+    }
+    let weights = inst.dir.join("w.json");
+    let summary = ctl_ok(
+        &inst,
+        &[
+            "train",
+            "--samples",
+            csv.to_str().unwrap(),
+            "--out",
+            weights.to_str().unwrap(),
+            "--hidden",
+            "16",
+            "--iterations",
+            "2000",
+            "--seed",
+            "1",
+            "--quiet",
+        ],
+    );
+    eprintln!("python plant (pixels): training summary:\n{summary}");
+
+    // Static object off target; the target is the image centre at 1 m, in pixels.
+    let daemon = inst.start_daemon(PIXEL_DAEMON, &["--weights", weights.to_str().unwrap()]);
+    let mut args = PIXEL_PLANT.to_vec();
+    args.extend(["--object-offset", "0.04", "-0.03", "0.03"]);
+    let plant = start_python_plant(&mut inst, &python, &args);
+    wait_connected(&mut inst, plant);
+    ctl_ok(&inst, &["target", "320", "240", "80"]);
+    let target = [0.0, 0.0, 0.1];
+    // Settled: the PI regime (d2 = 1e-3 normalised = 0.8 px), then 2 s more.
+    inst.wait_status("the PI regime", Duration::from_secs(60), |s| {
+        s["mode"] == "track" && s["regime"] == 3
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    let obs = inst.observer();
+    let (mean, rms, max, _) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
+    eprintln!(
+        "python plant (pixels, 50 Hz, 0.5 px), static object: true feature error over 5 s: mean \
+         {mean:.2e} ({:.3} px), RMS {rms:.2e}, max {max:.2e}",
+        mean * 800.0
+    );
+    assert!(mean < PIXEL_MEAN_BOUND, "static: mean true error {mean:e}");
+    let s = inst.status().expect("status");
+    assert_eq!(num(&s, "rejected_features"), 0.0, "{s}");
+
+    // An object at constant velocity.
+    stop(&mut inst, plant, "the Python plant");
+    inst.wait_status("the old stream seen stale", Duration::from_secs(10), |s| {
+        s["plant_connected"] == false
+    });
+    let mut args = PIXEL_PLANT.to_vec();
+    args.extend([
+        "--motion",
+        "constant-velocity",
+        "--velocity",
+        "0.01",
+        "-0.008",
+        "0.005",
+        "--object-offset",
+        "0.02",
+        "0.0",
+        "0.0",
+    ]);
+    let plant = start_python_plant(&mut inst, &python, &args);
+    wait_connected(&mut inst, plant);
+    inst.wait_status("the PI regime", Duration::from_secs(60), |s| {
+        s["mode"] == "track" && s["regime"] == 3
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    let (mean, rms, max, vel) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
+    eprintln!(
+        "python plant (pixels, 50 Hz, 0.5 px), constant velocity: true feature error over 5 s: \
+         mean {mean:.2e} ({:.3} px), RMS {rms:.2e}, max {max:.2e}",
+        mean * 800.0
+    );
+    assert!(
+        mean < PIXEL_MEAN_BOUND,
+        "constant velocity: mean true error {mean:e}"
+    );
+    // Over the hold the hand moves with the object (its velocity from frame to frame carries
+    // the noise-driven corrections).
+    let dv = vec3::norm(vec3::sub(vel, [0.01, -0.008, 0.005]));
+    assert!(dv < 1e-3, "the hand follows the object's velocity: {vel:?}");
+    stop(&mut inst, daemon, "handeyed");
+    stop(&mut inst, plant, "the Python plant");
+
+    // The scale is a unit, not a calibration: the same network and plant with
+    // features.unit_scale at half the focal length still track (every feature-unit threshold,
+    // limit and noise is then half as large). Measured in three runs: 3.3e-4 to 4.9e-4. Twice the
+    // focal length (1600) is not tested: measured twice, it tracked with a mean error of 1.2e-3
+    // and 3.0e-3 and excursions up to 1.6e-2 (docs/results.md), which the issue's goal of
+    // "2x off still tracks" does not accept as tracking.
+    let mut args = PIXEL_PLANT.to_vec();
+    args.extend(["--object-offset", "0.04", "-0.03", "0.03"]);
+    let plant = start_python_plant(&mut inst, &python, &args);
+    {
+        let scale = "400.0";
+        let config = PIXEL_DAEMON.replace("unit_scale = 800.0", &format!("unit_scale = {scale}"));
+        let daemon = inst.start_daemon(&config, &["--weights", weights.to_str().unwrap()]);
+        wait_connected(&mut inst, plant);
+        ctl_ok(&inst, &["target", "320", "240", "80"]);
+        inst.wait_status("the PI regime", Duration::from_secs(60), |s| {
+            s["mode"] == "track" && s["regime"] == 3
+        });
+        std::thread::sleep(Duration::from_secs(2));
+        let (mean, rms, max, _) =
+            true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(3));
+        eprintln!(
+            "python plant (pixels, 50 Hz, 0.5 px), features.unit_scale = {scale} for f = 800 px, \
+             static object: true feature error over 3 s: mean {mean:.2e}, RMS {rms:.2e}, max \
+             {max:.2e}"
+        );
+        assert!(
+            mean < PIXEL_MEAN_BOUND,
+            "unit_scale {scale}: mean true error {mean:e}"
+        );
+        stop(&mut inst, daemon, "handeyed");
+    }
     stop(&mut inst, plant, "the Python plant");
 }

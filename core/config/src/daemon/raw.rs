@@ -221,7 +221,8 @@ pub struct RawGenerator {
     pub c1: f64,
     /// PI gain c2 of eq. (6), dimensionless.
     pub c2: f64,
-    /// Regime threshold d1 (normalised feature units).
+    /// Regime threshold d1 (normalised feature units); the PI regime is left beyond it only
+    /// when its plan exceeds `max_feature_speed`.
     pub d1: f64,
     /// Regime threshold d2 (normalised feature units), 0 < d2 < d1.
     pub d2: f64,
@@ -231,7 +232,8 @@ pub struct RawGenerator {
     pub approach_gain: f64,
     /// Regimes 1–2: rate at which the planned speed may rise or fall, 1/s².
     pub speed_ramp: f64,
-    /// Regime 1: absolute cap on the planned feature speed, 1/s.
+    /// Regimes 1–2: absolute cap on the planned feature speed, 1/s. The PI regime is left
+    /// (at d ≥ d1) only when its own plan exceeds it.
     pub max_feature_speed: f64,
     /// Regime 2: the "relatively low" hand speed the slow-down aims for, m/s.
     pub low_hand_speed: f64,
@@ -348,6 +350,12 @@ pub struct RawFeatures {
     /// pixels for pixel features. Every feature-unit key is written in normalised units and
     /// multiplied by it.
     pub unit_scale: f64,
+    /// The camera's frame rate, Hz, if known (0 = not stated). Not used by the loop, which
+    /// measures the camera; with it, a config that cannot track this camera is refused at
+    /// start and `handeyed --check` warns about one that tracks it badly.
+    pub camera_rate_hz: f64,
+    /// The camera's capture-to-publish latency, ms, with `camera_rate_hz` (0 = none stated).
+    pub camera_latency_ms: f64,
 }
 
 impl Default for RawFeatures {
@@ -358,6 +366,8 @@ impl Default for RawFeatures {
             max_abs_xy: 10.0,
             max_z: 10.0,
             unit_scale: 1.0,
+            camera_rate_hz: 0.0,
+            camera_latency_ms: 0.0,
         }
     }
 }
