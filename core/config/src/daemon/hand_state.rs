@@ -12,7 +12,8 @@ pub struct RawHandState {
     /// Subscribe to the plant's `hand_state` and use it when fresh; false: dead reckoning only.
     pub enable: bool,
     /// A hand state is fresh this long after its velocity was measured, and refused when older
-    /// on arrival, ms.
+    /// on arrival, ms. The default (20) becomes two servo periods when the servo is slower than
+    /// 50 Hz; a value set below one period is refused.
     pub max_age_ms: f64,
     /// Cross-fade from dead reckoning to the measurement when it (re)appears, ms (0: at once).
     pub crossfade_ms: f64,
@@ -60,7 +61,12 @@ impl RawHandState {
         max_accel: f64,
     ) -> Result<HandParams, ConfigError> {
         let period_ms = period_s * 1e3;
-        let age = c.positive("hand_state.max_age_ms", self.max_age_ms, 10_000.0)?;
+        let mut age = c.positive("hand_state.max_age_ms", self.max_age_ms, 10_000.0)?;
+        if age < period_ms && self.max_age_ms == Self::default().max_age_ms {
+            // The default with a servo slower than 50 Hz: two periods, not a refusal of a
+            // config that does not mention the key.
+            age = 2.0 * period_ms;
+        }
         if age < period_ms {
             return Err(c.err(
                 "hand_state.max_age_ms",

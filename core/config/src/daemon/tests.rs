@@ -566,3 +566,15 @@ fn a_stated_camera_the_daemon_cannot_serve_is_refused() {
         }
     }
 }
+
+/// A slow servo with the hand-state keys left at their defaults is not refused: the default
+/// freshness limit becomes two servo periods. A value set below one period still is.
+#[test]
+fn hand_state_default_age_follows_a_slow_servo() {
+    let c = load("[servo]\nrate_hz = 20.0\n").expect("a 20 Hz servo with the defaults");
+    assert_eq!(c.hand.gate.max_age_ns, 100_000_000);
+    let e = load("[servo]\nrate_hz = 20.0\n[hand_state]\nmax_age_ms = 30.0\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("hand_state.max_age_ms"), "{e}");
+}
