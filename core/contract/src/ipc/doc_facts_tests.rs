@@ -8,7 +8,7 @@
 //!   so that it is checked too;
 //! - "`Command` (104 bytes)" is the payload's size;
 //! - the current contract version, wherever it is stated ("`CONTRACT_VERSION` = 5", "Contract
-//!   version: **5**"), and the readable recording versions (`READABLE_CONTRACTS`: …);
+//!   version: **5**"); the readable recording versions are checked in `reclog`'s tests;
 //! - contract.py's constants, sizes and field offsets.
 //!
 //! State a fact in one of these forms and it is checked; a test below fails on the others.
@@ -212,23 +212,7 @@ fn stated_contract_versions_are_this_builds() {
     }
     assert_none("contract versions", bad);
     assert!(seen >= 3, "only {seen} version statements found");
-    // The recording versions a reader accepts.
-    let readable = Regex::new(r"READABLE_CONTRACTS`?:\s*([0-9, and]+)").unwrap();
-    let ipc = super::layout_tests::ipc_md();
-    let m = readable
-        .captures(&ipc)
-        .expect("docs/ipc.md §8 states `reclog::READABLE_CONTRACTS`: …");
-    let stated: Vec<u32> = m[1]
-        .split(|c: char| !c.is_ascii_digit())
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse().unwrap())
-        .collect();
-    assert_eq!(
-        stated,
-        crate::reclog::READABLE_CONTRACTS,
-        "docs/ipc.md §8: \"{}\"",
-        &m[0]
-    );
+    // The recording versions a reader accepts: in `reclog`'s tests (reclog imports ipc).
 }
 
 #[test]

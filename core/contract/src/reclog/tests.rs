@@ -497,3 +497,19 @@ fn a_contract_5_recording_reads_with_the_hand_state_fields_zero() {
     let e = read_all(&p5).unwrap_err().to_string();
     assert!(e.contains("328-byte payloads"), "{e}");
 }
+
+/// docs/ipc.md §8 states the versions a reader accepts as "`reclog::READABLE_CONTRACTS`: …".
+#[test]
+fn docs_state_the_readable_contract_versions() {
+    let readable = regex::Regex::new(r"READABLE_CONTRACTS`?:\s*([0-9, and]+)").unwrap();
+    let ipc = crate::ipc::layout_tests::ipc_md();
+    let m = readable
+        .captures(&ipc)
+        .expect("docs/ipc.md §8 states `reclog::READABLE_CONTRACTS`: …");
+    let stated: Vec<u32> = m[1]
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().unwrap())
+        .collect();
+    assert_eq!(stated, READABLE_CONTRACTS, "docs/ipc.md §8: \"{}\"", &m[0]);
+}
