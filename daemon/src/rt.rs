@@ -125,18 +125,19 @@ pub fn keep_off_servo_cpu(p: &RtParams) {
     }
 }
 
-/// The CPUs the calling thread may run on (empty if the kernel does not say).
+/// The CPUs the calling thread may run on (empty if the kernel does not say): core_affinity's
+/// list, which on Linux is the calling thread's affinity mask.
 fn allowed_cpus() -> Vec<usize> {
-    match rustix::thread::sched_getaffinity(None) {
-        Ok(set) => (0..rustix::thread::CpuSet::MAX_CPU)
-            .filter(|&i| set.is_set(i))
-            .collect(),
-        Err(_) => Vec::new(),
-    }
+    core_affinity::get_core_ids()
+        .unwrap_or_default()
+        .into_iter()
+        .map(|c| c.id)
+        .collect()
 }
 
 /// Restricts the calling thread to `cpus` (each below `CpuSet::MAX_CPU`, as every CPU index the
-/// config accepts is).
+/// config accepts is). rustix, not core_affinity, whose `set_for_current` pins to one CPU and
+/// reports only true or false: this takes a set and returns the kernel's reason.
 fn set_affinity(cpus: &[usize]) -> std::io::Result<()> {
     let mut set = rustix::thread::CpuSet::new();
     for &id in cpus {
