@@ -14,6 +14,9 @@
 # --lockstep: the daemon with servo.trigger = "lockstep" and `sim-plant --lockstep --free`, so
 # that every command is applied (at the plant's own rules) whatever the load: the arm model's
 # effect alone, about 1 s of wall time. Binaries from target/release (or $BIN).
+# $PLANT_EXTRA / $DAEMON_EXTRA: TOML text appended to the plant's / the daemon's config (both
+# copied to OUT_DIR), e.g. PLANT_EXTRA=$'[hand_state]\npublish = false' (no hand state) or
+# DAEMON_EXTRA=$'[hand_state]\nstop_collect_on_drift = true'.
 # Results: docs/results.md, "Real arms".
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -32,18 +35,28 @@ iox="$(mktemp -d /tmp/handeye-collect-XXXXXX)"
 prefix="handeye-collect-$name-$$/"
 common=(--prefix "$prefix" --iox-root "$iox")
 dconf="$here/handeyed.toml"
+pconf="$here/$name.plant.toml"
 pargs=()
-if [[ $lockstep == 1 ]]; then
-    dconf="$out/handeyed-lockstep.toml"
+if [[ $lockstep == 1 || -n "${DAEMON_EXTRA:-}" ]]; then
+    dconf="$out/handeyed-$mode.toml"
     { cat "$here/handeyed.toml"
-      printf '\n[servo]\ntrigger = "lockstep"\n\n[rt]\npriority = 0\ncpu = -1\ncpu_dma_latency = false\n'
+      if [[ $lockstep == 1 ]]; then
+          printf '\n[servo]\ntrigger = "lockstep"\n\n[rt]\npriority = 0\ncpu = -1\ncpu_dma_latency = false\n'
+      fi
+      if [[ -n "${DAEMON_EXTRA:-}" ]]; then printf '\n%s\n' "$DAEMON_EXTRA"; fi
     } >"$dconf"
+fi
+if [[ $lockstep == 1 ]]; then
     pargs=(--lockstep --free)
+fi
+if [[ -n "${PLANT_EXTRA:-}" ]]; then
+    pconf="$out/$name.plant.toml"
+    { cat "$here/$name.plant.toml"; printf '\n%s\n' "$PLANT_EXTRA"; } >"$pconf"
 fi
 "$bin/handeyed" "${common[@]}" --config "$dconf" --weights none >"$out/handeyed.log" 2>&1 &
 daemon=$!
 sleep 1
-"$bin/sim-plant" "${common[@]}" --config "$here/$name.plant.toml" "${pargs[@]}" \
+"$bin/sim-plant" "${common[@]}" --config "$pconf" "${pargs[@]}" \
     >"$out/sim-plant.log" 2>&1 &
 plant=$!
 trap 'kill $plant $daemon 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$iox"' EXIT
