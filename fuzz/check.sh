@@ -13,7 +13,7 @@ root=..
 "$bin/plant_config" "$root/config/sim-plant.toml" "$root/config/demo-fig5a.toml" \
     "$root/config/collect-plant.toml" seeds/plant-real-arm.toml \
     seeds/plant-config-renormalise.toml "$root"/scenarios/real-arm/collect/*.plant.toml
-"$bin/weights" "$root/config/weights/default.json"
+"$bin/weights" "$root/config/weights/default.json" seeds/weights-float-roundtrip.json
 "$bin/samples" "$root/config/weights/default-samples.csv"
 "$bin/request" "$root/config/handeyed.toml"
 "$bin/recording" seeds/recording-short-session.hel "$root/config/handeyed.toml"

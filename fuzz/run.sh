@@ -37,6 +37,8 @@ seed() {
         ;;
     weights)
         cp "$root/config/weights/default.json" "corpus/$t/default.json"
+        # The input of the float-parsing crash (serde_json's fast parser, one ulp off).
+        cp seeds/weights-float-roundtrip.json "corpus/$t/"
         # A 9-1-3 network, small enough for the fuzzer to mutate structurally.
         cat >"corpus/$t/tiny.json" <<'JSON'
 {"format":"handeye-mlp","version":1,"inputs":9,"hidden":1,"outputs":3,"activation":"tanh",

@@ -76,3 +76,21 @@ fn rejects_wrong_version_shape_and_nan() {
         .to_string();
     assert!(e.contains("w.json") && e.contains("line"), "{e}");
 }
+
+/// The weights fuzz target's crash of 2026-12-17: serde_json's default float parser read
+/// "1.5875054616947438" one ulp off, so a network's own JSON did not load back to the same
+/// network. With `float_roundtrip` the parser rounds as the standard library does.
+#[test]
+fn weights_json_numbers_parse_exactly() {
+    for text in [
+        "1.5875054616947438",
+        "1.5875014616947438",
+        "0.1",
+        "2.2250738585072014e-308",
+    ] {
+        let v: f64 = serde_json::from_str(text).unwrap();
+        assert_eq!(v, text.parse::<f64>().unwrap(), "{text}");
+        let back: f64 = serde_json::from_str(&serde_json::to_string(&v).unwrap()).unwrap();
+        assert_eq!(back.to_bits(), v.to_bits(), "{text} round trip");
+    }
+}
