@@ -102,6 +102,20 @@ pub enum SamplesCmd {
     /// Recompute the labels of a collect run from its raw recording (`collect --out F` writes
     /// F.raw) with the offline smoother, into a new sample file.
     Relabel(RelabelArgs),
+    /// Record the box of network inputs of a sample file in a weights file as its training range
+    /// (`docs/method.md` §4, "Beyond the training range"), for weights trained before
+    /// `handeyectl train` recorded it. The weights file is rewritten in place, atomically.
+    Range(RangeArgs),
+}
+
+/// `samples range` arguments.
+#[derive(Debug, clap::Args)]
+pub struct RangeArgs {
+    /// The sample file the network was trained on.
+    pub samples: PathBuf,
+    /// The weights file to record it in.
+    #[arg(long)]
+    pub weights: PathBuf,
 }
 
 /// `samples relabel` arguments.
@@ -127,7 +141,29 @@ pub struct RelabelArgs {
 pub fn run(cmd: &SamplesCmd) -> anyhow::Result<()> {
     match cmd {
         SamplesCmd::Relabel(a) => relabel_file(a),
+        SamplesCmd::Range(a) => record_range(a),
     }
+}
+
+fn record_range(a: &RangeArgs) -> anyhow::Result<()> {
+    let samples = handeye_train::samples::load(&a.samples)?;
+    let range = handeye_control::network::TrainingRange::of(samples.iter().map(|s| &s.input))
+        .with_context(|| format!("{}: no finite sample", a.samples.display()))?;
+    let mut mlp = handeye_control::network::Mlp::load(&a.weights)?;
+    mlp.range = Some(range);
+    mlp.save(&a.weights)
+        .with_context(|| format!("cannot write {}", a.weights.display()))?;
+    const NAMES: [&str; 9] = ["x", "y", "z", "u", "v", "w", "du", "dv", "dw"];
+    println!(
+        "recorded the training range of {} ({} samples) in {}:",
+        a.samples.display(),
+        samples.len(),
+        a.weights.display()
+    );
+    for (i, name) in NAMES.iter().enumerate() {
+        println!("  {name:>2}: [{:.6e}, {:.6e}]", range.min[i], range.max[i]);
+    }
+    Ok(())
 }
 
 fn relabel_file(a: &RelabelArgs) -> anyhow::Result<()> {

@@ -1,7 +1,8 @@
 //! `handeyectl status`: one status snapshot, as text or JSON.
 
 use handeye_contract::ipc::{
-    drift_flags, explain, hand_reject, hand_source, rest_reason, rt_flags, trigger, Mode, Status,
+    drift_flags, explain, extrapolating, hand_reject, hand_source, rest_reason, rt_flags, trigger,
+    Mode, Status,
 };
 use serde_json::json;
 
@@ -41,6 +42,7 @@ pub fn to_json(s: &Status) -> serde_json::Value {
         "last_accel": s.last_accel,
         "hand_vel_estimate": s.hand_vel_estimate,
         "hand": hand_json(s),
+        "extrapolating": extrapolating_json(s),
         "collected": s.collected,
         "collect_target": s.collect_target,
         "contract_version": s.contract_version,
@@ -62,6 +64,18 @@ pub fn hand_json(s: &Status) -> serde_json::Value {
         "drifting": s.drift_flags & drift_flags::DRIFTING != 0,
         "collect_stopped_for_drift": s.drift_flags & drift_flags::COLLECT_STOPPED != 0,
     })
+}
+
+/// The network's inputs outside its training range (contract 7): `null` when the weights record
+/// none, else the names of the inputs outside it (empty: within it, or not tracking).
+pub fn extrapolating_json(s: &Status) -> serde_json::Value {
+    if s.extrapolating & extrapolating::RANGE_UNKNOWN != 0 {
+        return serde_json::Value::Null;
+    }
+    json!((0..9)
+        .filter(|i| s.extrapolating & (1 << i) != 0)
+        .map(|i| extrapolating::INPUT_NAMES[i])
+        .collect::<Vec<_>>())
 }
 
 /// What real-time measures are in force on the servo thread.
@@ -131,6 +145,12 @@ pub fn to_text(s: &Status) -> String {
     );
     out += &format!("error            {:.3e}\n", s.error);
     out += &format!("regime           {}\n", s.regime);
+    if s.extrapolating != 0 {
+        out += &format!(
+            "extrapolating    {} (outside the network's training range)\n",
+            extrapolating::describe(s.extrapolating)
+        );
+    }
     out += &format!("plant connected  {}\n", s.plant_connected == 1);
     if s.feature_age_us == u64::MAX {
         out += "feature age      none received\n";

@@ -114,6 +114,8 @@ pub struct Controller<M: InverseMapping> {
     planned: V3,
     sigma: f64,
     bridging: bool,
+    /// The network's inputs outside its training range at the last plan (`Status::extrapolating`).
+    extrapolating: u32,
     rejections: [u64; 5],
     /// The disturbance fed forward: the filter's, low-passed.
     ff: V3,
@@ -165,6 +167,7 @@ impl<M: InverseMapping> Controller<M> {
             planned: [0.0; 3],
             sigma: 0.0,
             bridging: false,
+            extrapolating: 0,
             rejections: [0; 5],
             ff: [0.0; 3],
             p,
@@ -528,6 +531,7 @@ impl<M: InverseMapping> Controller<M> {
         self.filter.set_input_uncertainty(kappa);
         let wanted = sub(plan.accel, scale(self.ff, gain));
         let mut a = m.map(pred.s, pred.v, wanted);
+        self.extrapolating = m.outside();
         if cancel && m.has_bias() {
             let b = m.map(pred.s, [0.0; 3], [0.0; 3]);
             a = sub(a, b);
@@ -749,7 +753,11 @@ impl<M: InverseMapping> Controller<M> {
             dr_drift: 0.0,
             feature_drift: 0.0,
             drift_flags: 0,
-            reserved6: 0,
+            extrapolating: if self.mode == Mode::Track {
+                self.extrapolating
+            } else {
+                0
+            },
         };
         self.hand.status_into(&mut st);
         st

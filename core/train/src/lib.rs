@@ -39,7 +39,7 @@
 
 use crate::samples::{Sample, HEADER};
 use batch::{layer1_len, layers, parameter_count, Batch, Sharded};
-use handeye_control::network::{Mlp, TrainingInfo, INPUTS, MAX_HIDDEN, OUTPUTS};
+use handeye_control::network::{Mlp, TrainingInfo, TrainingRange, INPUTS, MAX_HIDDEN, OUTPUTS};
 use lbfgs::minimise;
 use nalgebra::{DMatrixViewMut, DVector};
 use rand::{Rng, SeedableRng};
@@ -278,6 +278,9 @@ pub fn train(
         validation_rms,
         source: String::new(),
     };
+    // The box of every sample given (the split only decides which ones are held out for
+    // validation; both are from the runs the network is meant for).
+    mlp.range = TrainingRange::of(samples.iter().map(|s| &s.input));
     let report = TrainReport {
         iterations_run,
         train_mse,

@@ -417,3 +417,27 @@ fn paper_scale_timing() {
         rep.validation_mse
     );
 }
+
+/// The trained network records the box of every sample's inputs as its training range.
+#[test]
+fn training_records_the_box_of_the_samples() {
+    let samples = random_samples(200, 3, smooth);
+    let opts = TrainOptions {
+        hidden: 4,
+        iterations: 5,
+        ..TrainOptions::default()
+    };
+    let (mlp, _) = train(&samples, &opts, &mut no_progress()).unwrap();
+    let r = mlp.range.expect("a range is recorded");
+    for i in 0..INPUTS {
+        let lo = samples
+            .iter()
+            .map(|s| s.input[i])
+            .fold(f64::INFINITY, f64::min);
+        let hi = samples
+            .iter()
+            .map(|s| s.input[i])
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert_eq!((r.min[i], r.max[i]), (lo, hi), "input {i}");
+    }
+}

@@ -15,3 +15,4 @@ mod scenarios;
 mod security;
 mod systemd;
 mod tracking;
+mod training_range;

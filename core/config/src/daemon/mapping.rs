@@ -83,6 +83,7 @@ pub fn validate_mapping(
         broyden,
         rls,
         p_ibvs,
+        extrapolation: m.extrapolation,
     })
 }
 
@@ -106,14 +107,13 @@ pub fn load_mapping(
 ) -> Result<Option<Mapping>, MappingError> {
     let s = &cfg.mapping;
     if s.controller == ControllerKind::Network {
-        return Ok(match &cfg.weights {
-            WeightsSource::None => None,
-            WeightsSource::Builtin => Some(Mapping::Network(Mlp::from_json(
-                builtin_weights,
-                "<builtin weights>",
-            )?)),
-            WeightsSource::File(p) => Some(Mapping::Network(Mlp::load(p)?)),
-        });
+        let mut mlp = match &cfg.weights {
+            WeightsSource::None => return Ok(None),
+            WeightsSource::Builtin => Mlp::from_json(builtin_weights, "<builtin weights>")?,
+            WeightsSource::File(p) => Mlp::load(p)?,
+        };
+        mlp.set_extrapolation(s.extrapolation);
+        return Ok(Some(Mapping::Network(mlp)));
     }
     let plant = match &s.oracle_plant {
         Some(p) => Some(PlantConfig::from_file(Some(p), &IpcOverrides::default())?),

@@ -7,6 +7,7 @@ use super::hand_state::RawHandState;
 use super::RawIpc;
 use handeye_control::generator::GeneratorParams;
 use handeye_control::mapping::ControllerKind;
+use handeye_control::network::Extrapolation;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::path::PathBuf;
 
@@ -284,6 +285,10 @@ pub struct RawMapping {
     pub weights: WeightsSource,
     /// Subtract f(s, 0, 0) so that a network bias cannot hold the error off zero.
     pub cancel_bias: bool,
+    /// What the network does with a feature outside its training range: "scale-depth" (the
+    /// nearest trained feature, with V and ΔV rescaled to its depth), "clamp" (the nearest trained
+    /// feature) or "off" (the plain network).
+    pub extrapolation: Extrapolation,
     /// "network" | "jacobian-oracle" | "broyden" | "dynamic-broyden" | "p-ibvs".
     pub controller: ControllerKind,
     /// Plant config the calibrated controllers (jacobian-oracle, p-ibvs) read; "" = none.
@@ -318,6 +323,7 @@ impl Default for RawMapping {
         Self {
             weights: WeightsSource::Builtin,
             cancel_bias: true,
+            extrapolation: Extrapolation::default(),
             controller: ControllerKind::Network,
             oracle_plant: String::new(),
             broyden_step: b.step,

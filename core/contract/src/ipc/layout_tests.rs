@@ -89,7 +89,7 @@ pub(super) fn layouts() -> Vec<Layout> {
             time_ns, rt_flags, rt_priority, rt_cpu, trigger, dropped, frame_interval_us,
             camera_latency_us, freshness_limit_us, prediction_sigma, feature_noise,
             rejected_by_reason, bridging, hand_source, unit_scale, hand_state_age_us, hand_states,
-            hand_rejected_by_reason, dr_drift, feature_drift, drift_flags, reserved6),
+            hand_rejected_by_reason, dr_drift, feature_drift, drift_flags, extrapolating),
         layout!(HandState, true; seq, vel_time_ns, pos_time_ns, vel, pos, valid, reserved),
         layout!(Response, true; result, reserved, status),
         layout!(PlantLatency, true; seq, start_time_ns, end_time_ns, count, len, reserved, data),

@@ -16,7 +16,7 @@ pub use ports::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 6;
+pub const CONTRACT_VERSION: u32 = 7;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -475,8 +475,35 @@ pub struct Status {
     pub feature_drift: f64,
     /// A bit set of [`drift_flags`].
     pub drift_flags: u32,
-    /// Zero; reserved.
-    pub reserved6: u32,
+    /// Which inputs of the network lay outside its training range at the last tracked cycle
+    /// (contract 7; a reserved 0 in contract 6): a bit set of [`extrapolating`]. 0 when not
+    /// tracking or with another controller.
+    pub extrapolating: u32,
+}
+
+/// Bits of [`Status::extrapolating`] (contract 7): the network's inputs outside the box it was
+/// trained on (`docs/method.md` §4, "Beyond the training range").
+pub mod extrapolating {
+    /// Bit i (0 ≤ i < 9) is input i: x, y, z (the feature), u, v, w (its velocity), Δu, Δv, Δw
+    /// (the planned feature acceleration).
+    pub const INPUT_NAMES: [&str; 9] = ["x", "y", "z", "u", "v", "w", "du", "dv", "dw"];
+    /// The feature s (bits 0–2): the loop is tracking a target or an object position the network
+    /// never saw.
+    pub const FEATURE: u32 = 0b111;
+    /// The weights carry no training range, so whether the network extrapolates is unknown.
+    pub const RANGE_UNKNOWN: u32 = 1 << 9;
+
+    /// The set bits' names, joined by `,` ("" for none).
+    pub fn describe(bits: u32) -> String {
+        if bits & RANGE_UNKNOWN != 0 {
+            return "unknown (the weights record no training range)".into();
+        }
+        let names: Vec<&str> = (0..9)
+            .filter(|i| bits & (1 << i) != 0)
+            .map(|i| INPUT_NAMES[i])
+            .collect();
+        names.join(",")
+    }
 }
 
 /// Values of [`Status::hand_source`] (contract 6): where the hand velocity comes from.

@@ -31,7 +31,7 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, Status, Tick, CONTRACT_VER
 /// recording of 5 holds [`STATUS_V5_SIZE`]-byte `Status` payloads, read the same way (its
 /// `reserved5`, now `hand_source`, was 0: dead reckoning, which it was). The `hand_state`
 /// stream itself is not recorded.
-pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6];
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7];
 
 /// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
 pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us);
@@ -284,7 +284,7 @@ le_struct!(Status {
     dr_drift,
     feature_drift,
     drift_flags,
-    reserved6,
+    extrapolating,
 });
 le_struct!(GroundTruth {
     step,

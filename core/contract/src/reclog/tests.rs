@@ -69,7 +69,7 @@ fn items() -> Vec<Item> {
         dr_drift: 48.0,
         feature_drift: 49.0,
         drift_flags: 3,
-        reserved6: 0,
+        extrapolating: 0,
     };
     let g = GroundTruth {
         step: 1,

@@ -32,6 +32,12 @@ pub trait InverseMapping {
     fn feedforward(&self) -> bool {
         true
     }
+
+    /// Which inputs of the last [`Self::map`] lay outside the range the mapping knows
+    /// (`Status::extrapolating`); 0 for a mapping valid everywhere.
+    fn outside(&self) -> u32 {
+        0
+    }
 }
 
 /// What the controller knows at a new tracked frame, for [`InverseMapping::observe`].
@@ -56,6 +62,11 @@ pub struct Observation {
 impl InverseMapping for Mlp {
     #[inline]
     fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
-        self.forward(s, v, dv)
+        self.evaluate(s, v, dv)
+    }
+
+    #[inline]
+    fn outside(&self) -> u32 {
+        Mlp::outside(self)
     }
 }

@@ -109,6 +109,8 @@ pub struct MappingSettings {
     pub rls: RlsParams,
     /// P-IBVS.
     pub p_ibvs: PIbvsParams,
+    /// The network outside its training range (`mapping.extrapolation`).
+    pub extrapolation: crate::network::Extrapolation,
 }
 
 impl Default for MappingSettings {
@@ -119,6 +121,7 @@ impl Default for MappingSettings {
             broyden: BroydenParams::default(),
             rls: RlsParams::default(),
             p_ibvs: PIbvsParams::default(),
+            extrapolation: crate::network::Extrapolation::default(),
         }
     }
 }
@@ -176,7 +179,7 @@ impl InverseMapping for Mapping {
     #[inline]
     fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
         match self {
-            Self::Network(n) => n.forward(s, v, dv),
+            Self::Network(n) => n.evaluate(s, v, dv),
             Self::Calibrated(o) => o.accel(s, v, dv),
             Self::Broyden(b) => b.map(dv),
             Self::DynamicBroyden(d) => d.map(dv),
@@ -197,6 +200,14 @@ impl InverseMapping for Mapping {
     #[inline]
     fn has_bias(&self) -> bool {
         matches!(self, Self::Network(_))
+    }
+
+    #[inline]
+    fn outside(&self) -> u32 {
+        match self {
+            Self::Network(n) => n.outside(),
+            _ => 0,
+        }
     }
 
     #[inline]

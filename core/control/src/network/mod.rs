@@ -11,7 +11,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
+mod range;
 mod weights;
+pub use range::{Extrapolation, TrainingRange, RANGE_UNKNOWN};
 pub use weights::{TrainingInfo, WeightsError, WeightsFile};
 
 /// Network input width: s (3), V (3), ΔV (3).
@@ -89,6 +91,12 @@ pub struct Mlp {
     pub b2: DVector<f64>,
     /// Provenance.
     pub training: TrainingInfo,
+    /// The box of inputs trained on (`None` for weights written before it was recorded).
+    pub range: Option<TrainingRange>,
+    /// What [`Mlp::evaluate`] does outside [`Mlp::range`].
+    extrapolation: Extrapolation,
+    /// Inputs of the last [`Mlp::evaluate`] outside the range ([`Mlp::outside`]).
+    outside: u32,
     x: DVector<f64>,
     h: DVector<f64>,
     y: DVector<f64>,
@@ -118,6 +126,9 @@ impl Mlp {
             w2,
             b2,
             training: TrainingInfo::default(),
+            range: None,
+            extrapolation: Extrapolation::default(),
+            outside: 0,
             x: DVector::zeros(INPUTS),
             h: DVector::zeros(hidden),
             y: DVector::zeros(OUTPUTS),

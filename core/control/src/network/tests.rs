@@ -94,3 +94,54 @@ fn weights_json_numbers_parse_exactly() {
         assert_eq!(back.to_bits(), v.to_bits(), "{text} round trip");
     }
 }
+
+#[test]
+fn the_training_range_round_trips_and_old_files_have_none() {
+    let mut m = tiny();
+    let old = serde_json::to_string(&m.to_document()).unwrap();
+    assert!(!old.contains("training_range"), "absent when unknown");
+    assert_eq!(Mlp::from_json(&old, "old.json").unwrap().range, None);
+    let mut r = TrainingRange {
+        min: [-1.0; INPUTS],
+        max: [1.0; INPUTS],
+    };
+    r.min[2] = 0.05;
+    m.range = Some(r);
+    let text = serde_json::to_string(&m.to_document()).unwrap();
+    assert_eq!(Mlp::from_json(&text, "new.json").unwrap().range, Some(r));
+}
+
+#[test]
+fn a_bad_training_range_is_refused_naming_the_field() {
+    let mut doc = tiny().to_document();
+    let mut r = TrainingRange {
+        min: [-1.0; INPUTS],
+        max: [1.0; INPUTS],
+    };
+    r.min[2] = 0.05;
+    r.max[7] = -2.0;
+    doc.training_range = Some(r);
+    let e = Mlp::from_document(&doc, "w.json").unwrap_err().to_string();
+    assert!(
+        e.contains("w.json") && e.contains("training_range[7]") && e.contains("min is above max"),
+        "{e}"
+    );
+    let text = serde_json::to_string(&tiny().to_document())
+        .unwrap()
+        .replace(
+            "\"training\":",
+            "\"training_range\":{\"min\":[0],\"max\":[1]},\"training\":",
+        );
+    let e = Mlp::from_json(&text, "short.json").unwrap_err().to_string();
+    assert!(e.contains("short.json") && e.contains("malformed"), "{e}");
+}
+
+#[test]
+fn the_builtin_weights_record_their_training_range() {
+    let text = include_str!("../../../../config/weights/default.json");
+    let m = Mlp::from_json(text, "default.json").unwrap();
+    let r = m
+        .range
+        .expect("config/weights/default.json records its range");
+    assert!(r.min[2] > 0.0 && r.min[2] < 0.1 && r.max[2] > 0.1, "{r:?}");
+}

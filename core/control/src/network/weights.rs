@@ -102,6 +102,11 @@ pub struct WeightsFile {
     /// Provenance.
     #[serde(default)]
     pub training: TrainingInfo,
+    /// The box of inputs the network was trained on (`docs/method.md` §4, "Beyond the training
+    /// range"). Absent in files written before it was recorded: the daemon then cannot tell
+    /// when it extrapolates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training_range: Option<TrainingRange>,
 }
 
 fn check_vec(file: &str, field: &str, v: &[f64], len: usize) -> Result<(), WeightsError> {
@@ -221,6 +226,12 @@ impl Mlp {
             DVector::from_column_slice(&doc.b2),
         );
         mlp.training = doc.training.clone();
+        if let Some(r) = &doc.training_range {
+            if let Some((i, reason)) = r.problem() {
+                return Err(inv(&format!("training_range[{i}]"), reason.into()));
+            }
+            mlp.range = Some(*r);
+        }
         Ok(mlp)
     }
 
@@ -266,6 +277,7 @@ impl Mlp {
             w2: rows(&self.w2),
             b2: self.b2.iter().copied().collect(),
             training: self.training.clone(),
+            training_range: self.range,
         }
     }
 
