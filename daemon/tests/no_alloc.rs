@@ -162,7 +162,14 @@ impl Plant {
         FeatureSample {
             seq,
             capture_time_ns: capture,
-            feature: [0.01 * ph.sin(), 0.005 * ph.cos(), 0.1 + 0.001 * ph.sin()],
+            // Slowly out of the builtin network's training range and back (z 0.083–0.133,
+            // x from −0.19; ph runs 0–10 in 10 s), so that its extrapolation runs too: x to
+            // −0.3 for ph in 0–π, z to 0.16 near ph = 2, to 0.04 near ph = 6.
+            feature: [
+                0.01 * ph.sin() - 0.3 * ph.sin().max(0.0),
+                0.005 * ph.cos(),
+                0.1 + 0.001 * ph.sin() + 0.06 * (0.8 * ph).sin(),
+            ],
             valid: validity::VALID,
             reserved: 0,
         }

@@ -347,9 +347,11 @@ fn bad_files_give_errors_naming_file_offset_and_reason() {
     v[12] = 2;
     let e = err(&v);
     assert!(e.contains("contract version 2"), "{e}");
+    // The first version after this build's is refused.
+    let next = (CONTRACT_VERSION + 1) as u8;
     let mut v = full.clone();
-    v[12] = 7;
-    assert!(err(&v).contains("contract version 7"));
+    v[12] = next;
+    assert!(err(&v).contains(&format!("contract version {next}")));
     // Version 3 recorded the same payload layouts (4 changed only the latency reports).
     let mut v = full.clone();
     v[12] = 3;
