@@ -116,17 +116,6 @@ fn nested(e: ConfigError, file: &str, section: &str) -> ConfigError {
     }
 }
 
-fn absolute(p: &str) -> String {
-    let path = Path::new(p);
-    if path.is_absolute() {
-        p.to_string()
-    } else {
-        std::env::current_dir()
-            .map(|d| d.join(path).display().to_string())
-            .unwrap_or_else(|_| p.to_string())
-    }
-}
-
 impl Scenario {
     /// Loads and validates a scenario file. `controller` replaces `daemon.mapping.controller`
     /// (for `scenario compare`); `plant_file` is where the runner will write the plant config,
@@ -184,18 +173,15 @@ impl Scenario {
             .plant
             .validate(file)
             .map_err(|e| nested(e, file, "plant"))?;
-        // The daemon: the controller override, the oracle's plant file, absolute paths.
+        // The daemon: the controller override and the oracle's plant file. Paths stay as written:
+        // the daemon runs in the runner's working directory, so a relative path means the same
+        // to both, and the configuration written beside the results names no checkout.
         if let Some(k) = controller {
             raw.daemon.mapping.controller = k;
         }
         let kind = raw.daemon.mapping.controller;
         if kind.calibrated() && raw.daemon.mapping.oracle_plant.is_empty() {
             raw.daemon.mapping.oracle_plant = plant_file.display().to_string();
-        } else if !raw.daemon.mapping.oracle_plant.is_empty() {
-            raw.daemon.mapping.oracle_plant = absolute(&raw.daemon.mapping.oracle_plant);
-        }
-        if let WeightsSource::File(p) = &mut raw.daemon.mapping.weights {
-            *p = PathBuf::from(absolute(&p.to_string_lossy()));
         }
         let daemon = raw
             .daemon
