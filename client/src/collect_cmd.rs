@@ -281,6 +281,24 @@ pub fn run(conn_args: &ConnArgs, args: &CollectArgs) -> anyhow::Result<()> {
             break;
         }
         if last_report.elapsed() >= Duration::from_secs(1) {
+            // The daemon ends a run by itself when the features show that dead reckoning
+            // drifts (rest reason `drift`, docs/method.md "Drift without hand state"): end here
+            // too, at once, with the reason, instead of waiting for the stall timeout.
+            if last_sample.elapsed() >= Duration::from_millis(500) {
+                if let Ok(r) = conn.request(Request::default()) {
+                    if r.status.rest_reason == handeye_contract::ipc::rest_reason::DRIFT {
+                        failure = Some(anyhow!(
+                            "the daemon stopped the collect run after {} of {requested} samples: \
+                             without a hand state, the features show that its dead reckoning \
+                             drifts ({:.1} mm/s, above hand_state.drift_limit); publish the \
+                             hand state, or see docs/plant.md on following the commands",
+                            instants.len(),
+                            r.status.feature_drift * 1e3
+                        ));
+                        break;
+                    }
+                }
+            }
             eprintln!(
                 "collect: {}/{} samples, {:.0} s",
                 instants.len(),

@@ -155,7 +155,16 @@ impl<M: InverseMapping> Controller<M> {
             max_z: p.max_z,
             future_tolerance_ns: 1_000_000,
         };
-        let hand = HandSource::new(p.hand.clone());
+        let mut hand = HandSource::new(p.hand.clone());
+        // The drift check's regressors are scaled by the collect box; its noise floor is in
+        // feature units (docs/method.md, "Drift without hand state").
+        let d = crate::hand::FeatureDriftParams::default();
+        hand.set_feature_drift(crate::hand::FeatureDriftParams {
+            half_extent: p.collect.half_extent,
+            speed_scale: p.collect.max_speed,
+            noise_floor: d.noise_floor * p.unit_scale,
+            ..d
+        });
         Self {
             gen: VelocityGenerator::new(p.generator),
             gate: FrameGate::new(gate),
@@ -195,6 +204,11 @@ impl<M: InverseMapping> Controller<M> {
             rejected: 0,
             faults: 0,
         }
+    }
+
+    /// The hand's state source (measured or dead-reckoned) and its drift checks.
+    pub fn hand(&self) -> &HandSource {
+        &self.hand
     }
 
     /// True when a mapping is loaded (tracking possible).
@@ -580,7 +594,9 @@ impl<M: InverseMapping> Controller<M> {
             // Without hand state, the features reveal whether dead reckoning drifts
             // (docs/method.md, "Drift without hand state").
             let q = self.history.at(capture);
-            if self.collect.is_some() && self.hand.collect_frame(capture, s, q) {
+            let noise = self.filter.noise();
+            let noise = noise[0].max(noise[1]).max(noise[2]);
+            if self.collect.is_some() && self.hand.collect_frame(capture, s, q, noise) {
                 self.collect = None;
                 return self.rest(rest_reason::DRIFT);
             }

@@ -23,15 +23,14 @@ pub struct RawHandState {
     /// The free dead-reckoning estimate is re-anchored to the measurement this often; the
     /// drift reported is the largest over one window, ms.
     pub drift_window_ms: f64,
-    /// Drift above this is flagged, and (from the features, without hand state) stops a collect
-    /// run, m/s.
+    /// Drift above this is flagged, and (from the features, without hand state, when also
+    /// significant) stops a collect run, m/s.
     pub drift_limit: f64,
-    /// The drift the features reveal must stay above the limit this long before a collect run
-    /// is stopped, ms.
+    /// The drift the features reveal must stay above the limit (and significant) this long
+    /// before a collect run is stopped, ms.
     pub drift_hold_ms: f64,
     /// Stop a collect run when, without hand state, the features show that dead reckoning
-    /// drifts (experimental: off by default, the estimate's false drift is not yet below the
-    /// default limit everywhere in the box).
+    /// drifts (on by default; false: only report it).
     pub stop_collect_on_drift: bool,
 }
 
@@ -45,7 +44,7 @@ impl Default for RawHandState {
             drift_window_ms: 1000.0,
             drift_limit: 0.005,
             drift_hold_ms: 300.0,
-            stop_collect_on_drift: false,
+            stop_collect_on_drift: true,
         }
     }
 }

@@ -119,7 +119,7 @@ fn hand_state_keys_parse_and_scale() {
     assert_eq!(c.hand.drift_hold_ns, 100_000_000);
     assert_eq!(c.hand.max_accel, c.max_accel);
     let d = DaemonConfig::load(None, &IpcOverrides::default()).unwrap();
-    assert!(d.hand.enabled && !d.hand.stop_collect_on_drift);
+    assert!(d.hand.enabled && d.hand.stop_collect_on_drift);
     assert_eq!(d.hand.gate.max_age_ns, 20_000_000);
     let e = load("[hand_state]\nmax_age_ms = 0.5\n")
         .unwrap_err()

@@ -156,6 +156,17 @@ impl HandSource {
         &self.p
     }
 
+    /// Sets the feature-drift estimator's parameters (the collect box's scales); the fit
+    /// starts over.
+    pub fn set_feature_drift(&mut self, p: FeatureDriftParams) {
+        self.feature_drift = FeatureDrift::new(p);
+    }
+
+    /// The feature-drift estimator.
+    pub fn feature_drift(&self) -> &FeatureDrift {
+        &self.feature_drift
+    }
+
     /// Offers the newest hand state received; it is gated in the next [`Self::update`]. Ignored
     /// when the hand state is disabled.
     pub fn offer(&mut self, h: &HandState) {
@@ -317,18 +328,19 @@ impl HandSource {
     }
 
     /// While collecting: a valid frame `s` captured at `t_ns`, the dead-reckoned hand position
-    /// `q` at that instant. Fed to the feature-drift fit while the hand is dead-reckoned (with a
-    /// fresh measurement there is no drift to find). Returns true when the collect run must stop
-    /// for drift: `hand_state.stop_collect_on_drift`, and the drift above
-    /// `hand_state.drift_limit` for `hand_state.drift_hold_ms`.
-    pub fn collect_frame(&mut self, t_ns: u64, s: V3, q: V3) -> bool {
+    /// `q` at that instant, the feature noise `noise` known to the caller (standard deviation).
+    /// Fed to the feature-drift fit while the hand is dead-reckoned (with a fresh measurement
+    /// there is no drift to find). Returns true when the collect run must stop for drift:
+    /// `hand_state.stop_collect_on_drift`, and the drift above `hand_state.drift_limit` and
+    /// significant ([`FeatureDrift::drifting`]) for `hand_state.drift_hold_ms`.
+    pub fn collect_frame(&mut self, t_ns: u64, s: V3, q: V3, noise: f64) -> bool {
         if self.measured() {
             self.feature_drift.reset();
             self.drift_above_since = None;
             return false;
         }
-        self.feature_drift.frame(t_ns, s, q);
-        if self.feature_drift.speed() > self.p.drift_limit {
+        self.feature_drift.frame(t_ns, s, q, noise);
+        if self.feature_drift.drifting(self.p.drift_limit) {
             let since = *self.drift_above_since.get_or_insert(t_ns);
             if self.p.stop_collect_on_drift && t_ns.saturating_sub(since) >= self.p.drift_hold_ns {
                 self.collect_stopped = true;
@@ -381,7 +393,7 @@ impl HandSource {
         st.hand_rejected_by_reason = self.rejections;
         st.dr_drift = self.drift;
         st.feature_drift = self.feature_drift.speed();
-        if self.drift > self.p.drift_limit || st.feature_drift > self.p.drift_limit {
+        if self.drift > self.p.drift_limit || self.feature_drift.drifting(self.p.drift_limit) {
             st.drift_flags |= drift_flags::DRIFTING;
         }
         if self.collect_stopped {

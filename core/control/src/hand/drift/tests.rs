@@ -11,7 +11,7 @@ const MS: u64 = 1_000_000;
 /// Runs `secs` of exploration at 1 kHz with 100 Hz frames (noise `noise`, deterministic), the
 /// true hand velocity being the dead-reckoned one minus `offset(t)`. Returns the estimates at
 /// each frame after `from_s`, with their times.
-fn run(secs: f64, noise: f64, offset: impl Fn(f64) -> V3) -> Vec<(f64, Option<V3>)> {
+fn run(secs: f64, noise: f64, offset: impl Fn(f64) -> V3) -> Vec<(f64, Option<V3>, bool)> {
     let r = mount_rotation(30.0, 20.0, 0.0);
     let p = rotate(&r, [0.0, 0.0, 1.0]);
     let q = add(p, [0.0, 0.1, 0.0]);
@@ -27,7 +27,10 @@ fn run(secs: f64, noise: f64, offset: impl Fn(f64) -> V3) -> Vec<(f64, Option<V3
         },
         7,
     );
-    let mut d = FeatureDrift::new(FeatureDriftParams::default());
+    let mut d = FeatureDrift::new(FeatureDriftParams {
+        half_extent: 0.15,
+        ..FeatureDriftParams::default()
+    });
     let (mut dr_pos, mut true_pos) = ([0.0; 3], [0.0; 3]);
     let mut rng = 12345u64;
     let mut gauss = || {
@@ -59,56 +62,64 @@ fn run(secs: f64, noise: f64, offset: impl Fn(f64) -> V3) -> Vec<(f64, Option<V3
                 f[1] + noise * gauss(),
                 f[2] + noise * gauss(),
             ];
-            d.frame(k * MS, f, dr_pos);
-            out.push((t, d.estimate()));
+            d.frame(k * MS, f, dr_pos, noise);
+            out.push((t, d.estimate(), d.drifting(0.005)));
         }
     }
     out
 }
 
-fn largest_after(est: &[(f64, Option<V3>)], from_s: f64) -> f64 {
+fn largest_after(est: &[(f64, Option<V3>, bool)], from_s: f64) -> f64 {
     est.iter()
-        .filter(|(t, _)| *t >= from_s)
-        .map(|(_, e)| e.map_or(0.0, norm))
+        .filter(|(t, _, _)| *t >= from_s)
+        .map(|(_, e, _)| e.map_or(0.0, norm))
         .fold(0.0, f64::max)
 }
 
 #[test]
 fn an_arm_that_follows_the_commands_shows_no_drift() {
-    let est = run(20.0, 1e-4, |_| [0.0; 3]);
-    assert!(est.iter().any(|(_, e)| e.is_some()), "J identified");
-    let worst = largest_after(&est, 3.0);
-    eprintln!("ideal arm: largest drift estimate after 3 s {worst} m/s");
-    // Measured: 8.4 mm/s (the interaction matrix changes across the box, which the affine
-    // model absorbs only in part): the reason the stop is off by default.
-    assert!(worst < 0.012, "false drift {worst} m/s");
+    let est = run(60.0, 1e-4, |_| [0.0; 3]);
+    let first = est.iter().position(|(_, e, _)| e.is_some());
+    assert!(first.is_some(), "the model is identified");
+    let worst = largest_after(&est, 0.0);
+    let flagged = est.iter().filter(|(_, _, d)| *d).count();
+    eprintln!(
+        "ideal arm: estimate from {:.2} s, largest {worst} m/s, {flagged} frames significant, \
+         largest after 10 s {}",
+        est[first.unwrap()].0,
+        largest_after(&est, 10.0)
+    );
+    // Never significant. The estimate itself exceeds the 5 mm/s limit at times (measured: up to
+    // 7.9 mm/s with this camera's 1e-4 noise), which is why the stop needs the test too.
+    assert_eq!(flagged, 0, "a false drift");
+    assert!(worst < 0.02, "false drift {worst} m/s");
 }
 
 #[test]
-fn a_velocity_offset_after_a_gap_is_seen_but_not_yet_within_a_second() {
-    // 40 mm/s off for good after 5 s (issue 12's plant that braked harder than assumed).
+fn a_velocity_offset_after_a_gap_is_seen_within_a_second() {
+    // 40 mm/s off for good after 12 s (issue 12's plant that braked harder than assumed).
     let off = [0.03, -0.02, 0.0162];
-    let est = run(12.0, 1e-4, |t| if t >= 5.0 { off } else { [0.0; 3] });
-    let before = largest_after(
-        &est[..est.iter().position(|(t, _)| *t >= 5.0).unwrap()],
-        3.0,
+    let start = 12.0;
+    let est = run(20.0, 1e-4, |t| if t >= start { off } else { [0.0; 3] });
+    assert!(
+        est.iter()
+            .filter(|(t, _, _)| *t < start)
+            .all(|(_, _, d)| !d),
+        "no drift before the offset"
     );
+    assert!(est.iter().any(|(t, e, _)| *t < start && e.is_some()));
     let first = est
         .iter()
-        .find(|(t, e)| *t >= 5.0 && e.is_some_and(|e| norm(e) > 2.0 * before.max(0.005)))
-        .map(|(t, _)| t - 5.0)
+        .find(|(t, _, d)| *t >= start && *d)
+        .map(|(t, _, _)| t - start)
         .expect("the offset is seen");
-    let (_, last) = est.last().unwrap();
-    let e = last.unwrap();
-    eprintln!(
-        "offset {off:?}: largest before {before} m/s, above twice that {first} s after it \
-         began, estimate at the end {e:?}"
-    );
-    // Measured: 2.7 s, and 65 % of the offset at the end (issue 12 asks for 1 s: not met yet,
-    // docs/method.md "Drift without hand state").
-    assert!(first < 4.0, "seen {first} s after it began");
+    // One second in, while the hand is still near the box the model was fitted in.
+    let (_, at, _) = est.iter().find(|(t, _, _)| *t >= start + 1.0).unwrap();
+    let e = at.unwrap();
+    eprintln!("offset {off:?}: significant {first} s after it began, estimate 1 s in {e:?}");
+    assert!(first < 1.0, "seen {first} s after it began");
     assert!(
-        norm(sub(e, off)) < 0.5 * norm(off),
+        norm(sub(e, off)) < 0.25 * norm(off),
         "estimate {e:?}, true {off:?}"
     );
 }
