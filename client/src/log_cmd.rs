@@ -295,6 +295,12 @@ pub fn summarise(file: &Path) -> anyhow::Result<Summary> {
                 st.received(rec.recv_time_ns);
                 st.seq(t.step);
             }
+            Item::HandState(h) => {
+                // Listed only when recorded (recordings before session 7 have none).
+                let st = s.streams.entry(name.into()).or_default();
+                st.received(rec.recv_time_ns);
+                st.seq(h.seq);
+            }
             Item::End(_) => {}
         }
     }

@@ -1,5 +1,5 @@
-//! `handeyectl record`: records the `features`, `commands`, `status`, `ground_truth` and
-//! `lockstep_tick` streams of one prefix, with their receipt times, into a recording log
+//! `handeyectl record`: records the `features`, `commands`, `status`, `ground_truth`,
+//! `lockstep_tick` and `hand_state` streams of one prefix, with their receipt times, into a recording log
 //! (`handeye_contract::reclog`, format in `docs/ipc.md`).
 //!
 //! Two threads: this one owns the iceoryx2 ports and polls every subscriber about every
@@ -16,7 +16,7 @@
 use anyhow::{anyhow, bail, Context};
 use handeye_contract::clock::monotonic_ns;
 use handeye_contract::ipc::{
-    self, qos, service, Command, FeatureSample, GroundTruth, IoxService, Status, Tick,
+    self, qos, service, Command, FeatureSample, GroundTruth, HandState, IoxService, Status, Tick,
 };
 use handeye_contract::reclog::{self, Header, Item, LogWriter, Record};
 use iceoryx2::port::subscriber::Subscriber;
@@ -98,6 +98,7 @@ pub fn run(conn: &ConnArgs, args: &RecordArgs) -> anyhow::Result<()> {
     let status = subscriber::<Status>(&node, &settings, service::STATUS)?;
     let truth = subscriber::<GroundTruth>(&node, &settings, service::GROUND_TRUTH)?;
     let ticks = subscriber::<Tick>(&node, &settings, service::LOCKSTEP_TICK)?;
+    let hands = subscriber::<HandState>(&node, &settings, service::HAND_STATE)?;
 
     let start_ns = monotonic_ns();
     let writer = LogWriter::create(&args.out, &Header::new(&settings.service_prefix, start_ns))?;
@@ -110,7 +111,7 @@ pub fn run(conn: &ConnArgs, args: &RecordArgs) -> anyhow::Result<()> {
     );
     let start = Instant::now();
     let end = args.duration.map(Duration::from_secs_f64);
-    let mut counts = [0u64; 5];
+    let mut counts = [0u64; 6];
     let mut last_report = Instant::now();
     let mut failure = None;
     while !handeye_contract::shutdown::requested() && end.is_none_or(|e| start.elapsed() < e) {
@@ -118,7 +119,8 @@ pub fn run(conn: &ConnArgs, args: &RecordArgs) -> anyhow::Result<()> {
             .and_then(|_| drain(&commands, Item::Command, &mut out, &mut counts[1]))
             .and_then(|_| drain(&status, Item::Status, &mut out, &mut counts[2]))
             .and_then(|_| drain(&truth, Item::GroundTruth, &mut out, &mut counts[3]))
-            .and_then(|_| drain(&ticks, Item::Tick, &mut out, &mut counts[4]));
+            .and_then(|_| drain(&ticks, Item::Tick, &mut out, &mut counts[4]))
+            .and_then(|_| drain(&hands, Item::HandState, &mut out, &mut counts[5]));
         if let Err(e) = r {
             failure = Some(e);
             break;
@@ -148,7 +150,7 @@ pub fn run(conn: &ConnArgs, args: &RecordArgs) -> anyhow::Result<()> {
     let secs = start.elapsed().as_secs_f64();
     println!(
         "recorded {:.1} s into {}: features {}, commands {}, status {}, ground_truth {}, \
-         lockstep_tick {}; {} records dropped by the recorder; {} bytes",
+         lockstep_tick {}, hand_state {}; {} records dropped by the recorder; {} bytes",
         secs,
         args.out.display(),
         counts[0],
@@ -156,6 +158,7 @@ pub fn run(conn: &ConnArgs, args: &RecordArgs) -> anyhow::Result<()> {
         counts[2],
         counts[3],
         counts[4],
+        counts[5],
         dropped,
         stats.bytes
     );

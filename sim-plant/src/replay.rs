@@ -10,7 +10,8 @@
 //!   time, and compares every command it answers with the recorded one, field by field and
 //!   floats bitwise. For each recorded command, in seq order: set the recorded target through
 //!   the control service if it differs from the one in force; publish the feature sample the
-//!   recorded cycle read (`input_seq`), if any; publish `Tick { step: i, time_ns:
+//!   recorded cycle read (`input_seq`), if any, and the recorded hand state it read, if any
+//!   ([`Session::hand_states`]); publish `Tick { step: i, time_ns:
 //!   send_time_ns }`; wait for the daemon's command with that `send_time_ns` (resending the
 //!   tick every 50 ms of wall time, giving up after 10 s) and compare.
 //!
@@ -21,8 +22,8 @@
 use anyhow::{anyhow, bail, Context, Result};
 use handeye_contract::clock::monotonic_ns;
 use handeye_contract::ipc::{
-    self, qos, result, service, Command, CommandMode, FeatureSample, GroundTruth, IpcSettings,
-    Request, RequestKind, Response, Tick, CONTRACT_VERSION,
+    self, qos, result, service, Command, CommandMode, FeatureSample, GroundTruth, HandState,
+    IpcSettings, Request, RequestKind, Response, Tick, CONTRACT_VERSION,
 };
 use handeye_contract::lockstep::{Backoff, RESEND_NS};
 use handeye_contract::reclog::{self, Item, Recording};
@@ -41,6 +42,13 @@ pub struct Session {
     pub commands: Vec<Command>,
     /// For each command, the feature sample its cycle read (`input_seq`), if any.
     pub inputs: Vec<Option<FeatureSample>>,
+    /// For each command, the hand state its cycle read, if a new one: the newest recorded
+    /// state measured at or before the cycle's clock reading (`send_time_ns`) and not given to
+    /// an earlier cycle. Exact for a lockstep recording (the plant publishes the state of step
+    /// k, stamped with its time, before the tick of step k); in real time a state published
+    /// within microseconds of a cycle's read may be given to the cycle after the one that read
+    /// it.
+    pub hand_states: Vec<Option<HandState>>,
     /// Commands after the session (a later daemon run), not replayed.
     pub later: usize,
 }
@@ -127,9 +135,32 @@ pub fn lockstep_session(rec: &Recording, file: &Path) -> Result<Session> {
             .or_else(|| cands.iter().min_by_key(|s| s.capture_time_ns));
         inputs.push(pick.copied());
     }
+    // The hand states (recorded since session 7), in measurement order.
+    let mut hands: Vec<HandState> = rec
+        .records
+        .iter()
+        .filter_map(|r| match r.item {
+            Item::HandState(h) => Some(h),
+            _ => None,
+        })
+        .collect();
+    hands.sort_by_key(|h| (h.vel_time_ns.max(h.pos_time_ns), h.seq));
+    let mut hand_states = Vec::with_capacity(commands.len());
+    let mut next = 0usize;
+    for c in &commands {
+        let mut newest = None;
+        while next < hands.len()
+            && hands[next].vel_time_ns.max(hands[next].pos_time_ns) <= c.send_time_ns
+        {
+            newest = Some(hands[next]);
+            next += 1;
+        }
+        hand_states.push(newest);
+    }
     Ok(Session {
         commands,
         inputs,
+        hand_states,
         later,
     })
 }
@@ -252,6 +283,13 @@ pub fn run_lockstep(
         .publisher_builder()
         .create()
         .context("cannot create the features publisher")?;
+    let hand_svc =
+        ipc::open_stream::<HandState>(&node, settings, service::HAND_STATE, qos::LATEST_BUFFER)?;
+    let hand_pub = hand_svc
+        .publisher_builder()
+        .create()
+        .context("cannot create the hand-state publisher")?;
+    let with_hand = session.hand_states.iter().any(Option::is_some);
     let tick_svc =
         ipc::open_stream::<Tick>(&node, settings, service::LOCKSTEP_TICK, qos::LATEST_BUFFER)?;
     let tick_pub = tick_svc
@@ -298,12 +336,19 @@ pub fn run_lockstep(
     let mut backoff = Backoff::new();
     while features_svc.dynamic_config().number_of_subscribers() == 0
         || tick_svc.dynamic_config().number_of_subscribers() == 0
+        || (with_hand && hand_svc.dynamic_config().number_of_subscribers() == 0)
     {
         if monotonic_ns() - t0 > timeout_ns {
             bail!(
                 "the daemon under prefix {prefix:?} did not subscribe to features and \
-                 lockstep_tick within {} s: is it running with servo.trigger = \"lockstep\"?",
-                ANSWER_TIMEOUT.as_secs()
+                 lockstep_tick{} within {} s: is it running with servo.trigger = \"lockstep\"{}?",
+                if with_hand { " and hand_state" } else { "" },
+                ANSWER_TIMEOUT.as_secs(),
+                if with_hand {
+                    " and hand_state.enable (the recording holds hand states)"
+                } else {
+                    ""
+                }
             );
         }
         backoff.snooze();
@@ -339,7 +384,13 @@ pub fn run_lockstep(
         target_requests: 0,
         later: session.later,
     };
-    for (i, (want, input)) in session.commands.iter().zip(&session.inputs).enumerate() {
+    for (i, ((want, input), hand)) in session
+        .commands
+        .iter()
+        .zip(&session.inputs)
+        .zip(&session.hand_states)
+        .enumerate()
+    {
         if stop.load(Ordering::Relaxed) {
             bail!("interrupted after {} of {n} commands", out.replayed);
         }
@@ -382,6 +433,12 @@ pub fn run_lockstep(
             feature_pub
                 .send_copy(*f)
                 .context("cannot publish a feature sample")?;
+        }
+        // (2b) The hand state it read, if a new one.
+        if let Some(h) = hand {
+            hand_pub
+                .send_copy(*h)
+                .context("cannot publish a hand state")?;
         }
         // (3) The tick, (4) its answer.
         let tick = Tick {

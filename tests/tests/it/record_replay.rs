@@ -418,3 +418,77 @@ fn a_realtime_replay_feeds_a_daemon_fresh_features() {
     assert!(p50 > 0.0 && p50 < 50.0, "feature age p50 {p50} ms");
     assert_eq!(u(&r["status"]["rejected_features"]), 0, "{r}");
 }
+
+/// The goal arm of issue 12 (gain error, lag, 500 Hz, newest), which publishes its hand state
+/// (the default), starting off target.
+const PLANT_HAND: &str = "[object]\ninitial_offset = [0.03, -0.02, 0.02]\n\n[arm]\n\
+     velocity_lag_ms = 10.0\naccel_gain_error = 0.1\nbraking_accel = 3.0\n\
+     control_rate_hz = 500.0\ncommand_rule = \"newest\"\n";
+
+/// A controller whose commands depend on the hand's state directly (the Broyden estimator
+/// pairs feature changes with the hand's displacement), so that a replay without the recorded
+/// hand state could not reproduce them.
+const DAEMON_HAND: &str = "[servo]\nrate_hz = 1000.0\n\n[mapping]\ncontroller = \"broyden\"\n";
+const DAEMON_HAND_LOCKSTEP: &str =
+    "[servo]\nrate_hz = 1000.0\ntrigger = \"lockstep\"\n\n[mapping]\ncontroller = \"broyden\"\n";
+
+/// Records a real-time session of the goal arm with its hand state under `daemon`, and replays
+/// it in lockstep into a fresh daemon with `daemon_lockstep`.
+fn hand_state_session_replays_exactly(name: &str, daemon_cfg: &str, daemon_lockstep: &str) {
+    let mut inst = Instance::new(name);
+    let file = inst.dir.join("session.hel");
+    let rec = start_recorder(&mut inst, &file, &[]);
+    let daemon = inst.start_daemon(daemon_cfg, &[]);
+    let plant = inst.start_plant(PLANT_HAND);
+    inst.wait_status("plant connected", Duration::from_secs(30), |s| {
+        s["plant_connected"] == true
+    });
+    ctl_ok(&inst, &["target", "0", "0", "0.1"]);
+    std::thread::sleep(Duration::from_millis(2000));
+    // The daemon uses the measured hand state (docs/ipc.md §4.6).
+    let st = ctl_ok(&inst, &["status"]);
+    assert!(st.contains("hand velocity    measured"), "{st}");
+    ctl_ok(&inst, &["target", "0.02", "-0.01", "0.1"]);
+    std::thread::sleep(Duration::from_millis(2000));
+    stop(&mut inst, rec, "the recorder");
+    stop(&mut inst, plant, "the plant");
+    stop(&mut inst, daemon, "the daemon");
+
+    let s = summary(&inst, &file);
+    let c = &s["streams"]["commands"];
+    let n = u(&c["count"]);
+    assert_eq!(u(&c["lost"]), 0, "{c}");
+    let h = &s["streams"]["hand_state"];
+    assert!(u(&h["count"]) > 3000, "about 4 s at 1 kHz: {h}");
+    assert_eq!(u(&h["lost"]), 0, "{h}");
+
+    let mut ls = Instance::new(&format!("{name}-ls"));
+    ls.start_daemon(daemon_lockstep, &[]);
+    let (code, out, err) = run_bounded(
+        &ls,
+        "sim-plant",
+        &["replay", &file.display().to_string(), "--lockstep"],
+        Duration::from_secs(300),
+    );
+    assert!(
+        out.contains(&format!("replayed {n} commands: {n} identical")),
+        "exit {code}\nstdout: {out}\nstderr: {err}"
+    );
+    assert_eq!(code, 0, "stderr: {err}");
+}
+
+#[test]
+fn a_session_with_hand_state_is_recorded_and_replayed_exactly_in_lockstep() {
+    // The network controller: its commands hardly depend on V (docs/results.md, "Real arms"),
+    // so this checks the recording and replay of the hand-state stream (lossless, replayed
+    // without disturbing the commands) more than its effect.
+    hand_state_session_replays_exactly("recrep-hand", DAEMON, DAEMON_LOCKSTEP);
+}
+
+#[test]
+#[ignore = "not exact yet: measured 1255 of 4032 commands identical, first difference at seq \
+            1256 (a real-time cycle may read a hand state published microseconds after the \
+            one its time stamp matches; the command does not say which state it read)"]
+fn a_broyden_session_with_hand_state_is_replayed_exactly_in_lockstep() {
+    hand_state_session_replays_exactly("recrep-hand-b", DAEMON_HAND, DAEMON_HAND_LOCKSTEP);
+}

@@ -1,6 +1,6 @@
 //! The recording log: the compact, versioned binary file that `handeyectl record` writes and
 //! `handeyectl log` and `sim-plant replay` read. It holds the wire payloads of the `features`,
-//! `commands`, `status`, `ground_truth` and `lockstep_tick` streams, each with the recorder's
+//! `commands`, `status`, `ground_truth`, `lockstep_tick` and `hand_state` streams, each with the recorder's
 //! receipt time, so that a session can be summarised, plotted and replayed into a fresh daemon.
 //!
 //! The format (specified in `docs/ipc.md`, "Recording log format"):
@@ -21,7 +21,7 @@
 //! Not on the real-time path: the writer allocates and does file I/O, on its own thread
 //! ([`spawn_writer`]) so that the thread receiving from iceoryx2 never waits on the disk.
 
-use crate::ipc::{Command, FeatureSample, GroundTruth, Status, Tick, CONTRACT_VERSION};
+use crate::ipc::{Command, FeatureSample, GroundTruth, HandState, Status, Tick, CONTRACT_VERSION};
 
 /// Wire contract versions whose recorded payloads (`FeatureSample`, `Command`, `Status`,
 /// `GroundTruth`, `Tick`) have this build's layouts, and which the reader therefore accepts:
@@ -30,7 +30,8 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, Status, Tick, CONTRACT_VER
 /// bytes), read with the new fields zero; version 6 appended the hand-state fields, so a
 /// recording of 5 holds [`STATUS_V5_SIZE`]-byte `Status` payloads, read the same way (its
 /// `reserved5`, now `hand_source`, was 0: dead reckoning, which it was). The `hand_state`
-/// stream itself is not recorded.
+/// stream is recorded since format kind 7 ([`kind::HAND_STATE`], additive: a recording without
+/// it reads as before, and a reader that does not know the kind skips its records).
 pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6];
 
 /// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
@@ -94,6 +95,9 @@ pub mod kind {
     pub const TICK: u32 = 5;
     /// The [`super::EndMark`] written last by a recorder that stopped cleanly.
     pub const END: u32 = 6;
+    /// A [`crate::ipc::HandState`] from `hand_state` (contract 6; recorded since session 7:
+    /// older recordings have none).
+    pub const HAND_STATE: u32 = 7;
 
     /// Short name used in summaries and JSON.
     pub fn name(k: u32) -> &'static str {
@@ -104,6 +108,7 @@ pub mod kind {
             GROUND_TRUTH => "ground_truth",
             TICK => "lockstep_tick",
             END => "end",
+            HAND_STATE => "hand_state",
             _ => "unknown",
         }
     }
@@ -139,6 +144,8 @@ pub enum Item {
     GroundTruth(GroundTruth),
     /// From `lockstep_tick`.
     Tick(Tick),
+    /// From `hand_state`.
+    HandState(HandState),
     /// The end mark.
     End(EndMark),
 }
@@ -297,6 +304,15 @@ le_struct!(GroundTruth {
     reserved,
 });
 le_struct!(Tick { step, time_ns });
+le_struct!(HandState {
+    seq,
+    vel_time_ns,
+    pos_time_ns,
+    vel,
+    pos,
+    valid,
+    reserved,
+});
 le_struct!(EndMark {
     end_time_ns,
     records,
@@ -337,6 +353,11 @@ pub fn known_kinds() -> Vec<KindInfo> {
         ),
         k(kind::TICK, size_of::<Tick>(), "handeye::Tick"),
         k(kind::END, size_of::<EndMark>(), "handeye::reclog::End"),
+        k(
+            kind::HAND_STATE,
+            size_of::<HandState>(),
+            "handeye::HandState",
+        ),
     ]
 }
 
@@ -348,6 +369,7 @@ fn payload_size(k: u32) -> Option<usize> {
         kind::GROUND_TRUTH => size_of::<GroundTruth>(),
         kind::TICK => size_of::<Tick>(),
         kind::END => size_of::<EndMark>(),
+        kind::HAND_STATE => size_of::<HandState>(),
         _ => return None,
     })
 }
@@ -361,6 +383,7 @@ impl Item {
             Item::Status(_) => kind::STATUS,
             Item::GroundTruth(_) => kind::GROUND_TRUTH,
             Item::Tick(_) => kind::TICK,
+            Item::HandState(_) => kind::HAND_STATE,
             Item::End(_) => kind::END,
         }
     }
@@ -377,6 +400,7 @@ impl Item {
             Item::Status(v) => v.put(b),
             Item::GroundTruth(v) => v.put(b),
             Item::Tick(v) => v.put(b),
+            Item::HandState(v) => v.put(b),
             Item::End(v) => v.put(b),
         }
     }
@@ -395,6 +419,7 @@ impl Item {
             }
             kind::GROUND_TRUTH => Item::GroundTruth(Le::get(b)),
             kind::TICK => Item::Tick(Le::get(b)),
+            kind::HAND_STATE => Item::HandState(Le::get(b)),
             kind::END => Item::End(Le::get(b)),
             _ => return None,
         })
