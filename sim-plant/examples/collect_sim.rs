@@ -70,7 +70,6 @@ fn main() -> anyhow::Result<()> {
              feature_drift,sd,chi2,flags,mode,reason"
         )?;
     }
-    let mut seq = 0u64;
     for k in 0..end_step {
         let t = step_time_ns(k, period);
         if k == start_step {
@@ -81,7 +80,7 @@ fn main() -> anyhow::Result<()> {
         }
         let f = newest.take();
         let out = ctl.tick(t, f.as_ref());
-        seq += 1;
+        let seq = k + 1;
         let cmd = Command {
             seq,
             feature_seq: out.feature_seq,
@@ -97,8 +96,8 @@ fn main() -> anyhow::Result<()> {
         };
         let st = ctl.status();
         if k >= start_step {
-            for i in 0..3 {
-                q_dr[i] += st.hand_vel_estimate[i] * dt;
+            for (q, v) in q_dr.iter_mut().zip(st.hand_vel_estimate) {
+                *q += v * dt;
             }
         }
         let gt = plant.step(&At(t), Some(&cmd));

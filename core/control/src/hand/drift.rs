@@ -217,7 +217,7 @@ impl FeatureDrift {
         }
         let t = self.recent.map(|(t, _)| t as f64);
         let mean = (t[3] - t[0]) / 3.0;
-        if !(mean > 0.0) || (1..4).any(|i| ((t[i] - t[i - 1]) - mean).abs() > 0.1 * mean) {
+        if mean <= 0.0 || (1..4).any(|i| ((t[i] - t[i - 1]) - mean).abs() > 0.1 * mean) {
             return None;
         }
         let f = self.recent.map(|(_, s)| s);
