@@ -41,6 +41,7 @@ STRESS=${STRESS:---cpu 2 --cpu-method all --vm 1 --vm-bytes 64M}
 HMAX_US=100000
 # shellcheck source=bench/lib.sh
 . bench/lib.sh
+bench_machine
 bench_need cyclictest stress-ng taskset python3
 bench_build
 results="$bench_work/results.jsonl"

@@ -46,6 +46,7 @@ PRIORITY_POLL=${PRIORITY_POLL:-80}
 PLANT_PRIORITY=${PLANT_PRIORITY:-70}
 # shellcheck source=bench/lib.sh
 . bench/lib.sh
+bench_machine
 bench_need taskset chrt python3
 bench_build
 results="$bench_work/results.jsonl"

@@ -1,5 +1,36 @@
-# Shared helpers of bench/cyclictest.sh, bench/frame_e2e.sh and bench/rate_sweep.sh (sourced,
-# not run). Every run gets a private service prefix and iceoryx2 root under one work directory,
+# Shared helpers of the bench/ scripts (sourced, not run).
+#
+# bench_machine: every bench/ script prints this line first, so that figures from two machines
+# are never compared by mistake: the CPU model, its vector extensions (those the network's
+# passes can use, and the rest of the SIMD family for reference), the kernel, the network path
+# the binaries will take (HANDEYE_SIMD, docs/performance.md), the CPU count and the load.
+bench_machine() {
+    local model fms flags ext f
+    model=$(awk -F': *' '/^model name/ {print $2; exit}' /proc/cpuinfo 2>/dev/null || true)
+    [ -n "$model" ] || model=$(lscpu 2>/dev/null | awk -F': +' '/^Model name/ {print $2; exit}' || true)
+    # Virtual machines often hide the marketing name ("Intel(R) Xeon(R) Processor"): add the
+    # family, model and stepping numbers, which name the microarchitecture.
+    fms=$(awk -F': *' '/^cpu family/ {f=$2} /^model\t/ {m=$2} /^stepping/ {s=$2; exit} END {if (f != "") printf "family %s model %s stepping %s", f, m, s}' /proc/cpuinfo 2>/dev/null || true)
+    [ -z "$fms" ] || model="$model, $fms"
+    flags=$(awk -F': *' '/^(flags|Features)/ {print $2; exit}' /proc/cpuinfo 2>/dev/null || true)
+    ext=""
+    for f in sse2 sse4_2 avx avx2 fma avx512f avx512dq avx512bw avx512vl asimd sve sve2; do
+        case " $flags " in *" $f "*) ext="$ext $f" ;; esac
+    done
+    printf '# machine: %s; vector extensions:%s; kernel %s %s (%s); %s CPUs; HANDEYE_SIMD=%s; load average %s; %s\n' \
+        "${model:-unknown CPU}" "${ext:- none found}" "$(uname -s)" "$(uname -r)" "$(uname -m)" \
+        "$(nproc)" "${HANDEYE_SIMD:-auto}" "$(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null || echo '?')" \
+        "$(date -u +%Y-%m-%dT%H:%M:%SZ)"
+}
+
+# With BENCH_MACHINE_ONLY=1 sourcing stops here (scripts with their own work directory and
+# clean-up take only bench_machine).
+if [ -n "${BENCH_MACHINE_ONLY:-}" ]; then
+    return 0
+fi
+
+# The runner helpers of bench/cyclictest.sh, bench/frame_e2e.sh and bench/rate_sweep.sh. Every
+# run gets a private service prefix and iceoryx2 root under one work directory,
 # removed on exit together with every process the script started.
 #
 # Environment: TARGET_DIR (default: target) is where the binaries are built and taken from

@@ -16,6 +16,9 @@
 # ITERATIONS (20000), TARGET_DIR (target), NO_BUILD, KEEP (a directory to keep the files in).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=bench/lib.sh
+BENCH_MACHINE_ONLY=1 . bench/lib.sh
+bench_machine
 SAMPLES=${SAMPLES:-3061}
 ITERATIONS=${ITERATIONS:-20000}
 TARGET_DIR=${TARGET_DIR:-target}

@@ -25,6 +25,9 @@
 # rises at every one-second sample) and that the sample queue reports no drops beyond its bound.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=bench/lib.sh
+BENCH_MACHINE_ONLY=1 . bench/lib.sh
+bench_machine
 duration=60
 prio=80
 cpu=1

@@ -25,6 +25,7 @@ CPU=${CPU:-1}
 STRESS=${STRESS:-}
 # shellcheck source=bench/lib.sh
 . bench/lib.sh
+bench_machine
 bench_need python3
 [ -z "$STRESS" ] || bench_need stress-ng
 bench_build

@@ -12,6 +12,9 @@
 # built with cargo unless NO_BUILD=1). Needs root or CAP_IPC_LOCK for the locked figure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=bench/lib.sh
+BENCH_MACHINE_ONLY=1 . bench/lib.sh
+bench_machine
 TARGET_DIR=${TARGET_DIR:-target}
 settle=3
 unlocked=0

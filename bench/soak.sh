@@ -18,6 +18,9 @@
 # Runs on a private service prefix and iceoryx2 root; stops both processes on exit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=bench/lib.sh
+BENCH_MACHINE_ONLY=1 . bench/lib.sh
+bench_machine
 duration=3600
 every=10
 slack_kb=1024

@@ -5,9 +5,17 @@
 # Prints wall times (median of REPEATS runs each, default 3) and the speed ratio.
 # TARGET_DIR (default: target) is the cargo target directory the trainer is built into and run
 # from; the venv defaults to $TARGET_DIR/bench-venv. THREADS (default "1 2"): PyTorch thread
-# counts to run; OUR_THREADS (default "1 2"): handeyectl train --threads counts.
+# counts to run; OUR_THREADS (default "1 2"): handeyectl train --threads counts. HANDEYE_SIMD
+# (default auto) forces the trainer's code path, e.g. avx2 on an AVX-512 CPU.
+# After the ratios it prints the trainer's FLOP rate against the limit: the FLOP of its
+# loss-and-gradient passes (evaluations x FLOP per pass, as handeyectl train reports them)
+# over its median wall time, as a fraction of one core's peak for the vector width it used,
+# measured by bench/peak_flops.c (independent FMA chains, best of 60 short runs).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=bench/lib.sh
+BENCH_MACHINE_ONLY=1 . bench/lib.sh
+bench_machine
 SAMPLES=${1:-config/weights/default-samples.csv}
 HIDDEN=${2:-40}
 ITERS=${3:-20000}
@@ -24,7 +32,8 @@ median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
 # Our trainer at each of OUR_THREADS (default "1 2"; the weights are the same for every count),
 # PyTorch at each of THREADS; every ratio is PyTorch's median over ours at the same count, and
 # the best against the best.
-declare -A ours_med
+declare -A ours_med gflop
+simd_path=""
 for threads in ${OUR_THREADS:-1 2}; do
   ours=()
   for _ in $(seq "$REPEATS"); do
@@ -40,6 +49,10 @@ for threads in ${OUR_THREADS:-1 2}; do
   ours_med[$threads]=$(printf '%s\n' "${ours[@]}" | median)
   echo "handeye (L-BFGS, $threads thread(s)): median ${ours_med[$threads]} s"
   cat "$TARGET_DIR/bench-train.txt"
+  # "passes:         N loss-and-gradient evaluations of M MFLOP each, PATH path"
+  read -r evals mflop path < <(awk '/^passes:/ {print $2, $7, $10}' "$TARGET_DIR/bench-train.txt")
+  gflop[$threads]=$(echo "$evals * $mflop / 1000" | bc -l)
+  simd_path=$path
 done
 declare -A torch_med
 for threads in ${THREADS:-1 2}; do
@@ -61,3 +74,16 @@ for threads in "${!torch_med[@]}"; do
 done
 bt=$(best "${torch_med[@]}"); bo=$(best "${ours_med[@]}")
 printf 'best against best: pytorch %.2f s / handeye %.2f s = %.2fx (goal >= 5x)\n' "$bt" "$bo" "$(echo "$bt / $bo" | bc -l)"
+# The FLOP limit (single-threaded runs only: the peak is one core's).
+if [ -n "${ours_med[1]:-}" ] && command -v gcc >/dev/null; then
+  gcc -O2 -o "$TARGET_DIR/peak_flops" bench/peak_flops.c
+  peak=$("$TARGET_DIR/peak_flops" | awk -v p="$simd_path" '$1 == p {print $3}')
+  if [ -n "$peak" ]; then
+    rate=$(echo "${gflop[1]} / ${ours_med[1]}" | bc -l)
+    printf 'FLOP limit, 1 thread, %s path: %.1f GFLOP in %.2f s = %.2f GFLOP/s of a measured peak %.1f GFLOP/s (%.0f %%); the limit would be %.2f s\n' \
+      "$simd_path" "${gflop[1]}" "${ours_med[1]}" "$rate" "$peak" "$(echo "100 * $rate / $peak" | bc -l)" \
+      "$(echo "${gflop[1]} / $peak" | bc -l)"
+  else
+    echo "FLOP limit: no measured peak for the $simd_path path (bench/peak_flops.c measures avx512 and avx2)"
+  fi
+fi

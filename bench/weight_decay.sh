@@ -16,6 +16,9 @@
 # TARGET_DIR (target), NO_BUILD.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=bench/lib.sh
+BENCH_MACHINE_ONLY=1 . bench/lib.sh
+bench_machine
 LAMBDAS=${LAMBDAS:-0 1e-4 1e-3}
 HIDDEN=${HIDDEN:-16}
 ITERATIONS=${ITERATIONS:-2000}

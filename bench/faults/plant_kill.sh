@@ -11,6 +11,9 @@
 # Each test has its own hang guards; the whole run is bounded by `timeout`.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+# shellcheck source=bench/lib.sh
+BENCH_MACHINE_ONLY=1 . bench/lib.sh
+bench_machine
 n="${1:-50}"
 cargo build --release --workspace --quiet
 start=$(date +%s)

@@ -113,6 +113,12 @@ fn print_summary(args: &TrainArgs, total: usize, r: &TrainReport, secs: f64) {
         r.iterations_run, args.iterations, r.optimizer, args.hidden, args.weight_decay
     );
     println!(
+        "passes:         {} loss-and-gradient evaluations of {:.2} MFLOP each, {} path",
+        r.evaluations,
+        r.flops_per_evaluation as f64 * 1e-6,
+        r.simd
+    );
+    println!(
         "final MSE:      train {:.4e}, validation {:.4e} (normalised units)",
         r.train_mse, r.validation_mse
     );

@@ -2,7 +2,9 @@
 //! velocity generator, and one whole in-process controller cycle with a new frame.
 //!
 //! Run: `cargo bench -p handeyed --bench hot_path`. Results and the goal they are held to
-//! (inference ≤ 300 ns, compute p99 ≤ 2 µs) are in docs/performance.md.
+//! (inference ≤ 300 ns, compute p99 ≤ 2 µs) are in docs/performance.md. The comparison with
+//! tract is `bench/inference.sh` (a crate of its own, so that tract is not built with the
+//! project's tests).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use handeye_config::daemon::DaemonConfig;
@@ -10,7 +12,7 @@ use handeye_config::IpcOverrides;
 use handeye_contract::ipc::{validity, FeatureSample};
 use handeye_control::controller::{Controller, ControllerParams};
 use handeye_control::generator::{GeneratorParams, VelocityGenerator};
-use handeye_control::network::Mlp;
+use handeye_control::network::{Mlp, Simd};
 use std::hint::black_box;
 use std::path::Path;
 
@@ -34,19 +36,32 @@ fn random_mlp(hidden: usize) -> Mlp {
 
 fn inference(c: &mut Criterion) {
     let mut g = c.benchmark_group("inference");
-    for (name, mut net) in [
+    for (name, net) in [
         ("9-40-3", weights("default.json")),
         ("9-16-3", random_mlp(16)),
     ] {
-        g.bench_function(name, |b| {
-            b.iter(|| {
-                net.forward(
-                    black_box([0.01, -0.02, 0.1]),
-                    black_box([0.001, 0.002, -0.0001]),
-                    black_box([0.1, -0.05, 0.01]),
-                )
-            })
-        });
+        // `9-40-3` is the path the daemon runs (HANDEYE_SIMD or the widest this CPU has);
+        // `9-40-3/<path>` forces each path this CPU runs, e.g. `avx2` on an AVX-512 machine.
+        let paths = std::iter::once(None).chain(Simd::all_supported().map(Some));
+        for path in paths {
+            let mut net = net.clone();
+            let id = match path {
+                None => format!("{name}"),
+                Some(p) => {
+                    net.set_simd(p).expect("a supported path");
+                    format!("{name}/{p}")
+                }
+            };
+            g.bench_function(id, |b| {
+                b.iter(|| {
+                    net.forward(
+                        black_box([0.01, -0.02, 0.1]),
+                        black_box([0.001, 0.002, -0.0001]),
+                        black_box([0.1, -0.05, 0.01]),
+                    )
+                })
+            });
+        }
     }
     g.finish();
 }

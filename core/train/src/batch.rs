@@ -5,9 +5,11 @@
 
 use super::Normalisation;
 use crate::samples::Sample;
-use handeye_control::network::fast_tanh as tanh;
-use handeye_control::network::{INPUTS, OUTPUTS};
-use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
+use handeye_control::network::lanes::{tanh, Lanes, Pair};
+#[cfg(target_arch = "x86_64")]
+use handeye_control::network::lanes::{Avx2, Avx512};
+use handeye_control::network::{Simd, INPUTS, OUTPUTS};
+use nalgebra::DMatrixView;
 
 /// Parameter vector layout: `[W1a | W2aᵀ]`, both column-major, where
 /// `W1a = [W1 b1]` is H × (9 + 1) and `W2aᵀ = [W2 b2]ᵀ` is (H + 1) × 3. With a row of ones
@@ -47,173 +49,274 @@ pub(super) fn weight_penalty(theta: &[f64], h: usize, lambda: f64) -> f64 {
     0.5 * lambda * weight_indices(h).map(|i| theta[i] * theta[i]).sum::<f64>()
 }
 
-/// One normalised data set (samples are columns) with every work buffer of the passes.
+/// Samples are padded to a multiple of this (the widest path's lanes).
+const PAD: usize = 8;
+
+/// One normalised data set, stored sample-minor (for each input, output and hidden unit, its
+/// values over the samples are contiguous), with every work buffer of the passes.
+///
+/// Both passes are vectorised across samples, [`Lanes::N`] at a time, so every operation runs
+/// full width whatever H is: the forward pass computes, per block of samples, every hidden
+/// unit's pre-activation (9 multiply-adds with broadcast weights), its `tanh` and its share of
+/// the three outputs, with the block's inputs and outputs held in registers; the backward pass
+/// walks the hidden units and, for each, sweeps the samples with the unit's 13 gradient entries
+/// in register accumulators. Padding samples have zero inputs and a zero mask, so they add
+/// nothing to the loss or the gradient.
 pub(super) struct Batch {
     pub(super) hidden: usize,
-    /// (9 + 1) × N normalised inputs, last row ones.
-    x: DMatrix<f64>,
-    /// N × (9 + 1), the transpose of `x` (for the first-layer gradient).
-    xt: DMatrix<f64>,
-    /// N × 3 normalised targets.
-    t: DMatrix<f64>,
-    /// (H + 1) × N hidden activations, last row ones.
-    a: DMatrix<f64>,
-    /// N × 3 residuals (prediction − target); scaled to ∂loss/∂y by `backward`.
-    r: DMatrix<f64>,
-    /// H × N back-propagated pre-activation gradient.
-    dz: DMatrix<f64>,
+    /// Real samples.
+    n: usize,
+    /// Samples including padding, a multiple of [`PAD`].
+    np: usize,
+    /// 9 × np normalised inputs.
+    x: Vec<f64>,
+    /// 3 × np normalised targets.
+    t: Vec<f64>,
+    /// np: 1 for a real sample, 0 for padding.
+    mask: Vec<f64>,
+    /// H × np hidden activations of the last forward pass.
+    a: Vec<f64>,
+    /// 3 × np residuals (prediction − target, 0 for padding) of the last forward pass.
+    r: Vec<f64>,
+    /// The code path ([`Simd::selected`] when built).
+    simd: Simd,
 }
 
 impl Batch {
-    pub(super) fn new(set: &[&Sample], norm: &Normalisation, h: usize) -> Self {
+    pub(super) fn new(set: &[&Sample], norm: &Normalisation, h: usize, simd: Simd) -> Self {
         let n = set.len();
-        let mut x = DMatrix::from_element(INPUTS + 1, n, 1.0);
-        let mut t = DMatrix::zeros(n, OUTPUTS);
+        let np = n.div_ceil(PAD).max(1) * PAD;
+        let mut x = vec![0.0; INPUTS * np];
+        let mut t = vec![0.0; OUTPUTS * np];
+        let mut mask = vec![0.0; np];
         for (j, s) in set.iter().enumerate() {
             for i in 0..INPUTS {
-                x[(i, j)] = (s.input[i] - norm.in_mean[i]) / norm.in_scale[i];
+                x[i * np + j] = (s.input[i] - norm.in_mean[i]) / norm.in_scale[i];
             }
             for k in 0..OUTPUTS {
-                t[(j, k)] = (s.output[k] - norm.out_mean[k]) / norm.out_scale[k];
+                t[k * np + j] = (s.output[k] - norm.out_mean[k]) / norm.out_scale[k];
             }
+            mask[j] = 1.0;
         }
         Self {
             hidden: h,
-            xt: x.transpose(),
+            n,
+            np,
             x,
             t,
-            a: DMatrix::from_element(h + 1, n, 1.0),
-            r: DMatrix::zeros(n, OUTPUTS),
-            dz: DMatrix::zeros(h, n),
+            mask,
+            a: vec![0.0; h * np],
+            r: vec![0.0; OUTPUTS * np],
+            simd: if simd.supported() {
+                simd
+            } else {
+                Simd::Portable
+            },
         }
+    }
+
+    /// Real samples in this batch.
+    pub(super) fn len(&self) -> usize {
+        self.n
     }
 
     /// Forward pass over the whole batch; leaves activations and residuals, returns the MSE.
     pub(super) fn forward(&mut self, theta: &[f64]) -> f64 {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { self.forward_avx2(theta) };
+        match self.simd {
+            // SAFETY: `simd` is a path this CPU supports (checked in `new`).
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx512 => unsafe { self.forward_avx512(theta) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx2Fma => unsafe { self.forward_avx2(theta) },
+            // SAFETY: the aarch64 baseline has NEON and FMA; `Pair` needs nothing more.
+            #[cfg(target_arch = "aarch64")]
+            Simd::Neon => unsafe { self.forward_body::<Pair<true>>(theta) },
+            // SAFETY: `Pair<false>` needs no CPU feature.
+            _ => unsafe { self.forward_body::<Pair<false>>(theta) },
         }
-        self.forward_body(theta)
-    }
-
-    /// [`Batch::forward`] compiled for AVX2 (see [`Batch::value_grad_avx2`]).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn forward_avx2(&mut self, theta: &[f64]) -> f64 {
-        self.forward_body(theta)
-    }
-
-    #[inline(always)]
-    fn forward_body(&mut self, theta: &[f64]) -> f64 {
-        let h = self.hidden;
-        let (w1a, w2at) = layers(theta, h);
-        // Z = W1a · Xa into the first H rows of A (the ones row stays untouched).
-        self.a.rows_mut(0, h).gemm(1.0, &w1a, &self.x, 0.0);
-        for col in self.a.as_mut_slice().chunks_exact_mut(h + 1) {
-            for v in &mut col[..h] {
-                *v = tanh(*v);
-            }
-        }
-        // Yᵀ = Aaᵀ · W2aᵀ, then the residual.
-        self.r.gemm_tr(1.0, &self.a, &w2at, 0.0);
-        self.r -= &self.t;
-        self.r.norm_squared() / self.r.len() as f64
-    }
-
-    /// Gradient of the MSE of the last [`Batch::forward`] at the same `theta`, into `grad`.
-    #[inline(always)]
-    fn backward(&mut self, theta: &[f64], grad: &mut [f64]) {
-        let h = self.hidden;
-        let n = self.r.nrows();
-        self.r *= 2.0 / self.r.len() as f64;
-        let (g1, g2) = grad.split_at_mut(layer1_len(h));
-        // ∂/∂W2aᵀ = Aa · G.
-        DMatrixViewMut::from_slice(g2, h + 1, OUTPUTS).gemm(1.0, &self.a, &self.r, 0.0);
-        // dZ = (W2ᵀ · Gᵀ) ⊙ (1 − A²), fused per sample.
-        let w2 = &theta[layer1_len(h)..];
-        let (w2x, rest) = w2.split_at(h + 1);
-        let (w2y, w2z) = rest.split_at(h + 1);
-        let (w2x, w2y, w2z) = (&w2x[..h], &w2y[..h], &w2z[..h]);
-        let r = self.r.as_slice();
-        let (rx, rest) = r.split_at(n);
-        let (ry, rz) = rest.split_at(n);
-        let cols = self
-            .dz
-            .as_mut_slice()
-            .chunks_exact_mut(h)
-            .zip(self.a.as_slice().chunks_exact(h + 1));
-        for (j, (dz, a)) in cols.enumerate() {
-            let (gx, gy, gz) = (rx[j], ry[j], rz[j]);
-            let terms = dz.iter_mut().zip(&a[..h]).zip(w2x).zip(w2y).zip(w2z);
-            for ((((d, &a), &wx), &wy), &wz) in terms {
-                *d = (wx * gx + wy * gy + wz * gz) * (1.0 - a * a);
-            }
-        }
-        // ∂/∂W1a = dZ · Xaᵀ.
-        DMatrixViewMut::from_slice(g1, h, INPUTS + 1).gemm(1.0, &self.dz, &self.xt, 0.0);
     }
 
     /// Loss and gradient at `theta`.
     pub(super) fn value_grad(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
-        // Run-time dispatch exists only on x86-64; other targets (aarch64) run the body as
-        // compiled for their baseline (NEON is part of the aarch64 baseline).
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports AVX-512F (checked just above).
-                return unsafe { self.value_grad_avx512(theta, grad) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above).
-                return unsafe { self.value_grad_avx2(theta, grad) };
-            }
+        match self.simd {
+            // SAFETY: `simd` is a path this CPU supports (checked in `new`).
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx512 => unsafe { self.value_grad_avx512(theta, grad) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx2Fma => unsafe { self.value_grad_avx2(theta, grad) },
+            // SAFETY: the aarch64 baseline has NEON and FMA; `Pair` needs nothing more.
+            #[cfg(target_arch = "aarch64")]
+            Simd::Neon => unsafe { self.value_grad_body::<Pair<true>>(theta, grad) },
+            // SAFETY: `Pair<false>` needs no CPU feature.
+            _ => unsafe { self.value_grad_body::<Pair<false>>(theta, grad) },
         }
-        self.value_grad_body(theta, grad)
     }
 
-    /// [`Batch::value_grad`] compiled for AVX-512F: eight lanes for the `tanh` and the
-    /// element-wise loops (the division stays as costly per lane); same operations in the same
-    /// order, so bit-identical results (checked with `cmp` on the weights file: 14 % faster on
-    /// the development VM, 2.51 s against 2.91 s for 5000 iterations at the paper's scale).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn forward_avx512(&mut self, theta: &[f64]) -> f64 {
+        unsafe { self.forward_body::<Avx512>(theta) }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn forward_avx2(&mut self, theta: &[f64]) -> f64 {
+        unsafe { self.forward_body::<Avx2>(theta) }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
     unsafe fn value_grad_avx512(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
-        self.value_grad_body(theta, grad)
+        unsafe { self.value_grad_body::<Avx512>(theta, grad) }
     }
 
-    /// [`Batch::value_grad`] compiled for AVX2, chosen at run time. Two thirds of the training
-    /// time were the hidden layer's `tanh` and the element-wise loops around the matrix
-    /// products, which the x86-64 baseline build runs two lanes wide (SSE2); the products
-    /// themselves already dispatch at run time (matrixmultiply). The arithmetic is the same
-    /// IEEE operations in the same order (Rust never contracts `a * b + c` into an FMA), so the
-    /// results are bit-identical to the baseline build's; only the vector width differs.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     unsafe fn value_grad_avx2(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
-        self.value_grad_body(theta, grad)
+        unsafe { self.value_grad_body::<Avx2>(theta, grad) }
     }
 
+    /// # Safety
+    /// The CPU runs `V`'s features.
     #[inline(always)]
-    fn value_grad_body(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
-        let f = self.forward_body(theta);
+    unsafe fn value_grad_body<V: Lanes>(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
+        let f = unsafe { self.forward_body::<V>(theta) };
         if f.is_finite() {
-            self.backward(theta, grad);
+            unsafe { self.backward_body::<V>(theta, grad) };
         }
         f
     }
 
+    /// # Safety
+    /// The CPU runs `V`'s features.
+    #[inline(always)]
+    unsafe fn forward_body<V: Lanes>(&mut self, theta: &[f64]) -> f64 {
+        let (h, np) = (self.hidden, self.np);
+        assert!(theta.len() == parameter_count(h) && np % V::N == 0);
+        assert!(self.x.len() == INPUTS * np && self.a.len() == h * np);
+        assert!(self.t.len() == OUTPUTS * np && self.r.len() == OUTPUTS * np);
+        let (w1, w2) = theta.split_at(layer1_len(h));
+        let (x, t, m) = (self.x.as_ptr(), self.t.as_ptr(), self.mask.as_ptr());
+        let (a, r) = (self.a.as_mut_ptr(), self.r.as_mut_ptr());
+        // SAFETY (all pointer arithmetic below): b + V::N ≤ np, k < h, i < 9, o < 3, and the
+        // buffers hold 9, h and 3 rows of np values (asserted above); theta's indices are
+        // within its layout (`layers`).
+        unsafe {
+            let s = V::splat;
+            let mut loss = s(0.0);
+            let mut b = 0;
+            while b < np {
+                let mut xs = [s(0.0); INPUTS];
+                for (i, xi) in xs.iter_mut().enumerate() {
+                    *xi = V::load(x.add(i * np + b));
+                }
+                let mut y: [V; OUTPUTS] = std::array::from_fn(|o| s(w2[o * (h + 1) + h]));
+                for k in 0..h {
+                    let mut z = s(w1[INPUTS * h + k]);
+                    for (i, &xi) in xs.iter().enumerate() {
+                        z = s(w1[i * h + k]).madd(xi, z);
+                    }
+                    let ak = tanh(z);
+                    ak.store(a.add(k * np + b));
+                    for (o, yo) in y.iter_mut().enumerate() {
+                        *yo = s(w2[o * (h + 1) + k]).madd(ak, *yo);
+                    }
+                }
+                let mb = V::load(m.add(b));
+                for (o, yo) in y.iter().enumerate() {
+                    let d = yo.sub(V::load(t.add(o * np + b))).mul(mb);
+                    d.store(r.add(o * np + b));
+                    loss = d.madd(d, loss);
+                }
+                b += V::N;
+            }
+            loss.sum() / (self.n * OUTPUTS) as f64
+        }
+    }
+
+    /// Gradient of the MSE of the last forward pass at the same `theta`, into `grad`.
+    ///
+    /// # Safety
+    /// The CPU runs `V`'s features.
+    #[inline(always)]
+    unsafe fn backward_body<V: Lanes>(&mut self, theta: &[f64], grad: &mut [f64]) {
+        let (h, np) = (self.hidden, self.np);
+        let l1 = layer1_len(h);
+        assert!(theta.len() == parameter_count(h) && grad.len() == theta.len());
+        assert!(np % V::N == 0 && self.a.len() == h * np && self.r.len() == OUTPUTS * np);
+        let w2 = &theta[l1..];
+        let scale = 2.0 / (self.n * OUTPUTS) as f64;
+        let (x, a, r) = (self.x.as_ptr(), self.a.as_ptr(), self.r.as_ptr());
+        // SAFETY (all pointer arithmetic below): as in `forward_body`.
+        unsafe {
+            let s = V::splat;
+            // Output biases: the summed residuals.
+            for o in 0..OUTPUTS {
+                let mut acc = s(0.0);
+                let mut b = 0;
+                while b < np {
+                    acc = acc.add(V::load(r.add(o * np + b)));
+                    b += V::N;
+                }
+                grad[l1 + o * (h + 1) + h] = scale * acc.sum();
+            }
+            for k in 0..h {
+                let w: [V; OUTPUTS] = std::array::from_fn(|o| s(w2[o * (h + 1) + k]));
+                let mut g1 = [s(0.0); INPUTS + 1];
+                let mut g2 = [s(0.0); OUTPUTS];
+                let mut b = 0;
+                while b < np {
+                    let ak = V::load(a.add(k * np + b));
+                    let g: [V; OUTPUTS] = std::array::from_fn(|o| V::load(r.add(o * np + b)));
+                    for o in 0..OUTPUTS {
+                        g2[o] = g[o].madd(ak, g2[o]);
+                    }
+                    // dz = (W2ᵀ · g) ⊙ (1 − a²)
+                    let back = w[2].madd(g[2], w[1].madd(g[1], w[0].mul(g[0])));
+                    let dz = back.mul(s(1.0).sub(ak.mul(ak)));
+                    for i in 0..INPUTS {
+                        g1[i] = dz.madd(V::load(x.add(i * np + b)), g1[i]);
+                    }
+                    g1[INPUTS] = g1[INPUTS].add(dz);
+                    b += V::N;
+                }
+                for (i, gi) in g1.iter().enumerate() {
+                    grad[i * h + k] = scale * gi.sum();
+                }
+                for (o, go) in g2.iter().enumerate() {
+                    grad[l1 + o * (h + 1) + k] = scale * go.sum();
+                }
+            }
+        }
+    }
+
     /// Per-output RMS of the residuals of the last [`Batch::forward`], normalised units.
     pub(super) fn residual_rms(&self) -> [f64; OUTPUTS] {
-        let n = self.r.nrows() as f64;
-        let mut out = [0.0; OUTPUTS];
-        for (k, o) in out.iter_mut().enumerate() {
-            *o = (self.r.column(k).norm_squared() / n).sqrt();
-        }
-        out
+        let n = self.n as f64;
+        std::array::from_fn(|o| {
+            let r = &self.r[o * self.np..(o + 1) * self.np];
+            (r.iter().map(|v| v * v).sum::<f64>() / n).sqrt()
+        })
     }
 }
+
+/// Floating-point operations of one loss-and-gradient evaluation of [`Batch::value_grad`] over
+/// `n` samples with `h` hidden units, as the passes above execute them (a fused multiply-add
+/// counts 2; the comparisons, sign and exponent bit operations of the `tanh` count 0):
+/// per sample and hidden unit 24 in the forward products, [`TANH_FLOPS`] in the `tanh` and 33
+/// in the backward pass; per sample and output 4 in the residual and loss and 1 in the output
+/// bias gradient.
+pub fn pass_flops(n: usize, h: usize) -> u64 {
+    let (n, h) = (n as u64, h as u64);
+    n * h * (24 + TANH_FLOPS + 33) + n * OUTPUTS as u64 * 5
+}
+
+/// Floating-point operations of one `tanh` of [`tanh`] (see [`pass_flops`]): 1 multiply, 12
+/// fused multiply-adds, 3 multiplies, 4 adds or subtracts, 1 multiply by 2^k, 2 adds and a
+/// division.
+pub const TANH_FLOPS: u64 = 1 + 2 + 1 + 1 + 4 + 3 + 1 + 12 + 10 + 1 + 3;
 
 /// The training set as [`TRAIN_SHARDS`](super::TRAIN_SHARDS) contiguous shards (fewer when
 /// there are fewer samples), each a [`Batch`] with its own buffers and gradient. The loss is the
@@ -230,6 +333,8 @@ pub(super) struct Sharded {
     grads: Vec<Vec<f64>>,
     /// Threads evaluating the shards; None: the caller's thread only.
     pool: Option<rayon::ThreadPool>,
+    /// Evaluations so far ([`Sharded::value_grad`] calls).
+    pub(super) evaluations: usize,
 }
 
 impl Sharded {
@@ -241,16 +346,14 @@ impl Sharded {
         h: usize,
         shards: usize,
         threads: usize,
+        simd: Simd,
     ) -> Self {
         let n = set.len();
         let k = shards.clamp(1, n.max(1));
         let shards: Vec<Batch> = (0..k)
-            .map(|i| Batch::new(&set[i * n / k..(i + 1) * n / k], norm, h))
+            .map(|i| Batch::new(&set[i * n / k..(i + 1) * n / k], norm, h, simd))
             .collect();
-        let share = shards
-            .iter()
-            .map(|b| b.r.nrows() as f64 / n as f64)
-            .collect();
+        let share = shards.iter().map(|b| b.len() as f64 / n as f64).collect();
         let p = parameter_count(h);
         Self {
             hidden: h,
@@ -269,11 +372,13 @@ impl Sharded {
                 })
                 .flatten(),
             shards,
+            evaluations: 0,
         }
     }
 
     /// Training MSE and its gradient at `theta`.
     pub(super) fn value_grad(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
+        self.evaluations += 1;
         let run = |((b, g), v): ((&mut Batch, &mut Vec<f64>), &mut f64)| {
             *v = b.value_grad(theta, g);
         };

@@ -28,8 +28,9 @@
 //! costs ~2.5 GFLOP per iteration, whereas an L-BFGS iteration is a few MFLOP, so many more
 //! iterations are affordable and reach at least the same loss in practice.
 //!
-//! The forward and backward passes are nalgebra matrix products over the samples of a shard at
-//! once (samples are columns), into work buffers that are allocated once before the loop. The
+//! The forward and backward passes are hand-written loops vectorised across the samples of a
+//! shard (stored sample-minor), compiled for AVX-512, AVX2 + FMA and the baseline and chosen at
+//! run time ([`Simd::selected`]), into work buffers that are allocated once before the loop. The
 //! training set is cut into [`TRAIN_SHARDS`] contiguous shards, evaluated on up to
 //! [`TrainOptions::threads`] threads and combined in shard order, so that the result does not
 //! depend on the thread count; small shards also keep each pass's buffers in cache.
@@ -39,7 +40,8 @@
 
 use crate::samples::{Sample, HEADER};
 use batch::{layer1_len, layers, parameter_count, Batch, Sharded};
-use handeye_control::network::{Mlp, TrainingInfo, INPUTS, MAX_HIDDEN, OUTPUTS};
+pub use batch::{pass_flops, TANH_FLOPS};
+use handeye_control::network::{Mlp, Simd, SimdError, TrainingInfo, INPUTS, MAX_HIDDEN, OUTPUTS};
 use lbfgs::minimise;
 use nalgebra::{DMatrixViewMut, DVector};
 use rand::{Rng, SeedableRng};
@@ -130,6 +132,14 @@ pub struct TrainReport {
     pub validation_samples: usize,
     /// Optimiser name, [`OPTIMIZER_NAME`].
     pub optimizer: String,
+    /// Loss-and-gradient evaluations of the training set (every L-BFGS iteration makes one or
+    /// more, in its line search).
+    pub evaluations: usize,
+    /// Floating-point operations of one such evaluation, as the passes execute them
+    /// ([`pass_flops`]).
+    pub flops_per_evaluation: u64,
+    /// The code path of the passes ([`Simd::selected`]).
+    pub simd: Simd,
 }
 
 /// A progress report, delivered about every 1 % of the requested iterations and once for the
@@ -203,6 +213,10 @@ pub enum TrainError {
         /// "input" or "output".
         part: &'static str,
     },
+    /// The environment asks for a code path this CPU cannot run
+    /// ([`handeye_control::network::SIMD_ENV`]).
+    #[error("{0}")]
+    Simd(#[from] SimdError),
     /// A column's mean or standard deviation overflows (values of absurd magnitude).
     #[error("sample column {column}: mean or standard deviation is not finite (values too large)")]
     NonFiniteStatistics {
@@ -252,8 +266,9 @@ pub fn train(
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         t => t,
     };
-    let mut train_batch = Sharded::new(&train_set, &norm, h, TRAIN_SHARDS, threads);
-    let mut val_batch = Batch::new(&val_set, &norm, h);
+    let simd = Simd::selected()?;
+    let mut train_batch = Sharded::new(&train_set, &norm, h, TRAIN_SHARDS, threads, simd);
+    let mut val_batch = Batch::new(&val_set, &norm, h, simd);
 
     let mut theta = DVector::from_vec(initial_parameters(h, &mut rng));
     let (iterations_run, train_mse) =
@@ -286,6 +301,9 @@ pub fn train(
         train_samples: train_set.len(),
         validation_samples: val_set.len(),
         optimizer: OPTIMIZER_NAME.into(),
+        evaluations: train_batch.evaluations,
+        flops_per_evaluation: pass_flops(train_set.len(), h),
+        simd,
     };
     Ok((mlp, report))
 }

@@ -76,11 +76,17 @@ fn check_gradient(h: usize, n: usize) {
 }
 
 fn check_objective_gradient(h: usize, n: usize, lambda: f64) {
+    for simd in Simd::all_supported() {
+        check_objective_gradient_on(h, n, lambda, simd);
+    }
+}
+
+fn check_objective_gradient_on(h: usize, n: usize, lambda: f64, simd: Simd) {
     let samples = random_samples(n, 3, wiggly);
     let refs: Vec<&Sample> = samples.iter().collect();
     let norm = Normalisation::of(&refs);
     // Three shards on two threads: the gradient of the combined shards is checked too.
-    let mut batch = Sharded::new(&refs, &norm, h, 3, 2);
+    let mut batch = Sharded::new(&refs, &norm, h, 3, 2, simd);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let theta: Vec<f64> = (0..parameter_count(h))
         .map(|_| uniform_pm1(&mut rng))
@@ -100,7 +106,7 @@ fn check_objective_gradient(h: usize, n: usize, lambda: f64) {
         let err = (fd - grad[i]).abs();
         assert!(
             err <= 1e-7 * grad[i].abs().max(1e-2),
-            "H={h} λ={lambda} param {i}: analytic {} vs finite difference {fd}",
+            "{simd}: H={h} λ={lambda} param {i}: analytic {} vs finite difference {fd}",
             grad[i]
         );
     }
@@ -108,9 +114,68 @@ fn check_objective_gradient(h: usize, n: usize, lambda: f64) {
 
 #[test]
 fn gradient_matches_finite_differences() {
-    // H = 3 exercises nalgebra's small-matrix path, H = 7 the matrixmultiply path.
+    // Sample counts below, at and across the eight-sample padding; every path this CPU runs.
     check_gradient(3, 12);
     check_gradient(7, 20);
+    check_gradient(1, 10);
+    check_gradient(9, 30);
+}
+
+/// Every path computes the loss and gradient of a scalar reference (libm tanh, nested loops in
+/// index order) within rounding: 1e-13 relative to the loss, and to the largest gradient entry.
+#[test]
+fn every_path_matches_the_reference_pass() {
+    let (h, n) = (40, 203);
+    let samples = random_samples(n, 5, wiggly);
+    let refs: Vec<&Sample> = samples.iter().collect();
+    let norm = Normalisation::of(&refs);
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let theta: Vec<f64> = (0..parameter_count(h))
+        .map(|_| uniform_pm1(&mut rng))
+        .collect();
+    // The reference.
+    let (w1a, w2at) = layers(&theta, h);
+    let mut f_ref = 0.0;
+    let mut g_ref = vec![0.0; theta.len()];
+    let l1 = layer1_len(h);
+    let c = 2.0 / (3 * n) as f64;
+    for s in &samples {
+        let x: Vec<f64> = (0..INPUTS)
+            .map(|i| (s.input[i] - norm.in_mean[i]) / norm.in_scale[i])
+            .chain([1.0])
+            .collect();
+        let a: Vec<f64> = (0..h)
+            .map(|k| (0..=INPUTS).map(|i| w1a[(k, i)] * x[i]).sum::<f64>().tanh())
+            .chain([1.0])
+            .collect();
+        for o in 0..OUTPUTS {
+            let y: f64 = (0..=h).map(|k| w2at[(k, o)] * a[k]).sum();
+            let r = y - (s.output[o] - norm.out_mean[o]) / norm.out_scale[o];
+            f_ref += r * r / (3 * n) as f64;
+            for k in 0..=h {
+                g_ref[l1 + o * (h + 1) + k] += c * r * a[k];
+            }
+            for k in 0..h {
+                let dz = c * r * w2at[(k, o)] * (1.0 - a[k] * a[k]);
+                for i in 0..=INPUTS {
+                    g_ref[i * h + k] += dz * x[i];
+                }
+            }
+        }
+    }
+    let gmax = g_ref.iter().fold(0.0f64, |m, g| m.max(g.abs()));
+    for simd in Simd::all_supported() {
+        let mut batch = Sharded::new(&refs, &norm, h, 3, 1, simd);
+        let mut g = vec![0.0; theta.len()];
+        let f = batch.value_grad(&theta, &mut g);
+        assert!((f - f_ref).abs() <= 1e-13 * f_ref, "{simd}: {f} vs {f_ref}");
+        for (i, (a, b)) in g.iter().zip(&g_ref).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-13 * gmax,
+                "{simd}: entry {i}: {a} vs {b}"
+            );
+        }
+    }
 }
 
 #[test]

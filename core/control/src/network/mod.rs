@@ -1,8 +1,12 @@
 //! The learned inverse visual mapping of eq. (5): an MLP with 9 inputs (s, V, ΔV), `H` tanh hidden
 //! units and 3 linear outputs (ΔT_h), with input and output normalisation.
 //!
-//! Inference is allocation-free: [`Mlp::new`] sizes every buffer, [`Mlp::forward`] only writes
-//! into them (nalgebra `gemv` into preallocated vectors). The weights file format is JSON,
+//! Inference is allocation-free: [`Mlp::from_parts`] copies the weights into the layout the
+//! kernel wants (`kernel.rs`: per input a column of H weights padded to a multiple of eight,
+//! so the hidden layer, its `tanh` and the output layer run fused, eight hidden units at a
+//! time, in vector registers), and [`Mlp::forward`] only reads them. The kernel is compiled
+//! for AVX-512, for AVX2 + FMA and for the baseline, and chosen at run time ([`Simd`]); see
+//! docs/performance.md for the accuracy each path keeps. The weights file format is JSON,
 //! versioned, and validated on load; see `docs/method.md` ("Weights file").
 
 //!
@@ -11,7 +15,13 @@
 
 use nalgebra::{DMatrix, DVector};
 
+mod kernel;
+#[doc(hidden)]
+pub mod lanes;
+mod simd;
 mod weights;
+use kernel::Kernel;
+pub use simd::{Simd, SimdError, SIMD_ENV};
 pub use weights::{TrainingInfo, WeightsError, WeightsFile};
 
 /// Network input width: s (3), V (3), ΔV (3).
@@ -35,6 +45,31 @@ pub const MAX_HIDDEN: usize = 1024;
 /// there. NaN propagates; the sign (including −0) is restored with `copysign`.
 #[inline(always)]
 pub fn fast_tanh(x: f64) -> f64 {
+    tanh_impl::<false>(x)
+}
+
+/// [`fast_tanh`] with fused multiply-adds (one rounding per `a · b + c`): the same
+/// approximation, within the same few 1e-16 of `f64::tanh`, but not bit-identical to
+/// [`fast_tanh`]. Fast only where the target has FMA (compiled for AVX2 + FMA, AVX-512 or
+/// aarch64); elsewhere `f64::mul_add` is a slow library call.
+#[inline(always)]
+pub fn fast_tanh_fma(x: f64) -> f64 {
+    tanh_impl::<true>(x)
+}
+
+/// `a · b + c`, fused (one rounding) if `FMA`, else a multiply and an add (Rust never fuses
+/// these by itself, so the two are distinct, reproducible functions).
+#[inline(always)]
+pub(crate) fn madd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
+}
+
+#[inline(always)]
+fn tanh_impl<const FMA: bool>(x: f64) -> f64 {
     /// 1.5 · 2⁵²: adding it rounds to an integer held in the low mantissa bits.
     const SHIFT: f64 = 6_755_399_441_055_744.0;
     const LOG2_E: f64 = std::f64::consts::LOG2_E;
@@ -43,25 +78,26 @@ pub fn fast_tanh(x: f64) -> f64 {
     const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76); // 1.9082149292705877e-10
     let y = -2.0 * x.abs();
     let y = if y < -40.0 { -40.0 } else { y };
-    let kd = y * LOG2_E + SHIFT;
+    let kd = madd::<FMA>(y, LOG2_E, SHIFT);
     let bits = kd.to_bits();
     let k = kd - SHIFT;
-    let r = y - k * LN2_HI - k * LN2_LO;
+    // y − k·ln2_hi − k·ln2_lo (the first product is exact, so fusing changes only the second).
+    let r = madd::<FMA>(-k, LN2_LO, madd::<FMA>(-k, LN2_HI, y));
     // exp(r) = Σ cₙ rⁿ with cₙ = 1/n!, n ≤ 13 (truncation error < 5e-18 for |r| ≤ 0.35),
     // evaluated by Estrin's scheme: a short dependency chain keeps the vector units busy.
     let r2 = r * r;
     let r4 = r2 * r2;
     let r8 = r4 * r4;
     let q0 = 1.0 + r;
-    let q1 = 1.0 / 2.0 + r * (1.0 / 6.0);
-    let q2 = 1.0 / 24.0 + r * (1.0 / 120.0);
-    let q3 = 1.0 / 720.0 + r * (1.0 / 5_040.0);
-    let q4 = 1.0 / 40_320.0 + r * (1.0 / 362_880.0);
-    let q5 = 1.0 / 3_628_800.0 + r * (1.0 / 39_916_800.0);
-    let q6 = 1.0 / 479_001_600.0 + r * (1.0 / 6_227_020_800.0);
-    let t0 = (q0 + q1 * r2) + (q2 + q3 * r2) * r4;
-    let t1 = (q4 + q5 * r2) + q6 * r4;
-    let p = t0 + t1 * r8;
+    let q1 = madd::<FMA>(r, 1.0 / 6.0, 1.0 / 2.0);
+    let q2 = madd::<FMA>(r, 1.0 / 120.0, 1.0 / 24.0);
+    let q3 = madd::<FMA>(r, 1.0 / 5_040.0, 1.0 / 720.0);
+    let q4 = madd::<FMA>(r, 1.0 / 362_880.0, 1.0 / 40_320.0);
+    let q5 = madd::<FMA>(r, 1.0 / 39_916_800.0, 1.0 / 3_628_800.0);
+    let q6 = madd::<FMA>(r, 1.0 / 6_227_020_800.0, 1.0 / 479_001_600.0);
+    let t0 = madd::<FMA>(madd::<FMA>(q3, r2, q2), r4, madd::<FMA>(q1, r2, q0));
+    let t1 = madd::<FMA>(q6, r4, madd::<FMA>(q5, r2, q4));
+    let p = madd::<FMA>(t1, r8, t0);
     // 2^k: the low 12 bits of `bits` are k (two's complement), −58 ≤ k ≤ 0.
     let scale = f64::from_bits(bits.wrapping_add(1023) << 52);
     let e = p * scale;
@@ -69,6 +105,11 @@ pub fn fast_tanh(x: f64) -> f64 {
 }
 
 /// An MLP ready for allocation-free inference.
+///
+/// The public fields are the network as trained and written to the weights file. Inference
+/// does not read them: [`Mlp::from_parts`] copies them once into the layout the kernel wants
+/// (`kernel.rs`), so changing a field afterwards does not change [`Mlp::forward`]; build a new
+/// network instead.
 #[derive(Debug, Clone)]
 pub struct Mlp {
     /// Input mean.
@@ -89,13 +130,15 @@ pub struct Mlp {
     pub b2: DVector<f64>,
     /// Provenance.
     pub training: TrainingInfo,
-    x: DVector<f64>,
-    h: DVector<f64>,
-    y: DVector<f64>,
+    kernel: Kernel,
 }
 
 impl Mlp {
-    /// A network with the given parameters (all buffers allocated here, never in `forward`).
+    /// A network with the given parameters. Every buffer inference needs is allocated here,
+    /// never in `forward`. The code path is [`Simd::selected`] (the [`SIMD_ENV`] override or
+    /// the widest this CPU runs); if that variable is unusable this falls back to
+    /// [`Simd::best`] ([`Mlp::from_document`], which every weights file goes through, reports
+    /// it as an error instead).
     #[allow(clippy::too_many_arguments)]
     pub fn from_parts(
         in_mean: DVector<f64>,
@@ -107,7 +150,10 @@ impl Mlp {
         w2: DMatrix<f64>,
         b2: DVector<f64>,
     ) -> Self {
-        let hidden = w1.nrows();
+        let path = Simd::selected().unwrap_or_else(|_| Simd::best());
+        let kernel = Kernel::new(
+            path, &in_mean, &in_scale, &out_mean, &out_scale, &w1, &b1, &w2, &b2,
+        );
         Self {
             in_mean,
             in_scale,
@@ -118,9 +164,7 @@ impl Mlp {
             w2,
             b2,
             training: TrainingInfo::default(),
-            x: DVector::zeros(INPUTS),
-            h: DVector::zeros(hidden),
-            y: DVector::zeros(OUTPUTS),
+            kernel,
         }
     }
 
@@ -129,40 +173,32 @@ impl Mlp {
         self.w1.nrows()
     }
 
+    /// The code path [`Mlp::forward`] runs.
+    pub fn simd(&self) -> Simd {
+        self.kernel.path()
+    }
+
+    /// Runs `path` from now on (benchmarks and tests compare the paths on one CPU); an error if
+    /// this CPU cannot run it.
+    pub fn set_simd(&mut self, path: Simd) -> Result<(), SimdError> {
+        match path.missing() {
+            None => {
+                self.kernel.set_path(path);
+                Ok(())
+            }
+            Some(missing) => Err(SimdError::Unsupported {
+                value: path.name().into(),
+                path: path.name(),
+                missing,
+            }),
+        }
+    }
+
     /// Forward pass: ΔT_h = f(s, V, ΔV). Allocation-free.
     #[inline]
     pub fn forward(&mut self, s: [f64; 3], v: [f64; 3], dv: [f64; 3]) -> [f64; 3] {
-        for i in 0..3 {
-            self.x[i] = s[i];
-            self.x[3 + i] = v[i];
-            self.x[6 + i] = dv[i];
-        }
-        for i in 0..INPUTS {
-            self.x[i] = (self.x[i] - self.in_mean[i]) / self.in_scale[i];
-        }
-        // Column-major storage: column i of w1 (length H) is contiguous, so the pre-activations
-        // accumulate as 9 vectorisable axpy passes; then one vectorisable tanh pass.
-        let hidden = self.h.len();
-        let h = self.h.as_mut_slice();
-        h.copy_from_slice(self.b1.as_slice());
-        let w1 = self.w1.as_slice();
-        for i in 0..INPUTS {
-            let xi = self.x[i];
-            let col = &w1[i * hidden..(i + 1) * hidden];
-            for (hj, wj) in h.iter_mut().zip(col) {
-                *hj += wj * xi;
-            }
-        }
-        for hj in h.iter_mut() {
-            *hj = fast_tanh(*hj);
-        }
-        self.y.copy_from(&self.b2);
-        self.y.gemv(1.0, &self.w2, &self.h, 1.0);
-        [
-            self.y[0] * self.out_scale[0] + self.out_mean[0],
-            self.y[1] * self.out_scale[1] + self.out_mean[1],
-            self.y[2] * self.out_scale[2] + self.out_mean[2],
-        ]
+        self.kernel
+            .run(&[s[0], s[1], s[2], v[0], v[1], v[2], dv[0], dv[1], dv[2]])
     }
 }
 

@@ -94,3 +94,147 @@ fn weights_json_numbers_parse_exactly() {
         assert_eq!(back.to_bits(), v.to_bits(), "{text} round trip");
     }
 }
+
+/// The scalar reference of the accuracy tests: libm's `tanh`, every product rounded before its
+/// add, sums in index order, straight from the public fields (not the kernel's layout).
+fn reference(m: &Mlp, input: &[f64; INPUTS]) -> [f64; OUTPUTS] {
+    let x: Vec<f64> = (0..INPUTS)
+        .map(|i| (input[i] - m.in_mean[i]) / m.in_scale[i])
+        .collect();
+    let h: Vec<f64> = (0..m.hidden())
+        .map(|k| {
+            let mut z = m.b1[k];
+            for (i, xi) in x.iter().enumerate() {
+                z += m.w1[(k, i)] * xi;
+            }
+            z.tanh()
+        })
+        .collect();
+    std::array::from_fn(|o| {
+        let mut y = m.b2[o];
+        for (k, hk) in h.iter().enumerate() {
+            y += m.w2[(o, k)] * hk;
+        }
+        y * m.out_scale[o] + m.out_mean[o]
+    })
+}
+
+/// The accuracy every path is held to, per output: `ACCURACY` times the largest value the
+/// output's sum can reach, out_scale · (|b2| + Σ|w2|) (tanh is at most 1 in magnitude), so that
+/// the bound means "a few roundings of the largest term" for any network.
+const ACCURACY: f64 = 1e-14;
+
+fn bound(m: &Mlp, o: usize) -> f64 {
+    let sum = m.b2[o].abs() + (0..m.hidden()).map(|k| m.w2[(o, k)].abs()).sum::<f64>();
+    ACCURACY * m.out_scale[o] * sum
+}
+
+/// A network of `hidden` units with seeded weights of the trained default's magnitudes.
+fn random_net(hidden: usize, seed: u64) -> Mlp {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut u = |lo: f64, hi: f64| rng.random_range(lo..hi);
+    let in_mean = DVector::from_fn(INPUTS, |_, _| u(-0.1, 0.1));
+    let in_scale = DVector::from_fn(INPUTS, |_, _| u(1e-3, 1.0));
+    let out_mean = DVector::from_fn(OUTPUTS, |_, _| u(-1e-3, 1e-3));
+    let out_scale = DVector::from_fn(OUTPUTS, |_, _| u(1e-4, 1e-2));
+    let w1 = DMatrix::from_fn(hidden, INPUTS, |_, _| u(-3.0, 3.0));
+    let b1 = DVector::from_fn(hidden, |_, _| u(-2.0, 2.0));
+    let w2 = DMatrix::from_fn(OUTPUTS, hidden, |_, _| u(-2.0, 2.0));
+    let b2 = DVector::from_fn(OUTPUTS, |_, _| u(-0.5, 0.5));
+    Mlp::from_parts(in_mean, in_scale, out_mean, out_scale, w1, b1, w2, b2)
+}
+
+/// Inputs that drive the hidden units from the linear region into saturation.
+fn random_inputs(m: &Mlp, n: usize, seed: u64) -> Vec<[f64; INPUTS]> {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            std::array::from_fn(|i| m.in_mean[i] + m.in_scale[i] * rng.random_range(-3.0..3.0))
+        })
+        .collect()
+}
+
+fn forward_raw(m: &mut Mlp, x: &[f64; INPUTS]) -> [f64; OUTPUTS] {
+    m.forward([x[0], x[1], x[2]], [x[3], x[4], x[5]], [x[6], x[7], x[8]])
+}
+
+/// Every path this CPU runs agrees with the scalar reference within the documented accuracy,
+/// for hidden sizes below, at and across the kernel's eight-unit steps, and for the shipped
+/// default network.
+#[test]
+fn every_path_matches_the_reference() {
+    let default = Mlp::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/weights/default.json"),
+    )
+    .unwrap();
+    let mut nets: Vec<Mlp> = [1, 2, 7, 8, 9, 16, 40, 41, 100]
+        .iter()
+        .map(|&h| random_net(h, h as u64))
+        .collect();
+    nets.push(default);
+    let paths: Vec<Simd> = Simd::all_supported().collect();
+    assert!(paths.contains(&Simd::Portable));
+    let mut worst: f64 = 0.0;
+    for m in &mut nets {
+        for x in random_inputs(m, 500, 7) {
+            let r = reference(m, &x);
+            for &p in &paths {
+                m.set_simd(p).unwrap();
+                let y = forward_raw(m, &x);
+                for o in 0..OUTPUTS {
+                    let err = (y[o] - r[o]).abs();
+                    let b = bound(m, o);
+                    worst = worst.max(err / b * ACCURACY);
+                    assert!(
+                        err <= b,
+                        "{p}, H = {}, output {o}: {} vs reference {} (|Δ| {err:e} > {b:e})",
+                        m.hidden(),
+                        y[o],
+                        r[o]
+                    );
+                }
+            }
+        }
+    }
+    eprintln!("worst error / bound scale: {worst:e} (bound {ACCURACY:e})");
+}
+
+/// `fast_tanh_fma` keeps `fast_tanh`'s accuracy against libm.
+#[test]
+fn tanh_variants_match_libm() {
+    let mut worst = [0.0f64; 2];
+    for i in -400_000..=400_000 {
+        let x = i as f64 * 5e-5;
+        let t = x.tanh();
+        worst[0] = worst[0].max((fast_tanh(x) - t).abs());
+        worst[1] = worst[1].max((fast_tanh_fma(x) - t).abs());
+    }
+    assert!(worst[0] < 5e-16 && worst[1] < 5e-16, "{worst:?}");
+    assert!(fast_tanh_fma(f64::NAN).is_nan());
+    assert_eq!(fast_tanh_fma(-0.0).to_bits(), (-0.0f64).to_bits());
+    assert_eq!(fast_tanh_fma(1e300), 1.0);
+}
+
+#[test]
+fn simd_setting_is_validated() {
+    assert_eq!(Simd::from_setting(None), Ok(Simd::best()));
+    assert_eq!(Simd::from_setting(Some("auto")), Ok(Simd::best()));
+    assert_eq!(Simd::from_setting(Some("portable")), Ok(Simd::Portable));
+    let e = Simd::from_setting(Some("sse9")).unwrap_err().to_string();
+    assert!(
+        e.contains(SIMD_ENV) && e.contains("sse9") && e.contains("expected"),
+        "{e}"
+    );
+    for p in Simd::ALL {
+        match p.missing() {
+            None => assert_eq!(Simd::from_setting(Some(p.name())), Ok(p)),
+            Some(missing) => {
+                let e = Simd::from_setting(Some(p.name())).unwrap_err().to_string();
+                assert!(e.contains(missing), "{e}");
+                assert!(random_net(4, 1).set_simd(p).is_err());
+            }
+        }
+    }
+}

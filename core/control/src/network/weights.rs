@@ -35,6 +35,14 @@ pub enum WeightsError {
         /// Why.
         reason: String,
     },
+    /// The environment asks for a code path this CPU cannot run (see [`super::SIMD_ENV`]).
+    #[error("{file}: cannot prepare the network: {source}")]
+    Simd {
+        /// File path.
+        file: String,
+        /// What is wrong with the setting.
+        source: super::SimdError,
+    },
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -210,6 +218,10 @@ impl Mlp {
         check_vec(file, "b1", &doc.b1, doc.hidden)?;
         let w2 = check_mat(file, "w2", &doc.w2, OUTPUTS, doc.hidden)?;
         check_vec(file, "b2", &doc.b2, OUTPUTS)?;
+        super::Simd::selected().map_err(|source| WeightsError::Simd {
+            file: file.into(),
+            source,
+        })?;
         let mut mlp = Self::from_parts(
             DVector::from_column_slice(&doc.input_mean),
             DVector::from_column_slice(&doc.input_scale),
