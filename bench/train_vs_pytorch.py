@@ -1,6 +1,7 @@
 """PyTorch reference for the trainer benchmark: the same 9-H-3 tanh network, the same
 standardisation, full-batch L-BFGS (history 10, strong Wolfe line search), float64, on the same
-samples and split fraction. Prints one JSON line with wall time and final MSEs.
+samples and split fraction. Prints one JSON line with wall and CPU time (of
+opt.step alone, all threads' CPU time summed) and final MSEs.
 
 Used by bench/train_vs_pytorch.sh; not part of the product.
 """
@@ -49,9 +50,9 @@ def main():
         loss.backward()
         return loss
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     opt.step(closure)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     state = opt.state[opt._params[0]]
     with torch.no_grad():
         tr_mse = loss_fn(net(xt), yt).item()
@@ -59,6 +60,7 @@ def main():
     print(json.dumps({
         "impl": f"pytorch-{torch.__version__}-threads{threads}",
         "wall_s": wall,
+        "cpu_s": cpu,
         "iterations": int(state.get("n_iter", 0)),
         "train_mse": tr_mse,
         "validation_mse": va_mse,

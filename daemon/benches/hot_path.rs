@@ -46,7 +46,7 @@ fn inference(c: &mut Criterion) {
         for path in paths {
             let mut net = net.clone();
             let id = match path {
-                None => format!("{name}"),
+                None => name.to_string(),
                 Some(p) => {
                     net.set_simd(p).expect("a supported path");
                     format!("{name}/{p}")

@@ -194,7 +194,7 @@ impl Batch {
     #[inline(always)]
     unsafe fn forward_body<V: Lanes>(&mut self, theta: &[f64]) -> f64 {
         let (h, np) = (self.hidden, self.np);
-        assert!(theta.len() == parameter_count(h) && np % V::N == 0);
+        assert!(theta.len() == parameter_count(h) && np.is_multiple_of(V::N));
         assert!(self.x.len() == INPUTS * np && self.a.len() == h * np);
         assert!(self.t.len() == OUTPUTS * np && self.r.len() == OUTPUTS * np);
         let (w1, w2) = theta.split_at(layer1_len(h));
@@ -245,7 +245,7 @@ impl Batch {
         let (h, np) = (self.hidden, self.np);
         let l1 = layer1_len(h);
         assert!(theta.len() == parameter_count(h) && grad.len() == theta.len());
-        assert!(np % V::N == 0 && self.a.len() == h * np && self.r.len() == OUTPUTS * np);
+        assert!(np.is_multiple_of(V::N) && self.a.len() == h * np && self.r.len() == OUTPUTS * np);
         let w2 = &theta[l1..];
         let scale = 2.0 / (self.n * OUTPUTS) as f64;
         let (x, a, r) = (self.x.as_ptr(), self.a.as_ptr(), self.r.as_ptr());
@@ -270,14 +270,14 @@ impl Batch {
                 while b < np {
                     let ak = V::load(a.add(k * np + b));
                     let g: [V; OUTPUTS] = std::array::from_fn(|o| V::load(r.add(o * np + b)));
-                    for o in 0..OUTPUTS {
-                        g2[o] = g[o].madd(ak, g2[o]);
+                    for (g2o, go) in g2.iter_mut().zip(&g) {
+                        *g2o = go.madd(ak, *g2o);
                     }
                     // dz = (W2ᵀ · g) ⊙ (1 − a²)
                     let back = w[2].madd(g[2], w[1].madd(g[1], w[0].mul(g[0])));
                     let dz = back.mul(s(1.0).sub(ak.mul(ak)));
-                    for i in 0..INPUTS {
-                        g1[i] = dz.madd(V::load(x.add(i * np + b)), g1[i]);
+                    for (i, g1i) in g1[..INPUTS].iter_mut().enumerate() {
+                        *g1i = dz.madd(V::load(x.add(i * np + b)), *g1i);
                     }
                     g1[INPUTS] = g1[INPUTS].add(dz);
                     b += V::N;

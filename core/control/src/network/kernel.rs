@@ -136,7 +136,9 @@ impl Kernel {
     #[inline(always)]
     unsafe fn body<V: Lanes>(&self, input: &[f64; INPUTS]) -> [f64; OUTPUTS] {
         let p = self.padded;
-        debug_assert!(p % V::N == 0 && self.w1.len() == INPUTS * p && self.w2.len() == OUTPUTS * p);
+        debug_assert!(
+            p.is_multiple_of(V::N) && self.w1.len() == INPUTS * p && self.w2.len() == OUTPUTS * p
+        );
         let mut xs = [unsafe { V::splat(0.0) }; INPUTS];
         for (i, x) in xs.iter_mut().enumerate() {
             *x = unsafe { V::splat((input[i] - self.in_mean[i]) / self.in_scale[i]) };
