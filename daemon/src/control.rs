@@ -29,6 +29,7 @@ fn validate(
         request::Valid::SetTarget(t) => Ok(ServoRequest::SetTarget(t)),
         request::Valid::Stop => Ok(ServoRequest::Stop),
         request::Valid::Collect { count, seed } => Ok(ServoRequest::Collect { count, seed }),
+        request::Valid::ResetAdaptation => Ok(ServoRequest::ResetAdaptation),
         request::Valid::Status => Err(result::UNKNOWN_REQUEST),
     }
 }

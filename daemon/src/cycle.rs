@@ -252,6 +252,9 @@ where
                 ServoRequest::SetTarget(t) => self.ctl.set_target(t),
                 ServoRequest::Stop => self.ctl.stop(),
                 ServoRequest::Collect { count, seed } => self.ctl.start_collect(count, seed),
+                ServoRequest::ResetAdaptation => {
+                    self.ctl.reset_adaptation();
+                }
             }
         }
         let shutting_down = self.stop.load(Ordering::Relaxed) || self.fault.is_some();

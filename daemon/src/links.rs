@@ -24,6 +24,8 @@ pub enum ServoRequest {
         /// Seed.
         seed: u64,
     },
+    /// Drop the adaptive mapping's online correction.
+    ResetAdaptation,
 }
 
 /// The servo thread's ends of the channels.

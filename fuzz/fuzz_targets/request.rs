@@ -37,6 +37,10 @@ fuzz_target!(|data: &[u8]| {
             assert_eq!(t.map(f64::to_bits), req.target.map(f64::to_bits));
         }
         Ok(Valid::Stop) => assert_eq!(req.kind, 2),
+        Ok(Valid::ResetAdaptation) => {
+            assert_eq!(req.kind, 4);
+            assert!(policy.adaptive);
+        }
         Ok(Valid::Collect { count, seed }) => {
             assert_eq!(req.kind, 3);
             assert!(count >= 1 && count <= policy.max_samples);
@@ -53,6 +57,7 @@ fuzz_target!(|data: &[u8]| {
                         | result::BAD_COUNT
                         | result::COLLECTING
                         | result::NO_NETWORK
+                        | result::NOT_ADAPTIVE
                 ),
                 "code {code}"
             );

@@ -202,14 +202,14 @@ impl Scenario {
             .validate(file)
             .map_err(|e| nested(e, file, "daemon"))?;
         if let WeightsSource::File(p) = &daemon.weights {
-            if daemon.mapping.controller == ControllerKind::Network && !p.exists() {
+            if daemon.mapping.controller.uses_network() && !p.exists() {
                 return Err(c.err(
                     "daemon.mapping.weights",
                     format!("weights file {} does not exist", p.display()),
                 ));
             }
         }
-        if daemon.mapping.controller == ControllerKind::Network
+        if daemon.mapping.controller.uses_network()
             && daemon.weights == WeightsSource::None
         {
             return Err(c.err(

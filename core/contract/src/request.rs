@@ -26,6 +26,8 @@ pub enum Valid {
         /// Exploration seed (any value).
         seed: u64,
     },
+    /// Drop the online correction of `network-adaptive` (back to the trained network).
+    ResetAdaptation,
 }
 
 /// The daemon's facts that validation depends on.
@@ -39,6 +41,8 @@ pub struct Policy {
     pub max_samples: u64,
     /// A network is loaded (tracking possible).
     pub has_network: bool,
+    /// The mapping refines itself online (`network-adaptive`): its correction can be reset.
+    pub adaptive: bool,
 }
 
 impl Policy {
@@ -104,6 +108,12 @@ pub fn validate(req: &Request, policy: &Policy, status: &Status) -> Result<Valid
             Ok(Valid::SetTarget(req.target))
         }
         Some(RequestKind::Stop) => Ok(Valid::Stop),
+        Some(RequestKind::ResetAdaptation) => {
+            if !policy.adaptive {
+                return Err(result::NOT_ADAPTIVE);
+            }
+            Ok(Valid::ResetAdaptation)
+        }
         Some(RequestKind::Collect) => {
             if req.count == 0 || req.count > policy.max_samples {
                 return Err(result::BAD_COUNT);
@@ -131,6 +141,7 @@ mod tests {
             target_max: [0.8, 0.8, 0.5],
             max_samples: 1_000_000,
             has_network: true,
+            adaptive: false,
         }
     }
 
@@ -196,6 +207,18 @@ mod tests {
                 assert!(check(&r).is_ok(), "[{i}] = {edge}");
             }
         }
+    }
+
+    #[test]
+    fn reset_adaptation_needs_an_adaptive_mapping() {
+        let st = Status::default();
+        let r = req(RequestKind::ResetAdaptation);
+        assert_eq!(validate(&r, &policy(), &st), Err(result::NOT_ADAPTIVE));
+        let p = Policy {
+            adaptive: true,
+            ..policy()
+        };
+        assert_eq!(validate(&r, &p, &st), Ok(Valid::ResetAdaptation));
     }
 
     #[test]

@@ -112,6 +112,8 @@ pub struct Controller<M: InverseMapping> {
     observed: bool,
     /// The planned feature acceleration of this tick, before limiting (0 when not planned).
     planned: V3,
+    /// Capture-time spacing of the newest frame from the one before it, ns (0: first).
+    frame_gap_ns: u64,
     sigma: f64,
     bridging: bool,
     rejections: [u64; 5],
@@ -163,6 +165,7 @@ impl<M: InverseMapping> Controller<M> {
             timing: FrameTiming::new(p.max_feature_age_ns, p.max_dropout_ns),
             observed: false,
             planned: [0.0; 3],
+            frame_gap_ns: 0,
             sigma: 0.0,
             bridging: false,
             rejections: [0; 5],
@@ -228,6 +231,17 @@ impl<M: InverseMapping> Controller<M> {
         self.target = None;
         self.stopped = true;
         self.collect = None;
+    }
+
+    /// Drops the mapping's online correction (`network-adaptive`): back to the trained
+    /// network. False when the mapping has none.
+    pub fn reset_adaptation(&mut self) -> bool {
+        self.mapping.as_mut().is_some_and(|m| m.reset_adaptation())
+    }
+
+    /// The mapping's online correction, when it has one.
+    pub fn adaptation(&self) -> Option<crate::mapping::adaptive::AdaptiveStatus> {
+        self.mapping.as_ref().and_then(|m| m.adaptation())
     }
 
     /// True while a collect run is in progress.
@@ -392,6 +406,11 @@ impl<M: InverseMapping> Controller<M> {
                     } else {
                         f.capture_time_ns.saturating_sub(self.filter.time_ns()) as f64 * 1e-9
                     };
+                    self.frame_gap_ns = if self.filter.frames() == 0 {
+                        0
+                    } else {
+                        f.capture_time_ns.saturating_sub(self.filter.time_ns())
+                    };
                     self.filter.update(f.capture_time_ns, f.feature);
                     self.feature = f.feature;
                     self.feature_ok = true;
@@ -465,6 +484,9 @@ impl<M: InverseMapping> Controller<M> {
         };
         if new_frame {
             let post = self.filter.posterior();
+            // Frames were missing before this one (a dropout): more than 1.5 measured intervals.
+            let interval = self.timing.interval_ns();
+            let gap = interval > 0 && self.frame_gap_ns > interval + interval / 2;
             // Online identification (Broyden) pairs the measured feature change with the hand's
             // motion: it sees the frame itself, since the filter's state lags whatever the
             // mapping gets wrong (and, while it commands by itself, all of its motion). The
@@ -478,6 +500,9 @@ impl<M: InverseMapping> Controller<M> {
                 hand_pos: self.history.at(self.feature_capture_ns),
                 hand_vel: self.hand_vel,
                 error: sub(s, target),
+                sigma: post.sigma,
+                noise: self.filter.noise(),
+                gap,
             };
             // A mapping may command this frame itself (exploration, p-ibvs): regime 0, held
             // until the next frame.
@@ -750,7 +775,22 @@ impl<M: InverseMapping> Controller<M> {
             feature_drift: 0.0,
             drift_flags: 0,
             reserved6: 0,
+            adapt_correction: 0.0,
+            adapt_gain: [0.0; 9],
+            adapt_updates: 0,
+            adapt_refused: 0,
+            weights_fingerprint: 0,
+            adapt_state: 0,
+            reserved7: 0,
         };
+        if let Some(a) = self.adaptation() {
+            st.adapt_correction = a.correction;
+            st.adapt_gain = a.gain;
+            st.adapt_updates = a.updates;
+            st.adapt_refused = a.refused;
+            st.weights_fingerprint = a.fingerprint;
+            st.adapt_state = a.state;
+        }
         self.hand.status_into(&mut st);
         st
     }

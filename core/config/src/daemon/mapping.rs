@@ -5,11 +5,12 @@
 use crate::daemon::{DaemonConfig, RawMapping, WeightsSource};
 use crate::plant::PlantConfig;
 use crate::{Check, ConfigError, IpcOverrides};
+use handeye_control::mapping::adaptive::AdaptiveParams;
 use handeye_control::mapping::broyden::BroydenParams;
 use handeye_control::mapping::dynamic_broyden::RlsParams;
 use handeye_control::mapping::explore::ExploreParams;
 use handeye_control::mapping::p_ibvs::PIbvsParams;
-use handeye_control::mapping::{ControllerKind, Mapping, MappingSettings};
+use handeye_control::mapping::{Mapping, MappingSettings};
 use handeye_control::network::{Mlp, WeightsError};
 use std::path::PathBuf;
 
@@ -77,12 +78,29 @@ pub fn validate_mapping(
             100.0,
         )?,
     };
+    let adaptive = AdaptiveParams {
+        min_motion_m: c.positive("mapping.adapt_min_motion_m", m.adapt_min_motion_m, 1.0)?,
+        max_baseline_s: c.positive("mapping.adapt_max_baseline_s", m.adapt_max_baseline_s, 10.0)?,
+        prior_std: c.positive("mapping.adapt_prior_std", m.adapt_prior_std, 100.0)?,
+        recall_time_s: c.positive("mapping.adapt_recall_time_s", m.adapt_recall_time_s, 1e9)?,
+        max_correction: c.positive("mapping.adapt_max_correction", m.adapt_max_correction, 100.0)?,
+        min_conditioning: c.positive(
+            "mapping.adapt_min_conditioning",
+            m.adapt_min_conditioning,
+            1.0,
+        )?,
+        max_sigma: c.positive("mapping.adapt_max_sigma", m.adapt_max_sigma, 10.0)?,
+        model_error: c.range("mapping.adapt_model_error", m.adapt_model_error, 0.0, 10.0)?,
+        target_rate: c.positive("mapping.adapt_target_rate", m.adapt_target_rate, 100.0)?,
+        target_accel: c.range("mapping.adapt_target_accel", m.adapt_target_accel, 0.0, 100.0)?,
+    };
     Ok(MappingSettings {
         controller,
         oracle_plant,
         broyden,
         rls,
         p_ibvs,
+        adaptive,
     })
 }
 
@@ -105,15 +123,13 @@ pub fn load_mapping(
     builtin_weights: &str,
 ) -> Result<Option<Mapping>, MappingError> {
     let s = &cfg.mapping;
-    if s.controller == ControllerKind::Network {
-        return Ok(match &cfg.weights {
-            WeightsSource::None => None,
-            WeightsSource::Builtin => Some(Mapping::Network(Mlp::from_json(
-                builtin_weights,
-                "<builtin weights>",
-            )?)),
-            WeightsSource::File(p) => Some(Mapping::Network(Mlp::load(p)?)),
-        });
+    if s.controller.uses_network() {
+        let net = match &cfg.weights {
+            WeightsSource::None => return Ok(None),
+            WeightsSource::Builtin => Mlp::from_json(builtin_weights, "<builtin weights>")?,
+            WeightsSource::File(p) => Mlp::load(p)?,
+        };
+        return Ok(Mapping::from_network(s, net));
     }
     let plant = match &s.oracle_plant {
         Some(p) => Some(PlantConfig::from_file(Some(p), &IpcOverrides::default())?),
@@ -160,6 +176,22 @@ mod tests {
                 "mapping.rls_forgetting",
             ),
             ("[mapping]\np_ibvs_gain = -1.0\n", "mapping.p_ibvs_gain"),
+            (
+                "[mapping]\nadapt_max_correction = 0.0\n",
+                "mapping.adapt_max_correction",
+            ),
+            (
+                "[mapping]\nadapt_min_conditioning = 1.5\n",
+                "mapping.adapt_min_conditioning",
+            ),
+            (
+                "[mapping]\nadapt_model_error = -0.1\n",
+                "mapping.adapt_model_error",
+            ),
+            (
+                "[mapping]\nadapt_min_motion_m = nan\n",
+                "mapping.adapt_min_motion_m",
+            ),
             (
                 "[mapping]\nrls_max_covariance = 10.0\n",
                 "mapping.rls_max_covariance",

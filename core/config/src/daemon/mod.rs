@@ -242,7 +242,7 @@ impl RawDaemonConfig {
             ));
         }
         let weights = self.mapping.weights.clone();
-        let mapping = mapping::validate_mapping(&self.mapping, &c, max_accel)?;
+        let mut mapping = mapping::validate_mapping(&self.mapping, &c, max_accel)?;
         let f = &self.features;
         let target_min = c.vec3("features.target_min", f.target_min, -100.0, 100.0)?;
         let target_max = c.vec3("features.target_max", f.target_max, -100.0, 100.0)?;
@@ -280,6 +280,9 @@ impl RawDaemonConfig {
         generator.d2 *= unit_scale;
         generator.max_feature_speed *= unit_scale;
         generator.speed_ramp *= unit_scale;
+        mapping.adaptive.max_sigma *= unit_scale;
+        mapping.adaptive.target_rate *= unit_scale;
+        mapping.adaptive.target_accel *= unit_scale;
         let k = &self.collect;
         let collect = CollectParams {
             half_extent: c.positive("collect.half_extent", k.half_extent, 10.0)?,
@@ -458,6 +461,8 @@ impl DaemonConfig {
             target_max: self.target_max,
             max_samples: self.collect.max_samples,
             has_network,
+            adaptive: has_network
+                && self.mapping.controller == handeye_control::mapping::ControllerKind::NetworkAdaptive,
         }
     }
 

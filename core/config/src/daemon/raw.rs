@@ -284,7 +284,8 @@ pub struct RawMapping {
     pub weights: WeightsSource,
     /// Subtract f(s, 0, 0) so that a network bias cannot hold the error off zero.
     pub cancel_bias: bool,
-    /// "network" | "jacobian-oracle" | "broyden" | "dynamic-broyden" | "p-ibvs".
+    /// "network" | "network-adaptive" | "jacobian-oracle" | "broyden" | "dynamic-broyden" |
+    /// "p-ibvs".
     pub controller: ControllerKind,
     /// Plant config the calibrated controllers (jacobian-oracle, p-ibvs) read; "" = none.
     pub oracle_plant: String,
@@ -308,6 +309,29 @@ pub struct RawMapping {
     pub p_ibvs_gain: f64,
     /// P-IBVS hand-velocity loop time constant τ, s.
     pub p_ibvs_velocity_time_s: f64,
+    /// network-adaptive: hand displacement over a baseline before it updates the correction, m.
+    pub adapt_min_motion_m: f64,
+    /// network-adaptive: a baseline that has not moved enough within this time restarts, s.
+    pub adapt_max_baseline_s: f64,
+    /// network-adaptive: prior standard deviation of each entry of G⁻¹ (prior G = I).
+    pub adapt_prior_std: f64,
+    /// network-adaptive: time constant of the pull back toward the trained network, s.
+    pub adapt_recall_time_s: f64,
+    /// network-adaptive: bound on ‖G − I‖_F.
+    pub adapt_max_correction: f64,
+    /// network-adaptive: smallest conditioning of G accepted, (0, 1].
+    pub adapt_min_conditioning: f64,
+    /// network-adaptive: no learning while the estimator's posterior σ exceeds this,
+    /// normalised feature units.
+    pub adapt_max_sigma: f64,
+    /// network-adaptive: relative error assumed of the network's own Jacobian.
+    pub adapt_model_error: f64,
+    /// network-adaptive: prior standard deviation of the object's feature motion, normalised
+    /// units per s.
+    pub adapt_target_rate: f64,
+    /// network-adaptive: random-walk intensity of the object's feature motion, normalised units
+    /// per s².
+    pub adapt_target_accel: f64,
 }
 
 impl Default for RawMapping {
@@ -315,6 +339,7 @@ impl Default for RawMapping {
         let b = handeye_control::mapping::broyden::BroydenParams::default();
         let r = handeye_control::mapping::dynamic_broyden::RlsParams::default();
         let p = handeye_control::mapping::p_ibvs::PIbvsParams::default();
+        let a = handeye_control::mapping::adaptive::AdaptiveParams::default();
         Self {
             weights: WeightsSource::Builtin,
             cancel_bias: true,
@@ -330,6 +355,16 @@ impl Default for RawMapping {
             rls_max_covariance: r.max_covariance,
             p_ibvs_gain: p.gain,
             p_ibvs_velocity_time_s: p.velocity_time_s,
+            adapt_min_motion_m: a.min_motion_m,
+            adapt_max_baseline_s: a.max_baseline_s,
+            adapt_prior_std: a.prior_std,
+            adapt_recall_time_s: a.recall_time_s,
+            adapt_max_correction: a.max_correction,
+            adapt_min_conditioning: a.min_conditioning,
+            adapt_max_sigma: a.max_sigma,
+            adapt_model_error: a.model_error,
+            adapt_target_rate: a.target_rate,
+            adapt_target_accel: a.target_accel,
         }
     }
 }

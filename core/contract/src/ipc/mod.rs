@@ -16,7 +16,7 @@ pub use ports::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 6;
+pub const CONTRACT_VERSION: u32 = 7;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -252,6 +252,8 @@ pub enum RequestKind {
     Stop = 2,
     /// Start collecting [`Request::count`] samples with random seed [`Request::seed`].
     Collect = 3,
+    /// Drop the online correction of a `network-adaptive` mapping (contract 7).
+    ResetAdaptation = 4,
 }
 
 impl RequestKind {
@@ -262,6 +264,7 @@ impl RequestKind {
             1 => Some(Self::SetTarget),
             2 => Some(Self::Stop),
             3 => Some(Self::Collect),
+            4 => Some(Self::ResetAdaptation),
             _ => None,
         }
     }
@@ -302,6 +305,8 @@ pub mod result {
     pub const COLLECTING: u32 = 6;
     /// Tracking requested but the daemon runs without a network (`mapping.weights = "none"`).
     pub const NO_NETWORK: u32 = 7;
+    /// `ResetAdaptation` asked of a daemon whose mapping does not adapt (contract 7).
+    pub const NOT_ADAPTIVE: u32 = 8;
 }
 
 /// Operating mode reported in [`Status::mode`].
@@ -477,6 +482,54 @@ pub struct Status {
     pub drift_flags: u32,
     /// Zero; reserved.
     pub reserved6: u32,
+    // --- contract 7 ---
+    /// `network-adaptive`: ‖G − I‖_F, how far the online correction G of the network's output
+    /// has moved from the trained network (0: the trained network, or another controller).
+    pub adapt_correction: f64,
+    /// `network-adaptive`: G, row-major (all zero for another controller).
+    pub adapt_gain: [f64; 9],
+    /// `network-adaptive`: updates of G applied since start or the last reset.
+    pub adapt_updates: u64,
+    /// `network-adaptive`: updates refused (implausible, or G outside its bound).
+    pub adapt_refused: u64,
+    /// `network-adaptive`: fingerprint of the trained network G applies to (FNV-1a over its
+    /// parameters' bits), so that a client folding G into a weights file can check it has the
+    /// daemon's network (0 for another controller).
+    pub weights_fingerprint: u64,
+    /// `network-adaptive`: an [`adapt_state`] value (0 for another controller).
+    pub adapt_state: u32,
+    /// Zero; reserved.
+    pub reserved7: u32,
+}
+
+/// Values of [`Status::adapt_state`] (contract 7): what the online correction did at the last
+/// tracked frame.
+pub mod adapt_state {
+    /// Not an adaptive mapping.
+    pub const OFF: u32 = 0;
+    /// G was updated.
+    pub const LEARNED: u32 = 1;
+    /// Waiting for the hand to move enough (excitation).
+    pub const WAITING: u32 = 2;
+    /// Frozen: a frame gap (dropout) or a filter reset.
+    pub const FROZEN_GAP: u32 = 3;
+    /// Frozen: the estimator's uncertainty is too high.
+    pub const FROZEN_UNCERTAIN: u32 = 4;
+    /// The last update was refused (implausible, or outside the bound).
+    pub const REFUSED: u32 = 5;
+
+    /// Name used by the CLI and JSON.
+    pub fn name(v: u32) -> &'static str {
+        match v {
+            OFF => "off",
+            LEARNED => "learned",
+            WAITING => "waiting-for-motion",
+            FROZEN_GAP => "frozen-gap",
+            FROZEN_UNCERTAIN => "frozen-uncertain",
+            REFUSED => "refused",
+            _ => "unknown",
+        }
+    }
 }
 
 /// Values of [`Status::hand_source`] (contract 6): where the hand velocity comes from.

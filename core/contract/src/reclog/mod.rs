@@ -30,8 +30,9 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, Status, Tick, CONTRACT_VER
 /// bytes), read with the new fields zero; version 6 appended the hand-state fields, so a
 /// recording of 5 holds [`STATUS_V5_SIZE`]-byte `Status` payloads, read the same way (its
 /// `reserved5`, now `hand_source`, was 0: dead reckoning, which it was). The `hand_state`
-/// stream itself is not recorded.
-pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6];
+/// stream itself is not recorded. Version 7 appended the adaptive mapping's fields and a
+/// request kind, so a recording of 6 holds [`STATUS_V6_SIZE`]-byte `Status` payloads.
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7];
 
 /// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
 pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us);
@@ -39,11 +40,15 @@ pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us
 /// Size of a `Status` of contract 5: the prefix before the fields contract 6 appended.
 pub const STATUS_V5_SIZE: usize = std::mem::offset_of!(Status, hand_state_age_us);
 
+/// Size of a `Status` of contract 6: the prefix before the fields contract 7 appended.
+pub const STATUS_V6_SIZE: usize = std::mem::offset_of!(Status, adapt_correction);
+
 /// The `Status` payload size a recording of `contract` holds.
 pub fn status_size(contract: u32) -> usize {
     match contract {
         ..=4 => STATUS_V4_SIZE,
         5 => STATUS_V5_SIZE,
+        6 => STATUS_V6_SIZE,
         _ => std::mem::size_of::<Status>(),
     }
 }
@@ -196,6 +201,17 @@ impl Le for [u64; 5] {
     }
 }
 
+impl Le for [f64; 9] {
+    fn put(&self, b: &mut [u8]) {
+        for (i, v) in self.iter().enumerate() {
+            v.put(&mut b[8 * i..]);
+        }
+    }
+    fn get(b: &[u8]) -> Self {
+        std::array::from_fn(|i| f64::get(&b[8 * i..]))
+    }
+}
+
 impl Le for [f64; 3] {
     fn put(&self, b: &mut [u8]) {
         for (i, v) in self.iter().enumerate() {
@@ -285,6 +301,13 @@ le_struct!(Status {
     feature_drift,
     drift_flags,
     reserved6,
+    adapt_correction,
+    adapt_gain,
+    adapt_updates,
+    adapt_refused,
+    weights_fingerprint,
+    adapt_state,
+    reserved7,
 });
 le_struct!(GroundTruth {
     step,

@@ -70,6 +70,13 @@ fn items() -> Vec<Item> {
         feature_drift: 49.0,
         drift_flags: 3,
         reserved6: 0,
+        adapt_correction: 0.5,
+        adapt_gain: [1.0, 0.5, 0.0, -0.5, 1.0, 0.0, 0.0, 0.0, 2.0],
+        adapt_updates: 12,
+        adapt_refused: 1,
+        weights_fingerprint: 0xdead_beef,
+        adapt_state: 1,
+        reserved7: 0,
     };
     let g = GroundTruth {
         step: 1,

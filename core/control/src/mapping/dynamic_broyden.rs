@@ -239,6 +239,7 @@ mod tests {
             hand_pos: q,
             hand_vel: [0.0; 3],
             error: [0.0; 3],
+            ..Default::default()
         }
     }
 

@@ -132,6 +132,7 @@ mod tests {
                 hand_pos: q,
                 hand_vel: v,
                 error: [0.0; 3],
+                ..Default::default()
             };
             match e.step(&o) {
                 ExploreStep::Command(c) => a = c,

@@ -32,6 +32,18 @@ pub trait InverseMapping {
     fn feedforward(&self) -> bool {
         true
     }
+
+    /// The online correction's state, for a mapping that refines the network online
+    /// (`network-adaptive`); None for every other.
+    fn adaptation(&self) -> Option<super::adaptive::AdaptiveStatus> {
+        None
+    }
+
+    /// Drops the online correction (back to the trained network); false when the mapping has
+    /// none. Not called in the cycle's hot path, but allocation-free anyway.
+    fn reset_adaptation(&mut self) -> bool {
+        false
+    }
 }
 
 /// What the controller knows at a new tracked frame, for [`InverseMapping::observe`].
@@ -51,6 +63,14 @@ pub struct Observation {
     pub hand_vel: V3,
     /// e = s(k) − s*.
     pub error: V3,
+    /// The estimator's posterior standard deviation at this frame (largest axis), feature
+    /// units.
+    pub sigma: f64,
+    /// The measurement noise the estimator uses, standard deviation per axis, feature units.
+    pub noise: V3,
+    /// True when frames were missing just before this one (a dropout): the change since the
+    /// previous frame spans the gap.
+    pub gap: bool,
 }
 
 impl InverseMapping for Mlp {

@@ -6,6 +6,7 @@
 //! | `mapping.controller` | Module | What it knows |
 //! |---|---|---|
 //! | `network` | [`crate::network`] | nothing: trained offline on random motion (the paper) |
+//! | `network-adaptive` | [`adaptive`] | nothing: the network, with an output correction identified online |
 //! | `jacobian-oracle` | [`oracle`] | **calibrated**: the plant's real mount and stick |
 //! | `broyden` | [`broyden`] | nothing: rank-1 online estimate after an exploratory motion |
 //! | `dynamic-broyden` | [`dynamic_broyden`] | nothing: RLS with forgetting plus the target-motion term |
@@ -14,6 +15,7 @@
 //! [`Mapping`] is an enum (static dispatch, no allocation in the cycle). The update formulas
 //! and their sources are in `docs/method.md` §10.
 
+pub mod adaptive;
 pub mod broyden;
 pub mod dynamic_broyden;
 pub mod explore;
@@ -26,6 +28,7 @@ mod inverse;
 pub use inverse::{InverseMapping, Observation};
 
 use crate::network::Mlp;
+use adaptive::{AdaptiveNetwork, AdaptiveParams, AdaptiveStatus};
 use broyden::{Broyden, BroydenParams};
 use dynamic_broyden::{DynamicBroyden, RlsParams};
 use handeye_contract::vec3::V3;
@@ -51,12 +54,15 @@ pub enum ControllerKind {
     DynamicBroyden,
     /// Proportional IBVS with the calibrated Jacobian, no generator and no PI.
     PIbvs,
+    /// The network with a constant output correction identified online (issue 13).
+    NetworkAdaptive,
 }
 
 impl ControllerKind {
     /// Every kind, in the order of the results tables.
-    pub const ALL: [ControllerKind; 5] = [
+    pub const ALL: [ControllerKind; 6] = [
         Self::Network,
+        Self::NetworkAdaptive,
         Self::JacobianOracle,
         Self::Broyden,
         Self::DynamicBroyden,
@@ -71,7 +77,13 @@ impl ControllerKind {
             Self::Broyden => "broyden",
             Self::DynamicBroyden => "dynamic-broyden",
             Self::PIbvs => "p-ibvs",
+            Self::NetworkAdaptive => "network-adaptive",
         }
+    }
+
+    /// True for the controllers that run the trained network (and need its weights).
+    pub fn uses_network(self) -> bool {
+        matches!(self, Self::Network | Self::NetworkAdaptive)
     }
 
     /// The label shown to people: the calibrated ones say so.
@@ -82,6 +94,7 @@ impl ControllerKind {
             Self::Broyden => "broyden",
             Self::DynamicBroyden => "dynamic-broyden",
             Self::PIbvs => "calibrated p-ibvs",
+            Self::NetworkAdaptive => "network-adaptive",
         }
     }
 
@@ -109,6 +122,8 @@ pub struct MappingSettings {
     pub rls: RlsParams,
     /// P-IBVS.
     pub p_ibvs: PIbvsParams,
+    /// The adaptive network's online correction.
+    pub adaptive: AdaptiveParams,
 }
 
 impl Default for MappingSettings {
@@ -119,6 +134,7 @@ impl Default for MappingSettings {
             broyden: BroydenParams::default(),
             rls: RlsParams::default(),
             p_ibvs: PIbvsParams::default(),
+            adaptive: AdaptiveParams::default(),
         }
     }
 }
@@ -137,6 +153,8 @@ pub enum Mapping {
     DynamicBroyden(DynamicBroyden),
     /// Calibrated proportional IBVS.
     PIbvs(PIbvs),
+    /// The network with its online output correction.
+    NetworkAdaptive(AdaptiveNetwork),
 }
 
 impl Mapping {
@@ -148,6 +166,7 @@ impl Mapping {
             Self::Broyden(_) => ControllerKind::Broyden,
             Self::DynamicBroyden(_) => ControllerKind::DynamicBroyden,
             Self::PIbvs(_) => ControllerKind::PIbvs,
+            Self::NetworkAdaptive(_) => ControllerKind::NetworkAdaptive,
         }
     }
 
@@ -155,6 +174,9 @@ impl Mapping {
     pub fn describe(&self) -> String {
         match self {
             Self::Network(n) => format!("network 9-{}-3", n.hidden()),
+            Self::NetworkAdaptive(a) => {
+                format!("network-adaptive 9-{}-3", a.network().hidden())
+            }
             m => m.kind().label().to_string(),
         }
     }
@@ -163,12 +185,26 @@ impl Mapping {
     /// plant's calibrated model (`handeye-config` builds it from a plant config).
     pub fn baseline(s: &MappingSettings, oracle: Option<Oracle>) -> Option<Self> {
         Some(match s.controller {
-            ControllerKind::Network => return None,
+            ControllerKind::Network | ControllerKind::NetworkAdaptive => return None,
             ControllerKind::JacobianOracle => Self::Calibrated(oracle?),
             ControllerKind::PIbvs => Self::PIbvs(PIbvs::new(oracle?, s.p_ibvs)),
             ControllerKind::Broyden => Self::Broyden(Broyden::new(s.broyden)),
             ControllerKind::DynamicBroyden => Self::DynamicBroyden(DynamicBroyden::new(s.rls)),
         })
+    }
+}
+
+impl Mapping {
+    /// The mapping of `s.controller` for a trained network: the network itself, or the
+    /// network with its online correction. None for the other controllers.
+    pub fn from_network(s: &MappingSettings, net: Mlp) -> Option<Self> {
+        match s.controller {
+            ControllerKind::Network => Some(Self::Network(net)),
+            ControllerKind::NetworkAdaptive => {
+                Some(Self::NetworkAdaptive(AdaptiveNetwork::new(net, s.adaptive)))
+            }
+            _ => None,
+        }
     }
 }
 
@@ -181,6 +217,7 @@ impl InverseMapping for Mapping {
             Self::Broyden(b) => b.map(dv),
             Self::DynamicBroyden(d) => d.map(dv),
             Self::PIbvs(p) => p.oracle.accel(s, v, dv),
+            Self::NetworkAdaptive(a) => a.map(s, v, dv),
         }
     }
 
@@ -191,12 +228,33 @@ impl InverseMapping for Mapping {
             Self::Broyden(b) => b.observe(o),
             Self::DynamicBroyden(d) => d.observe(o),
             Self::PIbvs(p) => Some(p.command(o)),
+            Self::NetworkAdaptive(a) => {
+                a.observe(o);
+                None
+            }
         }
     }
 
     #[inline]
     fn has_bias(&self) -> bool {
-        matches!(self, Self::Network(_))
+        matches!(self, Self::Network(_) | Self::NetworkAdaptive(_))
+    }
+
+    fn adaptation(&self) -> Option<AdaptiveStatus> {
+        match self {
+            Self::NetworkAdaptive(a) => Some(a.status()),
+            _ => None,
+        }
+    }
+
+    fn reset_adaptation(&mut self) -> bool {
+        match self {
+            Self::NetworkAdaptive(a) => {
+                a.reset();
+                true
+            }
+            _ => false,
+        }
     }
 
     #[inline]

@@ -88,6 +88,7 @@ mod tests {
                 hand_pos: hand,
                 hand_vel: vh,
                 error: e,
+                ..Default::default()
             };
             let a = law.command(&o);
             vh = add(vh, scale(a, dt));

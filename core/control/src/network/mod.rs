@@ -164,6 +164,77 @@ impl Mlp {
             self.y[2] * self.out_scale[2] + self.out_mean[2],
         ]
     }
+
+    /// ∂f/∂ΔV at (s, V, 0): the network's own inverse image Jacobian, hand acceleration per
+    /// feature acceleration (row-major 3×3, rows the hand axes). Uses the forward buffers; no
+    /// allocation. The `network-adaptive` mapping identifies its correction against it.
+    pub fn dv_jacobian(&mut self, s: [f64; 3], v: [f64; 3]) -> [[f64; 3]; 3] {
+        let _ = self.forward(s, v, [0.0; 3]);
+        let hidden = self.h.len();
+        let w1 = self.w1.as_slice();
+        let mut out = [[0.0; 3]; 3];
+        for (c, col) in (0..3).map(|c| (c, &w1[(6 + c) * hidden..(7 + c) * hidden])) {
+            let inv = 1.0 / self.in_scale[6 + c];
+            for (r, row) in out.iter_mut().enumerate() {
+                let mut acc = 0.0;
+                for (j, (hj, wj)) in self.h.iter().zip(col).enumerate() {
+                    acc += self.w2[(r, j)] * (1.0 - hj * hj) * wj;
+                }
+                row[c] = acc * inv * self.out_scale[r];
+            }
+        }
+        out
+    }
+
+    /// The network with a constant 3×3 matrix `g` applied to its output, folded exactly into
+    /// the output layer: the result computes g·f(s, V, ΔV) (up to rounding). Scales and means
+    /// are kept, so the file stays readable and comparable.
+    pub fn with_output_correction(&self, g: &[[f64; 3]; 3]) -> Self {
+        let mut n = self.clone();
+        let hidden = self.hidden();
+        let os = &self.out_scale;
+        let om = &self.out_mean;
+        for r in 0..OUTPUTS {
+            for j in 0..hidden {
+                let mut acc = 0.0;
+                for (k, gk) in g[r].iter().enumerate() {
+                    acc += gk * os[k] * self.w2[(k, j)];
+                }
+                n.w2[(r, j)] = acc / os[r];
+            }
+            let mut b = 0.0;
+            for (k, gk) in g[r].iter().enumerate() {
+                b += gk * (os[k] * self.b2[k] + om[k]);
+            }
+            n.b2[r] = (b - om[r]) / os[r];
+        }
+        n
+    }
+
+    /// A 64-bit fingerprint of every parameter (FNV-1a over the bit patterns), so that a
+    /// client can check that a weights file is the one a daemon runs (`Status::weights_fingerprint`).
+    pub fn fingerprint(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let parts: [&[f64]; 8] = [
+            self.in_mean.as_slice(),
+            self.in_scale.as_slice(),
+            self.out_mean.as_slice(),
+            self.out_scale.as_slice(),
+            self.w1.as_slice(),
+            self.b1.as_slice(),
+            self.w2.as_slice(),
+            self.b2.as_slice(),
+        ];
+        for part in parts {
+            for x in part {
+                for b in x.to_bits().to_le_bytes() {
+                    h ^= b as u64;
+                    h = h.wrapping_mul(0x0000_0100_0000_01b3);
+                }
+            }
+        }
+        h
+    }
 }
 
 #[cfg(test)]

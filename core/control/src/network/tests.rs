@@ -94,3 +94,67 @@ fn weights_json_numbers_parse_exactly() {
         assert_eq!(back.to_bits(), v.to_bits(), "{text} round trip");
     }
 }
+
+fn builtin() -> Mlp {
+    Mlp::from_json(
+        include_str!("../../../../config/weights/default.json"),
+        "default.json",
+    )
+    .unwrap()
+}
+
+#[test]
+fn dv_jacobian_matches_finite_differences() {
+    let mut m = builtin();
+    let (s, v) = ([0.01, -0.02, 0.1], [0.003, 0.001, -0.002]);
+    let j = m.dv_jacobian(s, v);
+    let h = 1e-4;
+    for c in 0..3 {
+        let (mut up, mut dn) = ([0.0; 3], [0.0; 3]);
+        up[c] = h;
+        dn[c] = -h;
+        let (a, b) = (m.forward(s, v, up), m.forward(s, v, dn));
+        for r in 0..3 {
+            let fd = (a[r] - b[r]) / (2.0 * h);
+            assert!(
+                (fd - j[r][c]).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "({r},{c}): {fd} vs {}",
+                j[r][c]
+            );
+        }
+    }
+}
+
+#[test]
+fn output_correction_folds_exactly_into_the_output_layer() {
+    let mut m = builtin();
+    let g = [[0.1, -1.9, 0.2], [2.0, 0.05, -0.3], [0.1, 0.2, 1.5]];
+    let mut n = m.with_output_correction(&g);
+    assert_ne!(m.fingerprint(), n.fingerprint());
+    for k in 0..20 {
+        let t = k as f64;
+        let (s, v, dv) = (
+            [0.02 * t.sin(), 0.01 * t.cos(), 0.08 + 0.002 * t],
+            [0.01 * t.cos(), -0.005, 0.001 * t],
+            [0.3 * t.sin(), -0.2, 0.05 * t.cos()],
+        );
+        let a = m.forward(s, v, dv);
+        let want = [
+            g[0][0] * a[0] + g[0][1] * a[1] + g[0][2] * a[2],
+            g[1][0] * a[0] + g[1][1] * a[1] + g[1][2] * a[2],
+            g[2][0] * a[0] + g[2][1] * a[1] + g[2][2] * a[2],
+        ];
+        let got = n.forward(s, v, dv);
+        for i in 0..3 {
+            assert!((got[i] - want[i]).abs() < 1e-12 * (1.0 + want[i].abs()), "{got:?} {want:?}");
+        }
+    }
+    // The identity changes nothing (bit for bit up to the last rounding).
+    let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let mut same = m.with_output_correction(&id);
+    let (a, b) = (
+        m.forward([0.0, 0.0, 0.1], [0.0; 3], [0.1, 0.0, 0.0]),
+        same.forward([0.0, 0.0, 0.1], [0.0; 3], [0.1, 0.0, 0.0]),
+    );
+    assert!((0..3).all(|i| (a[i] - b[i]).abs() < 1e-14));
+}

@@ -1,0 +1,427 @@
+//! `network-adaptive`: the trained network with a constant 3×3 correction G on its output,
+//! identified online (issue 13).
+//!
+//! **Why a constant output-side G.** For a translating eye-in-hand camera the feature is a
+//! function of the object's position in the camera frame, p_c = R (p_o − q) (R the mount, q the
+//! hand). The network was trained on one mount R₀ and one stick length ℓ₀ and learned
+//! a = f(s, V, A) = R₀ᵀ Dφ(s)⁻¹ (A − h(s, V)), φ the projection and h its second-order term
+//! written in the feature velocity V. Another mount R changes only the rotation:
+//! a = Rᵀ R₀ f(s, V, A). Another stick length ℓ = k ℓ₀ scales every depth at a given s by k,
+//! and with it Dφ by 1/k and the second-order term by 1/k² (expressed in V it is unchanged):
+//! a = k f(s, V, A). Both at once: a = k Rᵀ R₀ f(s, V, A). So a mount change, a stick change or
+//! both are **exactly** a constant matrix G applied to the network's output, the same at every
+//! s, V and A; and a constant G folds exactly into the output layer
+//! ([`Mlp::with_output_correction`]), so the refined network can be saved as a weights file.
+//!
+//! **What is identified.** Between two frames (a *baseline*), the feature change and the hand
+//! displacement satisfy Δs = J Δq + b Δt, J the true image Jacobian and b the object's own
+//! feature motion (eye-in-hand: the camera sees relative motion only). The network's Jacobian
+//! N = ∂f/∂ΔV ([`Mlp::dv_jacobian`]) is its estimate of J⁻¹ at the trained mount, so
+//! J = N⁻¹ G⁻¹. With H = G⁻¹ the model is linear in the unknowns,
+//!
+//! ```text
+//! Δs = N(s)⁻¹ H Δq + b Δt,   θ = [vec H; b] (12),   C = [Δqᵀ ⊗ N⁻¹ | Δt I₃] (3×12),
+//! ```
+//!
+//! and a Kalman filter estimates θ: prior H = I (the trained network), b = 0. The regressor is
+//! the hand's displacement (from the hand state when fresh, else dead reckoning), which is
+//! nearly noise-free; the camera noise is on the left-hand side only, so the estimate is not
+//! biased by it (regressing hand motion on the noisy feature change would shrink G). The
+//! measurement variance per axis is 2σ² (two frames; σ the estimator's noise) plus a relative
+//! model error of the network's Jacobian.
+//!
+//! **Safety.** Forgetting pulls toward the trained network, not toward anything: between
+//! updates, H relaxes toward I and its covariance toward the prior with time constant
+//! `recall_time_s` (an Ornstein–Uhlenbeck prior), so the covariance never winds up and, without
+//! excitation, the mapping returns to the trained network. b is a random walk
+//! (`target_accel`), so a moving object is absorbed by b, not by H. An update happens only
+//! after the hand has moved `min_motion_m` since the baseline's start (excitation), never
+//! across a frame gap (dropout), after a filter reset, or while the estimator's posterior σ
+//! exceeds `max_sigma`. An update whose innovation is implausible (normalised innovation
+//! squared above [`NIS_GATE`]) or whose G leaves the bound (‖G − I‖_F ≤ `max_correction`,
+//! conditioning ≥ `min_conditioning`, det G > 0) is refused and counted. The default bound,
+//! 4, admits a 90° turn about the optical axis (‖R₉₀ − I‖_F = 2) with a stick twice as long
+//! (‖2R₉₀ − I‖_F = √11 ≈ 3.3).
+//!
+//! Nothing here allocates: the state is fixed-size arrays, the network's buffers are reused.
+
+use super::mat3::{self, Mat3, IDENTITY};
+use super::Observation;
+use crate::network::Mlp;
+use handeye_contract::vec3::{is_finite, norm, sub, V3};
+
+/// Parameters of the online correction (validated by the config layer, `mapping.adapt_*`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveParams {
+    /// Hand displacement over a baseline needed before it updates the correction, m.
+    pub min_motion_m: f64,
+    /// A baseline that has not reached `min_motion_m` within this time is restarted, s.
+    pub max_baseline_s: f64,
+    /// Prior standard deviation of each entry of H = G⁻¹ (dimensionless).
+    pub prior_std: f64,
+    /// Time constant of the pull back toward the trained network, s.
+    pub recall_time_s: f64,
+    /// Bound on ‖G − I‖_F.
+    pub max_correction: f64,
+    /// Smallest conditioning of G accepted (`mat3::conditioning`: 1 for a scaled rotation).
+    pub min_conditioning: f64,
+    /// No learning while the estimator's posterior σ exceeds this, feature units.
+    pub max_sigma: f64,
+    /// Relative error assumed of the network's Jacobian (part of the measurement variance).
+    pub model_error: f64,
+    /// Prior standard deviation of the object-motion term b, feature units per s.
+    pub target_rate: f64,
+    /// Random-walk intensity of b (how fast the object's feature motion may change), feature
+    /// units per s².
+    pub target_accel: f64,
+}
+
+impl Default for AdaptiveParams {
+    fn default() -> Self {
+        Self {
+            min_motion_m: 0.002,
+            max_baseline_s: 0.3,
+            prior_std: 0.5,
+            recall_time_s: 600.0,
+            max_correction: 4.0,
+            min_conditioning: 0.2,
+            max_sigma: 1e-3,
+            model_error: 0.05,
+            target_rate: 0.1,
+            target_accel: 0.01,
+        }
+    }
+}
+
+/// Refuse an update whose normalised innovation squared (χ² with 3 degrees of freedom) exceeds
+/// this: a glitch, not a mount.
+pub const NIS_GATE: f64 = 200.0;
+
+/// What the correction did at the last frame ([`AdaptiveStatus::state`]): the contract's
+/// `Status::adapt_state` values.
+pub use handeye_contract::ipc::adapt_state as state;
+
+/// What status shows of the correction.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AdaptiveStatus {
+    /// ‖G − I‖_F: how far the correction has moved from the trained network.
+    pub correction: f64,
+    /// G, row-major.
+    pub gain: [f64; 9],
+    /// Updates applied since start or reset.
+    pub updates: u64,
+    /// Updates refused since start or reset.
+    pub refused: u64,
+    /// A [`state`] value.
+    pub state: u32,
+    /// [`Mlp::fingerprint`] of the trained network the correction applies to.
+    pub fingerprint: u64,
+}
+
+const N: usize = 12;
+type Cov = [[f64; N]; N];
+
+#[derive(Debug, Clone, Copy)]
+struct Anchor {
+    t: u64,
+    s: V3,
+    v: V3,
+    q: V3,
+}
+
+/// The trained network and its online output correction.
+#[derive(Debug, Clone)]
+pub struct AdaptiveNetwork {
+    net: Mlp,
+    p: AdaptiveParams,
+    theta: [f64; N],
+    cov: Cov,
+    /// G = H⁻¹, kept with every accepted update.
+    g: Mat3,
+    anchor: Option<Anchor>,
+    last_update_ns: u64,
+    updates: u64,
+    refused: u64,
+    state: u32,
+    fingerprint: u64,
+}
+
+fn prior_theta() -> [f64; N] {
+    let mut t = [0.0; N];
+    t[0] = 1.0;
+    t[4] = 1.0;
+    t[8] = 1.0;
+    t
+}
+
+impl AdaptiveNetwork {
+    /// The trained network `net` with no correction yet (G = I).
+    pub fn new(net: Mlp, p: AdaptiveParams) -> Self {
+        let fingerprint = net.fingerprint();
+        let mut a = Self {
+            net,
+            p,
+            theta: prior_theta(),
+            cov: [[0.0; N]; N],
+            g: IDENTITY,
+            anchor: None,
+            last_update_ns: 0,
+            updates: 0,
+            refused: 0,
+            state: state::WAITING,
+            fingerprint,
+        };
+        a.reset();
+        a
+    }
+
+    fn prior_var(&self, i: usize) -> f64 {
+        if i < 9 {
+            self.p.prior_std * self.p.prior_std
+        } else {
+            self.p.target_rate * self.p.target_rate
+        }
+    }
+
+    /// Back to the trained network: G = I, the prior covariance, no baseline, counts zero.
+    pub fn reset(&mut self) {
+        self.theta = prior_theta();
+        self.cov = [[0.0; N]; N];
+        for i in 0..N {
+            self.cov[i][i] = self.prior_var(i);
+        }
+        self.g = IDENTITY;
+        self.anchor = None;
+        self.last_update_ns = 0;
+        self.updates = 0;
+        self.refused = 0;
+        self.state = state::WAITING;
+    }
+
+    /// The trained network (without the correction).
+    pub fn network(&self) -> &Mlp {
+        &self.net
+    }
+
+    /// The correction G in force.
+    pub fn gain(&self) -> Mat3 {
+        self.g
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &AdaptiveParams {
+        &self.p
+    }
+
+    /// What status shows.
+    pub fn status(&self) -> AdaptiveStatus {
+        let mut gain = [0.0; 9];
+        for r in 0..3 {
+            gain[3 * r..3 * r + 3].copy_from_slice(&self.g[r]);
+        }
+        AdaptiveStatus {
+            correction: mat3::frobenius(&mat3::add_scaled(&self.g, &IDENTITY, -1.0)),
+            gain,
+            updates: self.updates,
+            refused: self.refused,
+            state: self.state,
+            fingerprint: self.fingerprint,
+        }
+    }
+
+    /// a = G f(s, V, ΔV).
+    #[inline]
+    pub fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
+        mat3::mul_vec(&self.g, self.net.forward(s, v, dv))
+    }
+
+    /// Sees a tracked frame: starts, extends or closes a baseline; closing one updates G.
+    pub fn observe(&mut self, o: &Observation) {
+        let here = Anchor {
+            t: o.time_ns,
+            s: o.s,
+            v: o.v,
+            q: o.hand_pos,
+        };
+        if o.first || o.gap || !is_finite(o.s) || !is_finite(o.v) || !is_finite(o.hand_pos) {
+            self.state = state::FROZEN_GAP;
+            self.anchor = (!o.first && is_finite(o.s) && is_finite(o.hand_pos)).then_some(here);
+            return;
+        }
+        if !(o.sigma <= self.p.max_sigma) {
+            self.state = state::FROZEN_UNCERTAIN;
+            self.anchor = None;
+            return;
+        }
+        let Some(a) = self.anchor else {
+            self.anchor = Some(here);
+            self.state = state::WAITING;
+            return;
+        };
+        let dq = sub(o.hand_pos, a.q);
+        let dt = o.time_ns.saturating_sub(a.t) as f64 * 1e-9;
+        if norm(dq) < self.p.min_motion_m {
+            if dt > self.p.max_baseline_s {
+                self.anchor = Some(here);
+            }
+            self.state = state::WAITING;
+            return;
+        }
+        self.anchor = Some(here);
+        if dt <= 0.0 || dt > self.p.max_baseline_s {
+            self.state = state::WAITING;
+            return;
+        }
+        let mid = |x: V3, y: V3| [0.5 * (x[0] + y[0]), 0.5 * (x[1] + y[1]), 0.5 * (x[2] + y[2])];
+        let nj = self.net.dv_jacobian(mid(a.s, o.s), mid(a.v, o.v));
+        let Some(m) = mat3::inverse(&nj) else {
+            self.refused += 1;
+            self.state = state::REFUSED;
+            return;
+        };
+        self.relax(o.time_ns);
+        let ds = sub(o.s, a.s);
+        if self.update(&m, dq, dt, ds, o.noise) {
+            self.updates += 1;
+            self.state = state::LEARNED;
+        } else {
+            self.refused += 1;
+            self.state = state::REFUSED;
+        }
+    }
+
+    /// The time update: H relaxes toward I and its covariance toward the prior (time constant
+    /// `recall_time_s`); b is a random walk.
+    fn relax(&mut self, now_ns: u64) {
+        let tau = if self.last_update_ns == 0 {
+            0.0
+        } else {
+            now_ns.saturating_sub(self.last_update_ns) as f64 * 1e-9
+        };
+        self.last_update_ns = now_ns;
+        if tau <= 0.0 {
+            return;
+        }
+        let k = (-tau / self.p.recall_time_s).exp();
+        let prior = prior_theta();
+        for i in 0..9 {
+            self.theta[i] = prior[i] + k * (self.theta[i] - prior[i]);
+        }
+        // Rows and columns of H scale by k; the H block gains (1 − k²) of the prior variance.
+        for i in 0..N {
+            for j in 0..N {
+                let f = (if i < 9 { k } else { 1.0 }) * (if j < 9 { k } else { 1.0 });
+                self.cov[i][j] *= f;
+            }
+        }
+        for i in 0..N {
+            self.cov[i][i] += if i < 9 {
+                (1.0 - k * k) * self.prior_var(i)
+            } else {
+                self.p.target_accel * self.p.target_accel * tau
+            };
+        }
+        // b's variance never exceeds its prior (a bounded random walk).
+        for i in 9..N {
+            if self.cov[i][i] > self.prior_var(i) {
+                let f = (self.prior_var(i) / self.cov[i][i]).sqrt();
+                for j in 0..N {
+                    self.cov[i][j] *= f;
+                    self.cov[j][i] *= f;
+                }
+            }
+        }
+    }
+
+    /// The measurement update with Δs = C θ; false (and nothing changed) when refused.
+    fn update(&mut self, m: &Mat3, dq: V3, dt: f64, ds: V3, noise: V3) -> bool {
+        // C[i][3j + k] = M[i][j] Δq[k]; C[i][9 + i] = Δt.
+        let mut c = [[0.0; N]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                for k in 0..3 {
+                    c[i][3 * j + k] = m[i][j] * dq[k];
+                }
+            }
+            c[i][9 + i] = dt;
+        }
+        let mut pred = [0.0; 3];
+        for i in 0..3 {
+            pred[i] = (0..N).map(|j| c[i][j] * self.theta[j]).sum();
+        }
+        let nu = sub(ds, pred);
+        // P Cᵀ (N×3) and S = C P Cᵀ + R (3×3).
+        let mut pct = [[0.0; 3]; N];
+        for i in 0..N {
+            for r in 0..3 {
+                pct[i][r] = (0..N).map(|j| self.cov[i][j] * c[r][j]).sum();
+            }
+        }
+        let mut s: Mat3 = [[0.0; 3]; 3];
+        for r in 0..3 {
+            for q in 0..3 {
+                s[r][q] = (0..N).map(|i| c[r][i] * pct[i][q]).sum();
+            }
+            let e = self.p.model_error * ds[r];
+            s[r][r] += 2.0 * noise[r] * noise[r] + e * e + 1e-24;
+        }
+        let Some(si) = mat3::inverse(&s) else {
+            return false;
+        };
+        let nis: f64 = (0..3)
+            .map(|r| nu[r] * (0..3).map(|q| si[r][q] * nu[q]).sum::<f64>())
+            .sum();
+        if !(nis <= NIS_GATE) {
+            return false;
+        }
+        // K = P Cᵀ S⁻¹ (N×3).
+        let mut k = [[0.0; 3]; N];
+        for i in 0..N {
+            for r in 0..3 {
+                k[i][r] = (0..3).map(|q| pct[i][q] * si[q][r]).sum();
+            }
+        }
+        let mut theta = self.theta;
+        for i in 0..N {
+            theta[i] += (0..3).map(|r| k[i][r] * nu[r]).sum::<f64>();
+        }
+        let h = [
+            [theta[0], theta[1], theta[2]],
+            [theta[3], theta[4], theta[5]],
+            [theta[6], theta[7], theta[8]],
+        ];
+        if !theta.iter().all(|x| x.is_finite()) || mat3::det(&h) <= 0.0 {
+            return false;
+        }
+        let Some(g) = mat3::inverse(&h) else {
+            return false;
+        };
+        let dist = mat3::frobenius(&mat3::add_scaled(&g, &IDENTITY, -1.0));
+        if !(dist <= self.p.max_correction) || mat3::conditioning(&g) < self.p.min_conditioning
+        {
+            return false;
+        }
+        // P ← P − K (P Cᵀ)ᵀ, symmetrised.
+        for i in 0..N {
+            for j in 0..N {
+                self.cov[i][j] -= (0..3).map(|r| k[i][r] * pct[j][r]).sum::<f64>();
+            }
+        }
+        for i in 0..N {
+            for j in 0..i {
+                let v = 0.5 * (self.cov[i][j] + self.cov[j][i]);
+                self.cov[i][j] = v;
+                self.cov[j][i] = v;
+            }
+            if !(self.cov[i][i] > 0.0) {
+                self.cov[i][i] = 1e-12;
+            }
+        }
+        self.theta = theta;
+        self.g = g;
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,252 @@
+//! Unit tests of the adaptive network: it identifies a mount and a stick change from a plant
+//! that differs from the network's by a known G, and it stays safe where Broyden is not.
+
+use super::*;
+use crate::geometry::mount_rotation;
+use handeye_contract::vec3::add;
+
+fn builtin() -> Mlp {
+    Mlp::from_json(
+        include_str!("../../../../../config/weights/default.json"),
+        "default.json",
+    )
+    .unwrap()
+}
+
+/// A plant whose true inverse Jacobian is G·N(s): the network's own Jacobian with the
+/// correction `g` (what a mount or stick change is, `adaptive.rs`). The object moves at `w`
+/// (feature motion b = −J w).
+struct Plant {
+    net: Mlp,
+    g: Mat3,
+    s: V3,
+    q: V3,
+    w: V3,
+}
+
+impl Plant {
+    fn step(&mut self, dq: V3, dt: f64) {
+        let n = self.net.dv_jacobian(self.s, [0.0; 3]);
+        let j = mat3::inverse(&mat3::mat_mul(&self.g, &n)).unwrap();
+        let rel = sub(dq, [self.w[0] * dt, self.w[1] * dt, self.w[2] * dt]);
+        self.s = add(self.s, mat3::mul_vec(&j, rel));
+        self.q = add(self.q, dq);
+    }
+}
+
+fn obs(k: u64, p: &Plant, noise: f64, rng: &mut u64) -> Observation {
+    let mut n = || {
+        *rng ^= *rng << 13;
+        *rng ^= *rng >> 7;
+        *rng ^= *rng << 17;
+        // Roughly N(0, 1): the sum of four uniforms, centred and scaled.
+        let u = (0..4)
+            .map(|i| ((*rng >> (16 * i)) & 0xffff) as f64 / 65535.0)
+            .sum::<f64>();
+        (u - 2.0) * 3f64.sqrt()
+    };
+    let s = [
+        p.s[0] + noise * n(),
+        p.s[1] + noise * n(),
+        p.s[2] + noise * n(),
+    ];
+    Observation {
+        time_ns: k * 10_000_000,
+        s,
+        v: [0.0; 3],
+        first: k == 0,
+        hand_pos: p.q,
+        hand_vel: [0.0; 3],
+        error: [0.0; 3],
+        sigma: noise,
+        noise: [noise.max(1e-7); 3],
+        gap: false,
+    }
+}
+
+fn run(g: Mat3, w: V3, noise: f64, frames: u64, params: AdaptiveParams) -> AdaptiveNetwork {
+    let mut a = AdaptiveNetwork::new(builtin(), params);
+    let mut p = Plant {
+        net: builtin(),
+        g,
+        s: [0.0, 0.0, 0.1],
+        q: [0.0; 3],
+        w,
+    };
+    let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+    for k in 0..frames {
+        let t = k as f64 * 0.01;
+        // The hand moves about (as an approach would), staying near the start feature.
+        let v = [
+            0.05 * (t * 6.1).sin() + w[0],
+            0.05 * (t * 4.3).cos() + w[1],
+            0.04 * (t * 8.7).sin() + w[2],
+        ];
+        p.step([v[0] * 0.01, v[1] * 0.01, v[2] * 0.01], 0.01);
+        a.observe(&obs(k, &p, noise, &mut rng));
+    }
+    a
+}
+
+fn err(a: &Mat3, b: &Mat3) -> f64 {
+    mat3::frobenius(&mat3::add_scaled(a, b, -1.0))
+}
+
+/// G of a mount turned by (roll, pitch, yaw) and a stick k times as long.
+fn mount(roll: f64, pitch: f64, yaw: f64, k: f64) -> Mat3 {
+    let r = mount_rotation(roll, pitch, yaw);
+    mat3::scale(&r, k)
+}
+
+#[test]
+fn identifies_mount_and_stick_changes() {
+    for (g, what) in [
+        (mount(0.0, 0.0, 90.0, 1.0), "90° about the optical axis"),
+        (mount(-20.0, 40.0, 0.0, 1.0), "roll -20°, pitch 40°"),
+        (mount(0.0, 0.0, 0.0, 2.0), "stick 0.2 m"),
+        (mount(0.0, 0.0, 0.0, 0.5), "stick 0.05 m"),
+        (mount(-20.0, 40.0, 0.0, 1.5), "both"),
+    ] {
+        let a = run(g, [0.0; 3], 0.0, 3000, AdaptiveParams::default());
+        let e = err(&a.gain(), &g);
+        assert!(e < 0.03 * mat3::frobenius(&g), "{what}: |G − G_true| = {e}: {:?} {:?}", a.gain(), a.status());
+        let st = a.status();
+        assert!(st.updates > 100 && st.correction > 0.3, "{what}: {st:?}");
+    }
+}
+
+#[test]
+fn trained_plant_leaves_the_network_alone() {
+    let a = run(IDENTITY, [0.0; 3], 0.0, 1500, AdaptiveParams::default());
+    assert!(a.status().correction < 1e-3, "{:?}", a.status());
+}
+
+#[test]
+fn camera_noise_does_not_bias_the_correction() {
+    // 0.5 px at an 800 px lens.
+    let g = mount(0.0, 0.0, 90.0, 1.0);
+    let a = run(g, [0.0; 3], 6.25e-4, 6000, AdaptiveParams::default());
+    let e = err(&a.gain(), &g);
+    assert!(e < 0.15, "|G − G_true| = {e}: {:?}", a.gain());
+    // And on the trained plant, noise does not move it far from the network.
+    let b = run(IDENTITY, [0.0; 3], 6.25e-4, 6000, AdaptiveParams::default());
+    assert!(b.status().correction < 0.15, "{:?}", b.status());
+}
+
+#[test]
+fn a_hand_following_the_object_does_not_collapse_the_correction() {
+    // Hand and object moving together: Δs = 0 while Δq ≠ 0; b takes it, not H.
+    let mut a = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
+    let mut p = Plant {
+        net: builtin(),
+        g: IDENTITY,
+        s: [0.0, 0.0, 0.1],
+        q: [0.0; 3],
+        w: [0.03, -0.02, 0.01],
+    };
+    let mut rng = 1u64;
+    for k in 0..6000 {
+        p.step([0.03 * 0.01, -0.02 * 0.01, 0.01 * 0.01], 0.01);
+        a.observe(&obs(k, &p, 0.0, &mut rng));
+    }
+    let st = a.status();
+    assert!(st.updates > 100, "{st:?}");
+    assert!(st.correction < 0.05, "{st:?}");
+}
+
+#[test]
+fn the_correction_is_bounded() {
+    // A truth beyond the bound: G never leaves it, and refusals are counted.
+    let p = AdaptiveParams {
+        max_correction: 1.0,
+        ..Default::default()
+    };
+    let a = run(mount(0.0, 0.0, 180.0, 1.0), [0.0; 3], 0.0, 1500, p);
+    let st = a.status();
+    assert!(st.correction <= 1.0 + 1e-12, "{st:?}");
+    assert!(st.refused > 0, "{st:?}");
+    assert!(a.gain().iter().flatten().all(|x| x.is_finite()));
+}
+
+#[test]
+fn frozen_across_gaps_and_uncertainty_and_forgets_toward_the_network() {
+    let g = mount(0.0, 0.0, 90.0, 1.0);
+    let params = AdaptiveParams {
+        recall_time_s: 5.0,
+        ..Default::default()
+    };
+    let mut a = run(g, [0.0; 3], 0.0, 1500, params);
+    let learned = a.gain();
+    let before = a.status().updates;
+    // Uncertain and gap frames: nothing learned, G unchanged, even with a wild feature.
+    for (k, (sigma, gap)) in [(1.0, false), (0.0, true), (1.0, true)].iter().enumerate() {
+        let o = Observation {
+            time_ns: (2000 + k as u64) * 10_000_000,
+            s: [0.3, -0.3, 0.2],
+            hand_pos: [1.0, 1.0, 1.0],
+            sigma: *sigma,
+            gap: *gap,
+            noise: [1e-7; 3],
+            ..Default::default()
+        };
+        a.observe(&o);
+        assert_eq!(a.gain(), learned);
+        assert_eq!(a.status().updates, before);
+        assert!(matches!(
+            a.status().state,
+            state::FROZEN_GAP | state::FROZEN_UNCERTAIN
+        ));
+    }
+    // Long without excitation, the next update starts from (nearly) the trained network
+    // again: forgetting goes toward I, not toward anything.
+    let mut p = Plant {
+        net: builtin(),
+        g: IDENTITY,
+        s: [0.0, 0.0, 0.1],
+        q: [0.0; 3],
+        w: [0.0; 3],
+    };
+    let mut rng = 3u64;
+    let t0 = 100_000u64; // 1000 s later
+    a.observe(&obs(t0, &p, 0.0, &mut rng));
+    p.step([0.003, 0.0, 0.0], 0.01);
+    a.observe(&obs(t0 + 1, &p, 0.0, &mut rng));
+    assert!(err(&a.gain(), &IDENTITY) < 0.05, "{:?}", a.gain());
+    // And reset goes back to the network exactly.
+    let mut b = run(g, [0.0; 3], 0.0, 500, AdaptiveParams::default());
+    b.reset();
+    assert_eq!(b.gain(), IDENTITY);
+    assert_eq!(b.status().updates, 0);
+}
+
+#[test]
+fn small_motions_do_not_update() {
+    let mut a = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
+    let mut p = Plant {
+        net: builtin(),
+        g: mount(0.0, 0.0, 90.0, 1.0),
+        s: [0.0, 0.0, 0.1],
+        q: [0.0; 3],
+        w: [0.0; 3],
+    };
+    let mut rng = 5u64;
+    for k in 0..3000 {
+        // 0.1 mm per frame back and forth: never 2 mm within a baseline.
+        let d = if (k / 5) % 2 == 0 { 1e-4 } else { -1e-4 };
+        p.step([d, 0.0, 0.0], 0.01);
+        a.observe(&obs(k, &p, 0.0, &mut rng));
+    }
+    assert_eq!(a.status().updates, 0);
+    assert_eq!(a.gain(), IDENTITY);
+}
+
+#[test]
+fn the_correction_maps_through_the_network_and_saves_exactly() {
+    let g = mount(-20.0, 40.0, 0.0, 1.5);
+    let mut a = run(g, [0.0; 3], 0.0, 1500, AdaptiveParams::default());
+    let mut saved = a.network().with_output_correction(&a.gain());
+    let (s, v, dv) = ([0.01, 0.0, 0.1], [0.001, 0.0, 0.0], [0.2, -0.1, 0.05]);
+    let (x, y) = (a.map(s, v, dv), saved.forward(s, v, dv));
+    assert!((0..3).all(|i| (x[i] - y[i]).abs() < 1e-12), "{x:?} {y:?}");
+}
+
