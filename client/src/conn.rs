@@ -124,6 +124,7 @@ pub fn result_message(code: u32) -> &'static str {
         BUSY => "the daemon is busy; try again",
         COLLECTING => "a collect run is already in progress; run `handeyectl stop` first",
         NO_NETWORK => "the daemon runs without a network (mapping.weights = \"none\"); it can collect but not track",
+        NOT_ADAPTIVE => "the daemon's mapping does not adapt (mapping.controller is not \"network-adaptive\")",
         _ => "unknown result code",
     }
 }

@@ -2,6 +2,7 @@
 //! trains the network, and runs the demo. Glue only; exit codes: 0 ok, 1 failure or rejected
 //! request, 2 usage error (clap).
 
+mod adapt_cmd;
 mod collect_cmd;
 mod conn;
 mod demo;
@@ -82,6 +83,10 @@ enum Cmd {
     /// Summarise or plot a recording made by `record`.
     #[command(subcommand)]
     Log(log_cmd::LogCmd),
+    /// The `network-adaptive` mapping's online correction: show, reset, or save the refined
+    /// network as a weights file.
+    #[command(subcommand)]
+    Adapt(adapt_cmd::AdaptCmd),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -131,6 +136,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Report(a) => report_cmd::run(&cli.conn, a)?,
         Cmd::Record(a) => record_cmd::run(&cli.conn, a)?,
         Cmd::Log(c) => log_cmd::run(c)?,
+        Cmd::Adapt(c) => adapt_cmd::run(&cli.conn, c)?,
     }
     Ok(())
 }

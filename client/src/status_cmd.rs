@@ -1,7 +1,7 @@
 //! `handeyectl status`: one status snapshot, as text or JSON.
 
 use handeye_contract::ipc::{
-    drift_flags, explain, hand_reject, hand_source, rest_reason, rt_flags, trigger, Mode, Status,
+    adapt_state, drift_flags, explain, hand_reject, hand_source, rest_reason, rt_flags, trigger, Mode, Status,
 };
 use serde_json::json;
 
@@ -46,7 +46,40 @@ pub fn to_json(s: &Status) -> serde_json::Value {
         "contract_version": s.contract_version,
         "trigger": trigger::name(s.trigger),
         "rt": rt_json(s),
+        "adaptation": adapt_json(s),
     })
+}
+
+/// The online correction of `network-adaptive` (contract 7); null for another controller.
+pub fn adapt_json(s: &Status) -> serde_json::Value {
+    if s.adapt_state == adapt_state::OFF {
+        return serde_json::Value::Null;
+    }
+    json!({
+        "state": adapt_state::name(s.adapt_state),
+        "correction": s.adapt_correction,
+        "gain": [&s.adapt_gain[0..3], &s.adapt_gain[3..6], &s.adapt_gain[6..9]],
+        "updates": s.adapt_updates,
+        "refused": s.adapt_refused,
+        "weights_fingerprint": format!("{:016x}", s.weights_fingerprint),
+    })
+}
+
+/// One line of the correction for the text status (empty for another controller).
+pub fn adapt_text(s: &Status) -> String {
+    if s.adapt_state == adapt_state::OFF {
+        return String::new();
+    }
+    let g = &s.adapt_gain;
+    format!(
+        "adaptation       |G - I|_F = {:.4} ({}; {} updates, {} refused), G = [[{:.4}, {:.4}, {:.4}], \
+         [{:.4}, {:.4}, {:.4}], [{:.4}, {:.4}, {:.4}]]\n",
+        s.adapt_correction,
+        adapt_state::name(s.adapt_state),
+        s.adapt_updates,
+        s.adapt_refused,
+        g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7], g[8]
+    )
 }
 
 /// Where the hand velocity comes from (contract 6).
@@ -158,5 +191,6 @@ pub fn to_text(s: &Status) -> String {
     if s.collect_target > 0 {
         out += &format!("collected        {}/{}\n", s.collected, s.collect_target);
     }
+    out += &adapt_text(s);
     out
 }

@@ -231,6 +231,7 @@ fn render(
     }
     let mut goals = paper_goals(all);
     goals.extend(camera_goals(all));
+    goals.extend(generalisation_goals(all));
     if !goals.is_empty() {
         let _ = writeln!(s, "\n### The issue's goals, evaluated on these runs\n");
         for g in goals {
@@ -306,6 +307,93 @@ fn paper_goals(all: &[(PathBuf, Vec<Outcome>)]) -> Vec<String> {
         if !parts.is_empty() {
             goals.push(format!("**{p}** (network): {}.", parts.join("; ")));
         }
+    }
+    goals
+}
+
+/// The adaptive network's RMS against `other`'s on the run `name`, when both ran.
+fn ratio(all: &[(PathBuf, Vec<Outcome>)], name: &str, other: ControllerKind) -> Option<f64> {
+    let exact = |k: ControllerKind| {
+        all.iter()
+            .flat_map(|(_, r)| r.iter())
+            .find(|o| o.name == name && o.controller == k)
+    };
+    let (a, b) = (exact(ControllerKind::NetworkAdaptive)?, exact(other)?);
+    Some(a.metrics.rms_error / b.metrics.rms_error)
+}
+
+/// The goals of issue 13 (the adaptive network), on the runs of `scenarios/generalisation/`
+/// found in `all`, and on the Fig. 5 runs when the adaptive network ran them.
+fn generalisation_goals(all: &[(PathBuf, Vec<Outcome>)]) -> Vec<String> {
+    let mut goals = Vec::new();
+    let mark = |ok: bool| if ok { "met" } else { "**missed**" };
+    let ad = ControllerKind::NetworkAdaptive;
+    let names: Vec<&str> = all
+        .iter()
+        .flat_map(|(_, r)| r.iter())
+        .filter(|o| o.controller == ad)
+        .map(|o| o.name.as_str())
+        .collect();
+    let changed: Vec<String> = names
+        .iter()
+        .filter(|n| n.starts_with("mount-") || n.starts_with("stick-") || n.starts_with("both-"))
+        .filter_map(|n| {
+            let c = ratio(all, n, ControllerKind::JacobianOracle)?;
+            let p = ratio(all, n, ControllerKind::Network)?;
+            Some(format!(
+                "{n}: {c:.2} × calibrated ({}), {p:.3} × network ({})",
+                mark(c <= 1.5),
+                mark(p <= 1.0)
+            ))
+        })
+        .collect();
+    if !changed.is_empty() {
+        goals.push(format!(
+            "**Mount and stick changes** (network-adaptive RMS; goals ≤ 1.5 × calibrated and \
+             never worse than the network): {}.",
+            changed.join("; ")
+        ));
+    }
+    let robust: Vec<String> = names
+        .iter()
+        .filter(|n| n.starts_with("noise-") || n.starts_with("dropout-"))
+        .filter_map(|n| {
+            let p = ratio(all, n, ControllerKind::Network)?;
+            let o = find(all, n, ad)?;
+            let held = o.metrics.stayed_in_view && o.metrics.rest_fraction_final == 0.0;
+            Some(format!(
+                "{n}: {p:.3} × network ({}), {}",
+                mark(p <= 1.0),
+                if held { "no divergence" } else { "**diverged or rested**" }
+            ))
+        })
+        .collect();
+    if !robust.is_empty() {
+        goals.push(format!(
+            "**Noise and dropouts** (network-adaptive RMS; goal: no worse than the network, no \
+             divergence): {}.",
+            robust.join("; ")
+        ));
+    }
+    let paper: Vec<String> = [
+        "5a-constant-velocity",
+        "5b-variable-velocity",
+        "5c-cv-mount-changed",
+        "5c-mount-changed",
+        "5d-cv-rough-network",
+        "5d-rough-network",
+    ]
+    .iter()
+    .filter_map(|n| {
+        let p = ratio(all, n, ControllerKind::Network)?;
+        Some(format!("{n} {p:.3} × network ({})", mark(p <= 1.0)))
+    })
+    .collect();
+    if !paper.is_empty() {
+        goals.push(format!(
+            "**Fig. 5 with the adaptive network** (RMS; goal: no worse than the network): {}.",
+            paper.join("; ")
+        ));
     }
     goals
 }

@@ -93,7 +93,17 @@ pub fn validate_mapping(
         model_error: c.range("mapping.adapt_model_error", m.adapt_model_error, 0.0, 10.0)?,
         target_rate: c.positive("mapping.adapt_target_rate", m.adapt_target_rate, 100.0)?,
         target_accel: c.range("mapping.adapt_target_accel", m.adapt_target_accel, 0.0, 100.0)?,
+        deadband: c.range("mapping.adapt_deadband", m.adapt_deadband, 0.0, 10.0)?,
     };
+    if adaptive.deadband >= adaptive.max_correction {
+        return Err(c.err(
+            "mapping.adapt_deadband",
+            format!(
+                "{} must be below adapt_max_correction = {} (no correction could apply)",
+                adaptive.deadband, adaptive.max_correction
+            ),
+        ));
+    }
     Ok(MappingSettings {
         controller,
         oracle_plant,

@@ -332,6 +332,8 @@ pub struct RawMapping {
     /// network-adaptive: random-walk intensity of the object's feature motion, normalised units
     /// per s².
     pub adapt_target_accel: f64,
+    /// network-adaptive: dead band of the applied correction in ‖G − I‖_F.
+    pub adapt_deadband: f64,
 }
 
 impl Default for RawMapping {
@@ -365,6 +367,7 @@ impl Default for RawMapping {
             adapt_model_error: a.model_error,
             adapt_target_rate: a.target_rate,
             adapt_target_accel: a.target_accel,
+            adapt_deadband: a.deadband,
         }
     }
 }

@@ -43,6 +43,13 @@
 //! 4, admits a 90° turn about the optical axis (‖R₉₀ − I‖_F = 2) with a stick twice as long
 //! (‖2R₉₀ − I‖_F = √11 ≈ 3.3).
 //!
+//! **Dead band.** The trained network is not exactly the plant's Jacobian even where it was
+//! trained, and on Fig. 5(b)'s motion its small errors happen to track better than the exact
+//! Jacobian (`docs/results.md`). The correction applied is the estimate shrunk toward I by
+//! `deadband` in ‖·‖_F: an estimate within it leaves the network alone, a mount change is
+//! applied less that much (the disturbance feed-forward absorbs the rest, as it does the
+//! network's own error).
+//!
 //! Nothing here allocates: the state is fixed-size arrays, the network's buffers are reused.
 
 use super::mat3::{self, Mat3, IDENTITY};
@@ -74,6 +81,9 @@ pub struct AdaptiveParams {
     /// Random-walk intensity of b (how fast the object's feature motion may change), feature
     /// units per s².
     pub target_accel: f64,
+    /// Dead band on the applied correction: G_applied = I + (Ĝ − I)·max(0, 1 − δ/‖Ĝ − I‖_F),
+    /// so that an estimate within δ of the trained network leaves the network alone.
+    pub deadband: f64,
 }
 
 impl Default for AdaptiveParams {
@@ -89,6 +99,7 @@ impl Default for AdaptiveParams {
             model_error: 0.05,
             target_rate: 0.1,
             target_accel: 0.01,
+            deadband: 0.0,
         }
     }
 }
@@ -136,8 +147,10 @@ pub struct AdaptiveNetwork {
     p: AdaptiveParams,
     theta: [f64; N],
     cov: Cov,
-    /// G = H⁻¹, kept with every accepted update.
+    /// Ĝ = H⁻¹, kept with every accepted update.
     g: Mat3,
+    /// The correction applied: Ĝ through the dead band.
+    applied: Mat3,
     anchor: Option<Anchor>,
     last_update_ns: u64,
     updates: u64,
@@ -164,6 +177,7 @@ impl AdaptiveNetwork {
             theta: prior_theta(),
             cov: [[0.0; N]; N],
             g: IDENTITY,
+            applied: IDENTITY,
             anchor: None,
             last_update_ns: 0,
             updates: 0,
@@ -191,6 +205,7 @@ impl AdaptiveNetwork {
             self.cov[i][i] = self.prior_var(i);
         }
         self.g = IDENTITY;
+        self.applied = IDENTITY;
         self.anchor = None;
         self.last_update_ns = 0;
         self.updates = 0;
@@ -203,8 +218,13 @@ impl AdaptiveNetwork {
         &self.net
     }
 
-    /// The correction G in force.
+    /// The correction G in force (the estimate through the dead band).
     pub fn gain(&self) -> Mat3 {
+        self.applied
+    }
+
+    /// The estimate Ĝ itself, before the dead band.
+    pub fn estimate(&self) -> Mat3 {
         self.g
     }
 
@@ -217,10 +237,10 @@ impl AdaptiveNetwork {
     pub fn status(&self) -> AdaptiveStatus {
         let mut gain = [0.0; 9];
         for r in 0..3 {
-            gain[3 * r..3 * r + 3].copy_from_slice(&self.g[r]);
+            gain[3 * r..3 * r + 3].copy_from_slice(&self.applied[r]);
         }
         AdaptiveStatus {
-            correction: mat3::frobenius(&mat3::add_scaled(&self.g, &IDENTITY, -1.0)),
+            correction: mat3::frobenius(&mat3::add_scaled(&self.applied, &IDENTITY, -1.0)),
             gain,
             updates: self.updates,
             refused: self.refused,
@@ -232,7 +252,7 @@ impl AdaptiveNetwork {
     /// a = G f(s, V, ΔV).
     #[inline]
     pub fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
-        mat3::mul_vec(&self.g, self.net.forward(s, v, dv))
+        mat3::mul_vec(&self.applied, self.net.forward(s, v, dv))
     }
 
     /// Sees a tracked frame: starts, extends or closes a baseline; closing one updates G.
@@ -419,6 +439,12 @@ impl AdaptiveNetwork {
         }
         self.theta = theta;
         self.g = g;
+        let k = if dist > self.p.deadband {
+            1.0 - self.p.deadband / dist
+        } else {
+            0.0
+        };
+        self.applied = mat3::add_scaled(&IDENTITY, &mat3::add_scaled(&g, &IDENTITY, -1.0), k);
         true
     }
 }

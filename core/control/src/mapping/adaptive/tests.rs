@@ -107,8 +107,13 @@ fn identifies_mount_and_stick_changes() {
         (mount(0.0, 0.0, 0.0, 0.5), "stick 0.05 m"),
         (mount(-20.0, 40.0, 0.0, 1.5), "both"),
     ] {
+        // The applied correction is the estimate shrunk by the dead band.
+        let dead = AdaptiveParams::default().deadband;
+        let b = run(g, [0.0; 3], 0.0, 3000, AdaptiveParams::default());
+        let (de, da) = (err(&b.estimate(), &IDENTITY), err(&b.gain(), &IDENTITY));
+        assert!((de - da - dead).abs() < 1e-9, "{what}: {de} {da}");
         let a = run(g, [0.0; 3], 0.0, 3000, AdaptiveParams::default());
-        let e = err(&a.gain(), &g);
+        let e = err(&a.estimate(), &g);
         assert!(e < 0.03 * mat3::frobenius(&g), "{what}: |G − G_true| = {e}: {:?} {:?}", a.gain(), a.status());
         let st = a.status();
         assert!(st.updates > 100 && st.correction > 0.3, "{what}: {st:?}");
@@ -118,7 +123,8 @@ fn identifies_mount_and_stick_changes() {
 #[test]
 fn trained_plant_leaves_the_network_alone() {
     let a = run(IDENTITY, [0.0; 3], 0.0, 1500, AdaptiveParams::default());
-    assert!(a.status().correction < 1e-3, "{:?}", a.status());
+    assert!(err(&a.estimate(), &IDENTITY) < 1e-3, "{:?}", a.estimate());
+    assert_eq!(a.status().correction, 0.0, "{:?}", a.status());
 }
 
 #[test]
@@ -126,11 +132,11 @@ fn camera_noise_does_not_bias_the_correction() {
     // 0.5 px at an 800 px lens.
     let g = mount(0.0, 0.0, 90.0, 1.0);
     let a = run(g, [0.0; 3], 6.25e-4, 6000, AdaptiveParams::default());
-    let e = err(&a.gain(), &g);
-    assert!(e < 0.15, "|G − G_true| = {e}: {:?}", a.gain());
+    let e = err(&a.estimate(), &g);
+    assert!(e < 0.15, "|G − G_true| = {e}: {:?}", a.estimate());
     // And on the trained plant, noise does not move it far from the network.
     let b = run(IDENTITY, [0.0; 3], 6.25e-4, 6000, AdaptiveParams::default());
-    assert!(b.status().correction < 0.15, "{:?}", b.status());
+    assert!(err(&b.estimate(), &IDENTITY) < 0.15, "{:?}", b.estimate());
 }
 
 #[test]
@@ -151,7 +157,7 @@ fn a_hand_following_the_object_does_not_collapse_the_correction() {
     }
     let st = a.status();
     assert!(st.updates > 100, "{st:?}");
-    assert!(st.correction < 0.05, "{st:?}");
+    assert!(err(&a.estimate(), &IDENTITY) < 0.05, "{:?}", a.estimate());
 }
 
 #[test]
@@ -211,7 +217,8 @@ fn frozen_across_gaps_and_uncertainty_and_forgets_toward_the_network() {
     a.observe(&obs(t0, &p, 0.0, &mut rng));
     p.step([0.003, 0.0, 0.0], 0.01);
     a.observe(&obs(t0 + 1, &p, 0.0, &mut rng));
-    assert!(err(&a.gain(), &IDENTITY) < 0.05, "{:?}", a.gain());
+    assert!(err(&a.estimate(), &IDENTITY) < 0.05, "{:?}", a.estimate());
+    assert_eq!(a.gain(), IDENTITY, "within the dead band");
     // And reset goes back to the network exactly.
     let mut b = run(g, [0.0; 3], 0.0, 500, AdaptiveParams::default());
     b.reset();
