@@ -1,5 +1,6 @@
 //! Criterion benchmarks of the real-time path: network inference (9-40-3 and 9-16-3), the
-//! velocity generator, and one whole in-process controller cycle with a new frame.
+//! velocity generator, one whole in-process controller cycle with a new frame, and the adaptive
+//! network's mapping, update and cycle (issue 13).
 //!
 //! Run: `cargo bench -p handeyed --bench hot_path`. Results and the goal they are held to
 //! (inference ≤ 300 ns, compute p99 ≤ 2 µs) are in docs/performance.md.
@@ -98,5 +99,63 @@ fn cycle(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, inference, generator, cycle);
+/// The adaptive network (issue 13): its mapping (G times the network), one observation that
+/// closes a baseline and runs the full Kalman update (the worst frame: the network's Jacobian,
+/// a 12-state update and G's inverse), and a whole controller cycle with a new frame.
+fn adaptive(c: &mut Criterion) {
+    use handeye_control::mapping::adaptive::{AdaptiveNetwork, AdaptiveParams};
+    use handeye_control::mapping::{Mapping, Observation};
+    let mut a = AdaptiveNetwork::new(weights("default.json"), AdaptiveParams::default());
+    c.bench_function("adaptive/map", |b| {
+        b.iter(|| {
+            a.map(
+                black_box([0.01, -0.02, 0.1]),
+                black_box([0.001, 0.002, -0.0001]),
+                black_box([0.1, -0.05, 0.01]),
+            )
+        })
+    });
+    let mut k = 0u64;
+    c.bench_function("adaptive/update", |b| {
+        b.iter(|| {
+            k += 1;
+            let ph = k as f64 * 0.1;
+            // Every call moves the hand 3 mm (above adapt_min_motion_m): every call updates.
+            let o = Observation {
+                time_ns: k * 20_000_000,
+                s: [0.01 * ph.sin(), 0.01 * ph.cos(), 0.1 + 0.001 * ph.sin()],
+                hand_pos: [0.003 * k as f64, 0.0, 0.0],
+                noise: [1e-4; 3],
+                ..Default::default()
+            };
+            a.observe(black_box(&o));
+        })
+    });
+    let cfg = DaemonConfig::load(None, &IpcOverrides::default()).expect("defaults");
+    let m = Mapping::NetworkAdaptive(AdaptiveNetwork::new(
+        weights("default.json"),
+        AdaptiveParams::default(),
+    ));
+    let mut ctl = Controller::new(ControllerParams::from(&cfg), Some(m));
+    ctl.set_target([0.0, 0.0, 0.1]);
+    let mut t = 1_000_000_000u64;
+    let mut seq = 0u64;
+    c.bench_function("cycle/new-frame-adaptive", |b| {
+        b.iter(|| {
+            t += 1_000_000;
+            seq += 1;
+            let ph = seq as f64 * 1e-3;
+            let f = FeatureSample {
+                seq,
+                capture_time_ns: t,
+                feature: [1e-3 * ph.sin(), 1e-3 * ph.cos(), 0.1],
+                valid: validity::VALID,
+                reserved: 0,
+            };
+            black_box(ctl.tick(t, Some(&f)))
+        })
+    });
+}
+
+criterion_group!(benches, inference, generator, cycle, adaptive);
 criterion_main!(benches);

@@ -202,6 +202,26 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
         }
         if servo_done {
             let _ = status_pub.send_copy(newest);
+            if newest.adapt_state != ipc::adapt_state::OFF {
+                // The correction the run ended with (the control thread, not the cycle).
+                let g = &newest.adapt_gain;
+                eprintln!(
+                    "handeyed: network-adaptive: |G - I|_F = {:.4}, G = [[{:.4}, {:.4}, {:.4}], \
+                     [{:.4}, {:.4}, {:.4}], [{:.4}, {:.4}, {:.4}]], {} updates, {} refused",
+                    newest.adapt_correction,
+                    g[0],
+                    g[1],
+                    g[2],
+                    g[3],
+                    g[4],
+                    g[5],
+                    g[6],
+                    g[7],
+                    g[8],
+                    newest.adapt_updates,
+                    newest.adapt_refused
+                );
+            }
             break;
         }
         if signals::requested() {

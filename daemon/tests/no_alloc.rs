@@ -316,6 +316,10 @@ struct Run {
     /// Status snapshots with the hand measured (or blending), and with dead reckoning.
     measured: u64,
     dead_reckoned: u64,
+    /// Status snapshots of an adaptive mapping (`network-adaptive`), and the most updates of
+    /// its correction any showed.
+    adaptive: u64,
+    adapt_updates: u64,
 }
 
 /// Runs `cycles` cycles of the loop in `mode` (then the shutdown cycles), counting this thread's
@@ -369,7 +373,12 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
     };
     // The control side: drains status snapshots and samples.
     let samples_out = Arc::new(AtomicU64::new(0));
-    let sources = Arc::new([AtomicU64::new(0), AtomicU64::new(0)]);
+    let sources = Arc::new([
+        AtomicU64::new(0),
+        AtomicU64::new(0),
+        AtomicU64::new(0),
+        AtomicU64::new(0),
+    ]);
     let control = {
         let (status_rx, sample_rx) = (links.status_rx.clone(), links.sample_rx.clone());
         let (done, out, sources) = (done.clone(), samples_out.clone(), sources.clone());
@@ -377,6 +386,10 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
             while let Ok(s) = status_rx.try_recv() {
                 let i = usize::from(s.hand_source == hand_source::DEAD_RECKONING);
                 sources[i].fetch_add(1, Ordering::Relaxed);
+                if s.adapt_state != 0 {
+                    sources[2].fetch_add(1, Ordering::Relaxed);
+                    sources[3].fetch_max(s.adapt_updates, Ordering::Relaxed);
+                }
             }
             while sample_rx.try_recv().is_ok() {
                 out.fetch_add(1, Ordering::Relaxed);
@@ -405,6 +418,13 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
     let mut calls = Calls::default();
     let mut k = 0u64;
     loop {
+        if k == cycles * 3 / 10 {
+            // Ignored by a mapping that does not adapt.
+            links
+                .req_tx
+                .try_send(ServoRequest::ResetAdaptation)
+                .unwrap();
+        }
         if k == cycles * 6 / 10 {
             links
                 .req_tx
@@ -444,6 +464,8 @@ fn run(cfg: &DaemonConfig, plant: &Plant, mode: Mode<'_>, cycles: u64) -> Run {
         samples_out: samples_out.load(Ordering::Relaxed),
         measured: sources[0].load(Ordering::Relaxed),
         dead_reckoned: sources[1].load(Ordering::Relaxed),
+        adaptive: sources[2].load(Ordering::Relaxed),
+        adapt_updates: sources[3].load(Ordering::Relaxed),
     }
 }
 
@@ -488,6 +510,22 @@ fn fixed_rate_cycles_with_overruns_allocate_nothing() {
     let r = run(&config(""), &plant, WaitMode::FixedRate, 10_000);
     check("fixed-rate", &plant, &r, 10_000, u64::from(SHUTDOWN_CYCLES));
     assert!(r.misses >= 3 * 100, "overruns skipped slots ({})", r.misses);
+}
+
+/// The adaptive network (issue 13) in the whole cycle: its correction learning, a reset request
+/// through the servo channel, the status it adds.
+#[test]
+fn adaptive_network_cycles_allocate_nothing() {
+    let plant = Plant::new();
+    let cfg = config("[mapping]\ncontroller = \"network-adaptive\"\n");
+    let r = run(&cfg, &plant, WaitMode::FixedRate, 10_000);
+    check("adaptive", &plant, &r, 10_000, u64::from(SHUTDOWN_CYCLES));
+    assert!(
+        r.adaptive > 0,
+        "the adaptive mapping ran ({} snapshots, at most {} updates shown)",
+        r.adaptive,
+        r.adapt_updates
+    );
 }
 
 #[test]

@@ -150,7 +150,7 @@ fn every_baseline_controller_allocates_nothing() {
     let plant = PlantConfig::from_file(None, &IpcOverrides::default()).unwrap();
     for kind in ControllerKind::ALL
         .into_iter()
-        .filter(|k| *k != ControllerKind::Network)
+        .filter(|k| !k.uses_network())
     {
         let settings = MappingSettings {
             controller: kind,
@@ -194,6 +194,64 @@ fn every_baseline_controller_allocates_nothing() {
             kind.name()
         );
     }
+}
+
+/// The adaptive network (issue 13): the trained network plus its online correction, tracking
+/// a moving feature long enough for the correction to update many times (counted), its
+/// status read every cycle, and a reset in the middle.
+#[test]
+fn the_adaptive_network_allocates_nothing() {
+    use handeye_control::mapping::adaptive::AdaptiveNetwork;
+    use handeye_control::mapping::Mapping;
+    let cfg = DaemonConfig::load(None, &IpcOverrides::default()).unwrap();
+    let net = Mlp::from_json(
+        include_str!("../../config/weights/default.json"),
+        "default.json",
+    )
+    .unwrap();
+    let m = Mapping::NetworkAdaptive(AdaptiveNetwork::new(net, cfg.mapping.adaptive));
+    let mut ctl = Controller::new(ControllerParams::from(&cfg), Some(m));
+    ctl.set_target([0.0, 0.0, 0.1]);
+    let period = cfg.period_ns;
+    let mut t = 1_000_000_000u64;
+    let mut seq = 0u64;
+    let mut tracked = 0;
+    let mut updates = 0;
+    let before = mine();
+    for k in 0..10_000u64 {
+        t += period;
+        if k % 10 == 0 {
+            seq += 1;
+        }
+        // A feature that swings well off target, so that the hand moves and the correction
+        // learns.
+        let ph = seq as f64 * 0.05;
+        let f = FeatureSample {
+            seq,
+            capture_time_ns: t - (k % 10) * period,
+            feature: [0.03 * ph.sin(), 0.02 * ph.cos(), 0.1 + 0.005 * ph.sin()],
+            valid: validity::VALID,
+            reserved: 0,
+        };
+        let out = ctl.tick(t, Some(&f));
+        assert!(out.accel.iter().all(|a| a.is_finite()));
+        if out.mode == CommandMode::Track {
+            tracked += 1;
+        }
+        let st = std::hint::black_box(ctl.status());
+        if k == 5_000 {
+            updates = st.adapt_updates;
+            assert!(ctl.reset_adaptation());
+        }
+    }
+    let after = mine();
+    let last = ctl.status().adapt_updates;
+    assert!(tracked > 8_000, "tracked {tracked} cycles");
+    assert!(
+        updates >= 3 && last >= 3,
+        "the correction really updated ({updates} before the reset, {last} after)"
+    );
+    assert_eq!(after - before, NONE, "allocator calls inside the cycle");
 }
 
 #[test]

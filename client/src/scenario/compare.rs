@@ -443,7 +443,7 @@ fn camera_goals(all: &[(PathBuf, Vec<Outcome>)]) -> Vec<String> {
             mark(n.metrics.rms_error <= 3e-4)
         ));
     }
-    let slow: Vec<String> = ["15hz", "60hz", "dropout", "webcam"]
+    let slow: Vec<String> = ["15hz", "60hz", "dropout-150", "webcam"]
         .iter()
         .filter_map(|p| find(all, p, net))
         .map(|o| {

@@ -175,7 +175,7 @@ mod tests {
 
     #[test]
     fn unknown_kinds_are_refused() {
-        for kind in [4, 5, 99, u32::MAX] {
+        for kind in [5, 6, 99, u32::MAX] {
             let r = Request {
                 kind,
                 ..req(RequestKind::SetTarget)

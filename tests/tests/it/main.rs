@@ -1,6 +1,7 @@
 //! The integration-test binary: real `sim-plant` and `handeyed` processes over real iceoryx2
 //! shared memory, one module per topic. Each test owns a unique service prefix and iceoryx2 root.
 
+mod adaptive;
 mod cli;
 mod collect_train;
 mod faults;

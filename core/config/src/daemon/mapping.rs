@@ -154,6 +154,25 @@ pub fn load_mapping(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use handeye_control::mapping::ControllerKind;
+
+    #[test]
+    fn adaptive_controller_loads_the_network_with_its_correction() {
+        let cfg = load_cfg("[mapping]\ncontroller = \"network-adaptive\"\nadapt_max_sigma = 2e-3\n")
+            .unwrap();
+        assert_eq!(cfg.mapping.adaptive.max_sigma, 2e-3);
+        assert!(cfg.policy(true).adaptive && !cfg.policy(false).adaptive);
+        let builtin = include_str!("../../../../config/weights/default.json");
+        let m = load_mapping(&cfg, builtin).unwrap().unwrap();
+        assert_eq!(m.kind(), ControllerKind::NetworkAdaptive);
+        assert!(m.describe().starts_with("network-adaptive 9-40-3"));
+        // Without a network there is nothing to adapt.
+        let none = load_cfg("[mapping]\ncontroller = \"network-adaptive\"\nweights = \"none\"\n")
+            .unwrap();
+        assert!(load_mapping(&none, builtin).unwrap().is_none());
+        let e = load_cfg("[mapping]\nadapt_deadband = 5.0\n").unwrap_err().to_string();
+        assert!(e.contains("d.toml") && e.contains("mapping.adapt_deadband"), "{e}");
+    }
 
     fn load_cfg(text: &str) -> Result<DaemonConfig, ConfigError> {
         DaemonConfig::from_toml_str(text, "d.toml", &IpcOverrides::default())

@@ -351,8 +351,13 @@ fn constants_match_docs_ipc_md() {
         ("HANDEYE_REQ_SET_TARGET", RequestKind::SetTarget as i64),
         ("HANDEYE_REQ_STOP", RequestKind::Stop as i64),
         ("HANDEYE_REQ_COLLECT", RequestKind::Collect as i64),
+        (
+            "HANDEYE_REQ_RESET_ADAPTATION",
+            RequestKind::ResetAdaptation as i64,
+        ),
         ("HANDEYE_OK", u(result::OK)),
         ("HANDEYE_UNKNOWN_REQUEST", u(result::UNKNOWN_REQUEST)),
+        ("HANDEYE_NOT_ADAPTIVE", u(result::NOT_ADAPTIVE)),
         ("HANDEYE_TARGET_NOT_FINITE", u(result::TARGET_NOT_FINITE)),
         (
             "HANDEYE_TARGET_OUT_OF_RANGE",

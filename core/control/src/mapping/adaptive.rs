@@ -37,7 +37,13 @@
 //! (`target_accel`), so a moving object is absorbed by b, not by H. An update happens only
 //! after the hand has moved `min_motion_m` since the baseline's start (excitation), never
 //! across a frame gap (dropout), after a filter reset, or while the estimator's posterior σ
-//! exceeds `max_sigma`. An update whose innovation is implausible (normalised innovation
+//! exceeds `max_sigma`; and only when the image moved *relative to the hand* by the
+//! equivalent of `min_motion_m` (the current model's G·N·Δs), with a feature change
+//! [`MIN_SNR`] above the camera noise: a hand that tracks a moving object sees Δs ≈ 0 whatever
+//! G is, and learning from it (the object's motion taken up by b only as fast as its random
+//! walk allows) drove G far from the truth on Fig. 5(b)'s motion (measured before this gate:
+//! ‖G − I‖_F = 2.9 on the trained mount). An update whose innovation is implausible (normalised
+//! innovation
 //! squared above [`NIS_GATE`]) or whose G leaves the bound (‖G − I‖_F ≤ `max_correction`,
 //! conditioning ≥ `min_conditioning`, det G > 0) is refused and counted. The default bound,
 //! 4, admits a 90° turn about the optical axis (‖R₉₀ − I‖_F = 2) with a stick twice as long
@@ -97,12 +103,17 @@ impl Default for AdaptiveParams {
             min_conditioning: 0.2,
             max_sigma: 1e-3,
             model_error: 0.05,
-            target_rate: 0.1,
-            target_accel: 0.01,
+            target_rate: 0.005,
+            target_accel: 0.002,
             deadband: 0.0,
         }
     }
 }
+
+/// A baseline's feature change must stand this far out of the camera noise (Σ Δsᵢ² / 2σᵢ², a
+/// χ² with 3 degrees of freedom; 100 is 10 σ, high so that the selection of large changes does
+/// not favour the noise that enlarges them) before it updates the correction.
+pub const MIN_SNR: f64 = 100.0;
 
 /// Refuse an update whose normalised innovation squared (χ² with 3 degrees of freedom) exceeds
 /// this: a glitch, not a mount.
@@ -280,7 +291,33 @@ impl AdaptiveNetwork {
         };
         let dq = sub(o.hand_pos, a.q);
         let dt = o.time_ns.saturating_sub(a.t) as f64 * 1e-9;
+        let ds = sub(o.s, a.s);
         if norm(dq) < self.p.min_motion_m {
+            if dt > self.p.max_baseline_s {
+                self.anchor = Some(here);
+            }
+            self.state = state::WAITING;
+            return;
+        }
+        let mid = |x: V3, y: V3| [0.5 * (x[0] + y[0]), 0.5 * (x[1] + y[1]), 0.5 * (x[2] + y[2])];
+        let nj = self.net.dv_jacobian(mid(a.s, o.s), mid(a.v, o.v));
+        let Some(m) = mat3::inverse(&nj) else {
+            self.anchor = Some(here);
+            self.refused += 1;
+            self.state = state::REFUSED;
+            return;
+        };
+        // Excitation, judged on the measured feature change: the image must move relative to
+        // the hand, by the equivalent of min_motion_m (a hand that follows the object sees
+        // Δs ≈ 0 whatever G is; judged on the model's prediction instead, a b that has not yet
+        // caught up with the object lets such baselines through, unit test
+        // `a_hand_tracking_an_accelerating_object_does_not_move_the_correction`), and by
+        // MIN_SNR above the camera noise.
+        let snr: f64 = (0..3)
+            .map(|i| ds[i] * ds[i] / (2.0 * o.noise[i] * o.noise[i] + 1e-30))
+            .sum();
+        let relative = norm(mat3::mul_vec(&self.g, mat3::mul_vec(&nj, ds)));
+        if relative < self.p.min_motion_m || snr < MIN_SNR {
             if dt > self.p.max_baseline_s {
                 self.anchor = Some(here);
             }
@@ -292,15 +329,7 @@ impl AdaptiveNetwork {
             self.state = state::WAITING;
             return;
         }
-        let mid = |x: V3, y: V3| [0.5 * (x[0] + y[0]), 0.5 * (x[1] + y[1]), 0.5 * (x[2] + y[2])];
-        let nj = self.net.dv_jacobian(mid(a.s, o.s), mid(a.v, o.v));
-        let Some(m) = mat3::inverse(&nj) else {
-            self.refused += 1;
-            self.state = state::REFUSED;
-            return;
-        };
         self.relax(o.time_ns);
-        let ds = sub(o.s, a.s);
         if self.update(&m, dq, dt, ds, o.noise) {
             self.updates += 1;
             self.state = state::LEARNED;
