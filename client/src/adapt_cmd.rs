@@ -97,7 +97,11 @@ pub fn run(conn: &ConnArgs, c: &AdaptCmd) -> anyhow::Result<()> {
             let mut refined = base.with_output_correction(&g);
             refined.training.source = format!(
                 "{} refined online by network-adaptive: G = {g:?} (|G - I|_F = {:.4}, {} updates)",
-                if refined.training.source.is_empty() { weights.as_str() } else { refined.training.source.as_str() },
+                if refined.training.source.is_empty() {
+                    weights.as_str()
+                } else {
+                    refined.training.source.as_str()
+                },
                 s.adapt_correction,
                 s.adapt_updates
             );

@@ -1,7 +1,8 @@
 //! `handeyectl status`: one status snapshot, as text or JSON.
 
 use handeye_contract::ipc::{
-    adapt_state, drift_flags, explain, hand_reject, hand_source, rest_reason, rt_flags, trigger, Mode, Status,
+    adapt_state, drift_flags, explain, hand_reject, hand_source, rest_reason, rt_flags, trigger,
+    Mode, Status,
 };
 use serde_json::json;
 

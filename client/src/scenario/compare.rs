@@ -364,7 +364,11 @@ fn generalisation_goals(all: &[(PathBuf, Vec<Outcome>)]) -> Vec<String> {
             Some(format!(
                 "{n}: {p:.3} × network ({}), {}",
                 mark(p <= 1.0),
-                if held { "no divergence" } else { "**diverged or rested**" }
+                if held {
+                    "no divergence"
+                } else {
+                    "**diverged or rested**"
+                }
             ))
         })
         .collect();

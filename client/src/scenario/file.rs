@@ -209,9 +209,7 @@ impl Scenario {
                 ));
             }
         }
-        if daemon.mapping.controller.uses_network()
-            && daemon.weights == WeightsSource::None
-        {
+        if daemon.mapping.controller.uses_network() && daemon.weights == WeightsSource::None {
             return Err(c.err(
                 "daemon.mapping.weights",
                 "\"none\": the network controller needs a network to track",

@@ -69,12 +69,20 @@ fn correction_shows_in_status_saves_and_resets() {
         s["plant_connected"] == true
     });
     let out = inst.ctl(&["target", "0", "0", "0.1"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s = inst.wait_status("converged with a correction", Duration::from_secs(90), |s| {
-        s["mode"] == "track"
-            && num(s, "error") < 1e-5
-            && s["adaptation"]["updates"].as_u64().unwrap_or(0) > 10
-    });
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = inst.wait_status(
+        "converged with a correction",
+        Duration::from_secs(90),
+        |s| {
+            s["mode"] == "track"
+                && num(s, "error") < 1e-5
+                && s["adaptation"]["updates"].as_u64().unwrap_or(0) > 10
+        },
+    );
     let moved = s["adaptation"]["correction"].as_f64().unwrap();
     // G ≈ 1.5 · R: far from I.
     assert!(moved > 0.5, "correction {moved}: {s}");
@@ -94,12 +102,17 @@ fn correction_shows_in_status_saves_and_resets() {
     assert!(!bad.status.success() && !saved.exists());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("not the network the daemon runs"));
     let ok = inst.ctl(&["adapt", "save", "--out", &saved.display().to_string()]);
-    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
     // Reset: back to the trained network.
     let r = inst.ctl(&["adapt", "reset"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     inst.wait_status("correction reset", Duration::from_secs(10), |s| {
-        s["adaptation"]["updates"].as_u64() == Some(0) || num(&s["adaptation"], "correction") < 0.9 * moved
+        s["adaptation"]["updates"].as_u64() == Some(0)
+            || num(&s["adaptation"], "correction") < 0.9 * moved
     });
     let refined = std::fs::read_to_string(&saved).unwrap();
     drop(inst);

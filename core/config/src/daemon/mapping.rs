@@ -83,7 +83,11 @@ pub fn validate_mapping(
         max_baseline_s: c.positive("mapping.adapt_max_baseline_s", m.adapt_max_baseline_s, 10.0)?,
         prior_std: c.positive("mapping.adapt_prior_std", m.adapt_prior_std, 100.0)?,
         recall_time_s: c.positive("mapping.adapt_recall_time_s", m.adapt_recall_time_s, 1e9)?,
-        max_correction: c.positive("mapping.adapt_max_correction", m.adapt_max_correction, 100.0)?,
+        max_correction: c.positive(
+            "mapping.adapt_max_correction",
+            m.adapt_max_correction,
+            100.0,
+        )?,
         min_conditioning: c.positive(
             "mapping.adapt_min_conditioning",
             m.adapt_min_conditioning,
@@ -92,8 +96,19 @@ pub fn validate_mapping(
         max_sigma: c.positive("mapping.adapt_max_sigma", m.adapt_max_sigma, 10.0)?,
         model_error: c.range("mapping.adapt_model_error", m.adapt_model_error, 0.0, 10.0)?,
         target_rate: c.positive("mapping.adapt_target_rate", m.adapt_target_rate, 100.0)?,
-        target_accel: c.range("mapping.adapt_target_accel", m.adapt_target_accel, 0.0, 100.0)?,
+        target_accel: c.range(
+            "mapping.adapt_target_accel",
+            m.adapt_target_accel,
+            0.0,
+            100.0,
+        )?,
         deadband: c.range("mapping.adapt_deadband", m.adapt_deadband, 0.0, 10.0)?,
+        min_relative_m: c.range(
+            "mapping.adapt_min_relative_m",
+            m.adapt_min_relative_m,
+            0.0,
+            1.0,
+        )?,
     };
     if adaptive.deadband >= adaptive.max_correction {
         return Err(c.err(
@@ -158,8 +173,9 @@ mod tests {
 
     #[test]
     fn adaptive_controller_loads_the_network_with_its_correction() {
-        let cfg = load_cfg("[mapping]\ncontroller = \"network-adaptive\"\nadapt_max_sigma = 2e-3\n")
-            .unwrap();
+        let cfg =
+            load_cfg("[mapping]\ncontroller = \"network-adaptive\"\nadapt_max_sigma = 2e-3\n")
+                .unwrap();
         assert_eq!(cfg.mapping.adaptive.max_sigma, 2e-3);
         assert!(cfg.policy(true).adaptive && !cfg.policy(false).adaptive);
         let builtin = include_str!("../../../../config/weights/default.json");
@@ -167,11 +183,16 @@ mod tests {
         assert_eq!(m.kind(), ControllerKind::NetworkAdaptive);
         assert!(m.describe().starts_with("network-adaptive 9-40-3"));
         // Without a network there is nothing to adapt.
-        let none = load_cfg("[mapping]\ncontroller = \"network-adaptive\"\nweights = \"none\"\n")
-            .unwrap();
+        let none =
+            load_cfg("[mapping]\ncontroller = \"network-adaptive\"\nweights = \"none\"\n").unwrap();
         assert!(load_mapping(&none, builtin).unwrap().is_none());
-        let e = load_cfg("[mapping]\nadapt_deadband = 5.0\n").unwrap_err().to_string();
-        assert!(e.contains("d.toml") && e.contains("mapping.adapt_deadband"), "{e}");
+        let e = load_cfg("[mapping]\nadapt_deadband = 5.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("d.toml") && e.contains("mapping.adapt_deadband"),
+            "{e}"
+        );
     }
 
     fn load_cfg(text: &str) -> Result<DaemonConfig, ConfigError> {

@@ -462,7 +462,8 @@ impl DaemonConfig {
             max_samples: self.collect.max_samples,
             has_network,
             adaptive: has_network
-                && self.mapping.controller == handeye_control::mapping::ControllerKind::NetworkAdaptive,
+                && self.mapping.controller
+                    == handeye_control::mapping::ControllerKind::NetworkAdaptive,
         }
     }
 

@@ -334,6 +334,8 @@ pub struct RawMapping {
     pub adapt_target_accel: f64,
     /// network-adaptive: dead band of the applied correction in ‖G − I‖_F.
     pub adapt_deadband: f64,
+    /// network-adaptive: relative image motion (as a hand displacement) a baseline needs, m.
+    pub adapt_min_relative_m: f64,
 }
 
 impl Default for RawMapping {
@@ -368,6 +370,7 @@ impl Default for RawMapping {
             adapt_target_rate: a.target_rate,
             adapt_target_accel: a.target_accel,
             adapt_deadband: a.deadband,
+            adapt_min_relative_m: a.min_relative_m,
         }
     }
 }

@@ -38,7 +38,7 @@
 //! after the hand has moved `min_motion_m` since the baseline's start (excitation), never
 //! across a frame gap (dropout), after a filter reset, or while the estimator's posterior σ
 //! exceeds `max_sigma`; and only when the image moved *relative to the hand* by the
-//! equivalent of `min_motion_m` (the current model's G·N·Δs), with a feature change
+//! equivalent of `min_relative_m` (the current model's G·N·Δs), with a feature change
 //! [`MIN_SNR`] above the camera noise: a hand that tracks a moving object sees Δs ≈ 0 whatever
 //! G is, and learning from it (the object's motion taken up by b only as fast as its random
 //! walk allows) drove G far from the truth on Fig. 5(b)'s motion (measured before this gate:
@@ -87,6 +87,9 @@ pub struct AdaptiveParams {
     /// Random-walk intensity of b (how fast the object's feature motion may change), feature
     /// units per s².
     pub target_accel: f64,
+    /// The image must move relative to the hand by the equivalent of this hand displacement
+    /// (‖G·N·Δs‖) before a baseline updates the correction, m (0: no such condition).
+    pub min_relative_m: f64,
     /// Dead band on the applied correction: G_applied = I + (Ĝ − I)·max(0, 1 − δ/‖Ĝ − I‖_F),
     /// so that an estimate within δ of the trained network leaves the network alone.
     pub deadband: f64,
@@ -103,9 +106,10 @@ impl Default for AdaptiveParams {
             min_conditioning: 0.2,
             max_sigma: 1e-3,
             model_error: 0.05,
-            target_rate: 0.005,
-            target_accel: 0.002,
+            target_rate: 0.1,
+            target_accel: 0.01,
             deadband: 0.0,
+            min_relative_m: 0.0005,
         }
     }
 }
@@ -279,7 +283,7 @@ impl AdaptiveNetwork {
             self.anchor = (!o.first && is_finite(o.s) && is_finite(o.hand_pos)).then_some(here);
             return;
         }
-        if !(o.sigma <= self.p.max_sigma) {
+        if o.sigma.is_nan() || o.sigma > self.p.max_sigma {
             self.state = state::FROZEN_UNCERTAIN;
             self.anchor = None;
             return;
@@ -299,7 +303,13 @@ impl AdaptiveNetwork {
             self.state = state::WAITING;
             return;
         }
-        let mid = |x: V3, y: V3| [0.5 * (x[0] + y[0]), 0.5 * (x[1] + y[1]), 0.5 * (x[2] + y[2])];
+        let mid = |x: V3, y: V3| {
+            [
+                0.5 * (x[0] + y[0]),
+                0.5 * (x[1] + y[1]),
+                0.5 * (x[2] + y[2]),
+            ]
+        };
         let nj = self.net.dv_jacobian(mid(a.s, o.s), mid(a.v, o.v));
         let Some(m) = mat3::inverse(&nj) else {
             self.anchor = Some(here);
@@ -308,7 +318,7 @@ impl AdaptiveNetwork {
             return;
         };
         // Excitation, judged on the measured feature change: the image must move relative to
-        // the hand, by the equivalent of min_motion_m (a hand that follows the object sees
+        // the hand, by the equivalent of min_relative_m (a hand that follows the object sees
         // Δs ≈ 0 whatever G is; judged on the model's prediction instead, a b that has not yet
         // caught up with the object lets such baselines through, unit test
         // `a_hand_tracking_an_accelerating_object_does_not_move_the_correction`), and by
@@ -317,7 +327,7 @@ impl AdaptiveNetwork {
             .map(|i| ds[i] * ds[i] / (2.0 * o.noise[i] * o.noise[i] + 1e-30))
             .sum();
         let relative = norm(mat3::mul_vec(&self.g, mat3::mul_vec(&nj, ds)));
-        if relative < self.p.min_motion_m || snr < MIN_SNR {
+        if relative < self.p.min_relative_m || snr < MIN_SNR {
             if dt > self.p.max_baseline_s {
                 self.anchor = Some(here);
             }
@@ -420,7 +430,7 @@ impl AdaptiveNetwork {
         let nis: f64 = (0..3)
             .map(|r| nu[r] * (0..3).map(|q| si[r][q] * nu[q]).sum::<f64>())
             .sum();
-        if !(nis <= NIS_GATE) {
+        if nis.is_nan() || nis > NIS_GATE {
             return false;
         }
         // K = P Cᵀ S⁻¹ (N×3).
@@ -446,7 +456,9 @@ impl AdaptiveNetwork {
             return false;
         };
         let dist = mat3::frobenius(&mat3::add_scaled(&g, &IDENTITY, -1.0));
-        if !(dist <= self.p.max_correction) || mat3::conditioning(&g) < self.p.min_conditioning
+        if dist.is_nan()
+            || dist > self.p.max_correction
+            || mat3::conditioning(&g) < self.p.min_conditioning
         {
             return false;
         }
@@ -462,7 +474,7 @@ impl AdaptiveNetwork {
                 self.cov[i][j] = v;
                 self.cov[j][i] = v;
             }
-            if !(self.cov[i][i] > 0.0) {
+            if self.cov[i][i].is_nan() || self.cov[i][i] <= 0.0 {
                 self.cov[i][i] = 1e-12;
             }
         }

@@ -146,7 +146,10 @@ fn output_correction_folds_exactly_into_the_output_layer() {
         ];
         let got = n.forward(s, v, dv);
         for i in 0..3 {
-            assert!((got[i] - want[i]).abs() < 1e-12 * (1.0 + want[i].abs()), "{got:?} {want:?}");
+            assert!(
+                (got[i] - want[i]).abs() < 1e-12 * (1.0 + want[i].abs()),
+                "{got:?} {want:?}"
+            );
         }
     }
     // The identity changes nothing (bit for bit up to the last rounding).

@@ -114,7 +114,12 @@ fn identifies_mount_and_stick_changes() {
         assert!((de - da - dead).abs() < 1e-9, "{what}: {de} {da}");
         let a = run(g, [0.0; 3], 0.0, 3000, AdaptiveParams::default());
         let e = err(&a.estimate(), &g);
-        assert!(e < 0.03 * mat3::frobenius(&g), "{what}: |G − G_true| = {e}: {:?} {:?}", a.gain(), a.status());
+        assert!(
+            e < 0.03 * mat3::frobenius(&g),
+            "{what}: |G − G_true| = {e}: {:?} {:?}",
+            a.gain(),
+            a.status()
+        );
         let st = a.status();
         assert!(st.updates > 100 && st.correction > 0.3, "{what}: {st:?}");
     }
@@ -185,7 +190,10 @@ fn a_hand_tracking_an_accelerating_object_does_not_move_the_correction() {
         ];
         p.w = w;
         // The hand lags the object's velocity by 2 % (a tracking error of about 1e-4).
-        p.step([0.98 * w[0] * 0.01, 0.98 * w[1] * 0.01, 0.98 * w[2] * 0.01], 0.01);
+        p.step(
+            [0.98 * w[0] * 0.01, 0.98 * w[1] * 0.01, 0.98 * w[2] * 0.01],
+            0.01,
+        );
         a.observe(&obs(k, &p, 0.0, &mut rng));
     }
     assert!(
@@ -291,5 +299,3 @@ fn the_correction_maps_through_the_network_and_saves_exactly() {
     let (x, y) = (a.map(s, v, dv), saved.forward(s, v, dv));
     assert!((0..3).all(|i| (x[i] - y[i]).abs() < 1e-12), "{x:?} {y:?}");
 }
-
-
