@@ -38,7 +38,7 @@ fn rms(m: &serde_json::Value) -> f64 {
 
 /// Mount roll −20°, pitch 40° and a 0.15 m stick (trained: roll 30°, pitch 20°, 0.1 m), Fig.
 /// 5(b)'s motion. Measured (lockstep, deterministic): RMS network 1.8e-2 (it never settles),
-/// network-adaptive 5.6e-5, calibrated 4.6e-5.
+/// network-adaptive 5.61e-5, calibrated 4.57e-5.
 #[test]
 fn lockstep_unseen_mount_and_stick_adaptive_beats_the_network() {
     let inst = Instance::new("adapt-ls");
@@ -50,7 +50,7 @@ fn lockstep_unseen_mount_and_stick_adaptive_beats_the_network() {
     assert!(a < 0.1 * n, "adaptive {a:e} against network {n:e}");
     assert!(a <= 1.5 * c, "adaptive {a:e} against calibrated {c:e}");
     assert_eq!(ad["metrics"]["stayed_in_view"], true, "{ad}");
-    assert_eq!(ad["faults"], 0, "{ad}");
+    assert_eq!(ad["daemon"]["faults"], 0, "{ad}");
 }
 
 const PLANT: &str = "[camera]\nroll_deg = -20.0\npitch_deg = 40.0\n\
