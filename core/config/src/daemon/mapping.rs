@@ -5,11 +5,12 @@
 use crate::daemon::{DaemonConfig, RawMapping, WeightsSource};
 use crate::plant::PlantConfig;
 use crate::{Check, ConfigError, IpcOverrides};
+use handeye_control::mapping::adaptive::AdaptiveParams;
 use handeye_control::mapping::broyden::BroydenParams;
 use handeye_control::mapping::dynamic_broyden::RlsParams;
 use handeye_control::mapping::explore::ExploreParams;
 use handeye_control::mapping::p_ibvs::PIbvsParams;
-use handeye_control::mapping::{ControllerKind, Mapping, MappingSettings};
+use handeye_control::mapping::{Mapping, MappingSettings};
 use handeye_control::network::{Mlp, WeightsError};
 use std::path::PathBuf;
 
@@ -77,6 +78,47 @@ pub fn validate_mapping(
             100.0,
         )?,
     };
+    let adaptive = AdaptiveParams {
+        min_motion_m: c.positive("mapping.adapt_min_motion_m", m.adapt_min_motion_m, 1.0)?,
+        max_baseline_s: c.positive("mapping.adapt_max_baseline_s", m.adapt_max_baseline_s, 10.0)?,
+        prior_std: c.positive("mapping.adapt_prior_std", m.adapt_prior_std, 100.0)?,
+        recall_time_s: c.positive("mapping.adapt_recall_time_s", m.adapt_recall_time_s, 1e9)?,
+        max_correction: c.positive(
+            "mapping.adapt_max_correction",
+            m.adapt_max_correction,
+            100.0,
+        )?,
+        min_conditioning: c.positive(
+            "mapping.adapt_min_conditioning",
+            m.adapt_min_conditioning,
+            1.0,
+        )?,
+        max_sigma: c.positive("mapping.adapt_max_sigma", m.adapt_max_sigma, 10.0)?,
+        model_error: c.range("mapping.adapt_model_error", m.adapt_model_error, 0.0, 10.0)?,
+        target_rate: c.positive("mapping.adapt_target_rate", m.adapt_target_rate, 100.0)?,
+        target_accel: c.range(
+            "mapping.adapt_target_accel",
+            m.adapt_target_accel,
+            0.0,
+            100.0,
+        )?,
+        deadband: c.range("mapping.adapt_deadband", m.adapt_deadband, 0.0, 10.0)?,
+        min_relative_m: c.range(
+            "mapping.adapt_min_relative_m",
+            m.adapt_min_relative_m,
+            0.0,
+            1.0,
+        )?,
+    };
+    if adaptive.deadband >= adaptive.max_correction {
+        return Err(c.err(
+            "mapping.adapt_deadband",
+            format!(
+                "{} must be below adapt_max_correction = {} (no correction could apply)",
+                adaptive.deadband, adaptive.max_correction
+            ),
+        ));
+    }
     Ok(MappingSettings {
         controller,
         oracle_plant,
@@ -84,6 +126,7 @@ pub fn validate_mapping(
         rls,
         p_ibvs,
         extrapolation: m.extrapolation,
+        adaptive,
     })
 }
 
@@ -106,14 +149,14 @@ pub fn load_mapping(
     builtin_weights: &str,
 ) -> Result<Option<Mapping>, MappingError> {
     let s = &cfg.mapping;
-    if s.controller == ControllerKind::Network {
-        let mut mlp = match &cfg.weights {
+    if s.controller.uses_network() {
+        let mut net = match &cfg.weights {
             WeightsSource::None => return Ok(None),
             WeightsSource::Builtin => Mlp::from_json(builtin_weights, "<builtin weights>")?,
             WeightsSource::File(p) => Mlp::load(p)?,
         };
-        mlp.set_extrapolation(s.extrapolation);
-        return Ok(Some(Mapping::Network(mlp)));
+        net.set_extrapolation(s.extrapolation);
+        return Ok(Mapping::from_network(s, net));
     }
     let plant = match &s.oracle_plant {
         Some(p) => Some(PlantConfig::from_file(Some(p), &IpcOverrides::default())?),
@@ -128,6 +171,31 @@ pub fn load_mapping(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use handeye_control::mapping::ControllerKind;
+
+    #[test]
+    fn adaptive_controller_loads_the_network_with_its_correction() {
+        let cfg =
+            load_cfg("[mapping]\ncontroller = \"network-adaptive\"\nadapt_max_sigma = 2e-3\n")
+                .unwrap();
+        assert_eq!(cfg.mapping.adaptive.max_sigma, 2e-3);
+        assert!(cfg.policy(true).adaptive && !cfg.policy(false).adaptive);
+        let builtin = include_str!("../../../../config/weights/default.json");
+        let m = load_mapping(&cfg, builtin).unwrap().unwrap();
+        assert_eq!(m.kind(), ControllerKind::NetworkAdaptive);
+        assert!(m.describe().starts_with("network-adaptive 9-40-3"));
+        // Without a network there is nothing to adapt.
+        let none =
+            load_cfg("[mapping]\ncontroller = \"network-adaptive\"\nweights = \"none\"\n").unwrap();
+        assert!(load_mapping(&none, builtin).unwrap().is_none());
+        let e = load_cfg("[mapping]\nadapt_deadband = 5.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("d.toml") && e.contains("mapping.adapt_deadband"),
+            "{e}"
+        );
+    }
 
     fn load_cfg(text: &str) -> Result<DaemonConfig, ConfigError> {
         DaemonConfig::from_toml_str(text, "d.toml", &IpcOverrides::default())
@@ -160,6 +228,22 @@ mod tests {
                 "mapping.rls_forgetting",
             ),
             ("[mapping]\np_ibvs_gain = -1.0\n", "mapping.p_ibvs_gain"),
+            (
+                "[mapping]\nadapt_max_correction = 0.0\n",
+                "mapping.adapt_max_correction",
+            ),
+            (
+                "[mapping]\nadapt_min_conditioning = 1.5\n",
+                "mapping.adapt_min_conditioning",
+            ),
+            (
+                "[mapping]\nadapt_model_error = -0.1\n",
+                "mapping.adapt_model_error",
+            ),
+            (
+                "[mapping]\nadapt_min_motion_m = nan\n",
+                "mapping.adapt_min_motion_m",
+            ),
             (
                 "[mapping]\nrls_max_covariance = 10.0\n",
                 "mapping.rls_max_covariance",

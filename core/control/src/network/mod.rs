@@ -211,6 +211,106 @@ impl Mlp {
         self.kernel
             .run(&[s[0], s[1], s[2], v[0], v[1], v[2], dv[0], dv[1], dv[2]])
     }
+
+    /// ∂f/∂ΔV at (s, V, 0): the network's own inverse image Jacobian, hand acceleration per
+    /// feature acceleration (row-major 3×3, rows the hand axes). Computed unit by unit from the
+    /// public fields (the scalar path, not the kernel's); no allocation. The `network-adaptive`
+    /// mapping identifies its correction against it.
+    pub fn dv_jacobian(&mut self, s: [f64; 3], v: [f64; 3]) -> [[f64; 3]; 3] {
+        let input = [s[0], s[1], s[2], v[0], v[1], v[2], 0.0, 0.0, 0.0];
+        let mut x = [0.0; INPUTS];
+        for i in 0..INPUTS {
+            x[i] = (input[i] - self.in_mean[i]) / self.in_scale[i];
+        }
+        let mut acc = [[0.0; 3]; 3];
+        for j in 0..self.hidden() {
+            let mut z = self.b1[j];
+            for (i, xi) in x.iter().enumerate() {
+                z += self.w1[(j, i)] * xi;
+            }
+            let t = fast_tanh(z);
+            let d = 1.0 - t * t;
+            for (r, row) in acc.iter_mut().enumerate() {
+                let w = self.w2[(r, j)] * d;
+                for (c, a) in row.iter_mut().enumerate() {
+                    *a += w * self.w1[(j, 6 + c)];
+                }
+            }
+        }
+        let mut out = [[0.0; 3]; 3];
+        for r in 0..3 {
+            for c in 0..3 {
+                out[r][c] = acc[r][c] / self.in_scale[6 + c] * self.out_scale[r];
+            }
+        }
+        out
+    }
+
+    /// The network with a constant 3×3 matrix `g` applied to its output, folded exactly into
+    /// the output layer: the result computes g·f(s, V, ΔV) (up to rounding). Scales and means
+    /// are kept, so the file stays readable and comparable.
+    pub fn with_output_correction(&self, g: &[[f64; 3]; 3]) -> Self {
+        let hidden = self.hidden();
+        let os = &self.out_scale;
+        let om = &self.out_mean;
+        let (mut w2, mut b2) = (self.w2.clone(), self.b2.clone());
+        for r in 0..OUTPUTS {
+            for j in 0..hidden {
+                let mut acc = 0.0;
+                for (k, gk) in g[r].iter().enumerate() {
+                    acc += gk * os[k] * self.w2[(k, j)];
+                }
+                w2[(r, j)] = acc / os[r];
+            }
+            let mut b = 0.0;
+            for (k, gk) in g[r].iter().enumerate() {
+                b += gk * (os[k] * self.b2[k] + om[k]);
+            }
+            b2[r] = (b - om[r]) / os[r];
+        }
+        // Rebuilt through `from_parts`, so that the kernel packs the corrected output layer.
+        let mut n = Self::from_parts(
+            self.in_mean.clone(),
+            self.in_scale.clone(),
+            self.out_mean.clone(),
+            self.out_scale.clone(),
+            self.w1.clone(),
+            self.b1.clone(),
+            w2,
+            b2,
+        );
+        n.training = self.training.clone();
+        n.range = self.range;
+        n.extrapolation = self.extrapolation;
+        // The same code path as the network it came from.
+        n.kernel.set_path(self.kernel.path());
+        n
+    }
+
+    /// A 64-bit fingerprint of every parameter (FNV-1a over the bit patterns), so that a
+    /// client can check that a weights file is the one a daemon runs (`Status::weights_fingerprint`).
+    pub fn fingerprint(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let parts: [&[f64]; 8] = [
+            self.in_mean.as_slice(),
+            self.in_scale.as_slice(),
+            self.out_mean.as_slice(),
+            self.out_scale.as_slice(),
+            self.w1.as_slice(),
+            self.b1.as_slice(),
+            self.w2.as_slice(),
+            self.b2.as_slice(),
+        ];
+        for part in parts {
+            for x in part {
+                for b in x.to_bits().to_le_bytes() {
+                    h ^= b as u64;
+                    h = h.wrapping_mul(0x0000_0100_0000_01b3);
+                }
+            }
+        }
+        h
+    }
 }
 
 #[cfg(test)]
