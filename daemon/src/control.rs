@@ -66,6 +66,21 @@ fn status_line(s: &Status, cfg: &DaemonConfig) -> String {
     )
 }
 
+/// Copies the housekeeping's counts into a status snapshot (contract 7).
+fn set_iox(
+    s: &mut Status,
+    u: &handeye_contract::iox_files::Usage,
+    hk: &handeye_contract::iox_files::Housekeeping,
+    dead_nodes_removed: u64,
+) {
+    s.iox_files = u.files;
+    s.iox_bytes = u.bytes;
+    s.iox_segments = u.segments;
+    s.iox_segment_bytes = u.segment_bytes;
+    s.iox_leftovers_removed = hk.sweeper().removed;
+    s.iox_dead_nodes_removed = dead_nodes_removed;
+}
+
 /// Runs until shutdown and the servo thread has finished.
 pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> anyhow::Result<()> {
     let Links {
@@ -110,6 +125,12 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
     // Dead peers' iceoryx2 resources (a SIGKILLed plant or client) are removed about once a
     // second, not only when some process next creates a node (docs/operations.md).
     let mut last_cleanup = std::time::Instant::now();
+    // ... and what iceoryx2's cleanup cannot see (files of processes killed while they created
+    // their node, a tag or a service) is swept first; the instance's files are counted for
+    // status (handeye_contract::iox_files).
+    let mut housekeeping = handeye_contract::iox_files::Housekeeping::new(&cfg.ipc, &node)?;
+    let mut iox = housekeeping.run(&node).usage;
+    let mut dead_nodes_removed = 0u64;
     let mut notified_ready = false;
     let mut last_state = (u32::MAX, u32::MAX);
     let mut last_status_line = std::time::Instant::now();
@@ -117,7 +138,10 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
         let mut servo_done = false;
         loop {
             match status_rx.try_recv() {
-                Ok(s) => newest = s,
+                Ok(s) => {
+                    newest = s;
+                    set_iox(&mut newest, &iox, &housekeeping, dead_nodes_removed);
+                }
                 Err(TryRecvError::Empty) => break,
                 Err(TryRecvError::Disconnected) => {
                     servo_done = true;
@@ -192,7 +216,31 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
             });
         }
         if last_cleanup.elapsed() >= Duration::from_secs(1) {
-            let _ = node.try_cleanup_dead_nodes();
+            let round = housekeeping.run(&node);
+            if !round.sweep.removed.is_empty() || !round.sweep.repaired.is_empty() {
+                let names: Vec<String> = round
+                    .sweep
+                    .removed
+                    .iter()
+                    .map(|l| format!("{} ({:?})", l.path.display(), l.reason))
+                    .collect();
+                eprintln!(
+                    "handeyed: removed {} leftover iceoryx2 files of dead processes{}{}",
+                    names.len(),
+                    if names.is_empty() { "" } else { ": " },
+                    names.join(", ")
+                );
+                if !round.sweep.repaired.is_empty() {
+                    eprintln!(
+                        "handeyed: repaired {} dead iceoryx2 nodes whose details were lost, so \
+                         that their cleanup completes",
+                        round.sweep.repaired.len()
+                    );
+                }
+            }
+            dead_nodes_removed += round.cleaned;
+            iox = round.usage;
+            set_iox(&mut newest, &iox, &housekeeping, dead_nodes_removed);
             last_cleanup = std::time::Instant::now();
         }
         if last_pub.elapsed() >= status_period {

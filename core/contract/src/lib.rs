@@ -18,6 +18,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod clock;
+pub mod iox_files;
 pub mod ipc;
 pub mod latency;
 pub mod lockstep;

@@ -750,6 +750,13 @@ impl<M: InverseMapping> Controller<M> {
             feature_drift: 0.0,
             drift_flags: 0,
             reserved6: 0,
+            // Filled in by the daemon's control thread (its iceoryx2 housekeeping).
+            iox_files: 0,
+            iox_bytes: 0,
+            iox_segments: 0,
+            iox_segment_bytes: 0,
+            iox_leftovers_removed: 0,
+            iox_dead_nodes_removed: 0,
         };
         self.hand.status_into(&mut st);
         st

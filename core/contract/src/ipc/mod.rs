@@ -16,7 +16,7 @@ pub use ports::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 6;
+pub const CONTRACT_VERSION: u32 = 7;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -477,6 +477,21 @@ pub struct Status {
     pub drift_flags: u32,
     /// Zero; reserved.
     pub reserved6: u32,
+    // --- contract 7 ---
+    /// iceoryx2 files of this instance (under its root with its prefix, plus its shared-memory
+    /// files), as the daemon's housekeeping last counted them (about once a second).
+    pub iox_files: u64,
+    /// Their total size, bytes.
+    pub iox_bytes: u64,
+    /// Of those, shared-memory segments (`/dev/shm`).
+    pub iox_segments: u64,
+    /// Their total size, bytes.
+    pub iox_segment_bytes: u64,
+    /// Leftover files of dead processes that the daemon's housekeeping removed since start
+    /// (files iceoryx2's own dead-node cleanup cannot see; docs/operations.md).
+    pub iox_leftovers_removed: u64,
+    /// Dead nodes whose resources the daemon removed since start (iceoryx2's cleanup).
+    pub iox_dead_nodes_removed: u64,
 }
 
 /// Values of [`Status::hand_source`] (contract 6): where the hand velocity comes from.

@@ -30,8 +30,9 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, Status, Tick, CONTRACT_VER
 /// bytes), read with the new fields zero; version 6 appended the hand-state fields, so a
 /// recording of 5 holds [`STATUS_V5_SIZE`]-byte `Status` payloads, read the same way (its
 /// `reserved5`, now `hand_source`, was 0: dead reckoning, which it was). The `hand_state`
-/// stream itself is not recorded.
-pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6];
+/// stream itself is not recorded. Version 7 appended the iceoryx2 file counts, so a recording
+/// of 6 holds [`STATUS_V6_SIZE`]-byte `Status` payloads, read the same way.
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7];
 
 /// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
 pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us);
@@ -39,11 +40,15 @@ pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us
 /// Size of a `Status` of contract 5: the prefix before the fields contract 6 appended.
 pub const STATUS_V5_SIZE: usize = std::mem::offset_of!(Status, hand_state_age_us);
 
+/// Size of a `Status` of contract 6: the prefix before the fields contract 7 appended.
+pub const STATUS_V6_SIZE: usize = std::mem::offset_of!(Status, iox_files);
+
 /// The `Status` payload size a recording of `contract` holds.
 pub fn status_size(contract: u32) -> usize {
     match contract {
         ..=4 => STATUS_V4_SIZE,
         5 => STATUS_V5_SIZE,
+        6 => STATUS_V6_SIZE,
         _ => std::mem::size_of::<Status>(),
     }
 }
@@ -285,6 +290,12 @@ le_struct!(Status {
     feature_drift,
     drift_flags,
     reserved6,
+    iox_files,
+    iox_bytes,
+    iox_segments,
+    iox_segment_bytes,
+    iox_leftovers_removed,
+    iox_dead_nodes_removed,
 });
 le_struct!(GroundTruth {
     step,

@@ -70,6 +70,12 @@ fn items() -> Vec<Item> {
         feature_drift: 49.0,
         drift_flags: 3,
         reserved6: 0,
+        iox_files: 50,
+        iox_bytes: 51,
+        iox_segments: 52,
+        iox_segment_bytes: 53,
+        iox_leftovers_removed: 54,
+        iox_dead_nodes_removed: 55,
     };
     let g = GroundTruth {
         step: 1,

@@ -36,14 +36,10 @@ fn plant_kill_loop(n: usize) {
         assert_keeps_period(&tracking, &lost, period, &format!("loop {i}, plant lost"));
         // The daemon removes the dead plant's node by itself (no process is created meanwhile).
         rig.wait_no_dead_nodes(&format!("loop {i}"), Duration::from_secs(30));
-        let files = rig.iox_files().len();
+        // ... and, within a few seconds, what iceoryx2's cleanup cannot see (issue 15).
         match baseline {
-            None => baseline = Some(files),
-            Some(b) => assert!(
-                files <= b,
-                "loop {i}: iceoryx2 files grow: {files} > {b}: {:?}",
-                rig.iox_files()
-            ),
+            None => baseline = Some(rig.iox_files().len()),
+            Some(b) => rig.wait_files_at_most(b, &format!("loop {i}"), Duration::from_secs(15)),
         }
         let later = rig
             .next_status(Duration::from_secs(5))
@@ -117,14 +113,9 @@ fn daemon_kill_loop(n: usize) {
         });
         // The new daemon's nodes replaced the dead one's: nothing dead is left.
         rig.wait_no_dead_nodes(&format!("loop {i}"), Duration::from_secs(30));
-        let files = rig.iox_files().len();
         match baseline {
-            None => baseline = Some(files),
-            Some(b) => assert!(
-                files <= b,
-                "loop {i}: iceoryx2 files grow: {files} > {b}: {:?}",
-                rig.iox_files()
-            ),
+            None => baseline = Some(rig.iox_files().len()),
+            Some(b) => rig.wait_files_at_most(b, &format!("loop {i}"), Duration::from_secs(15)),
         }
         // Alternate the target so that every round really moves the arm.
         let target = if i % 2 == 0 {

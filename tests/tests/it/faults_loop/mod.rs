@@ -231,6 +231,25 @@ impl Rig {
         }
     }
 
+    /// Waits (bounded) until this rig has at most `limit` iceoryx2 files, giving the periodic
+    /// housekeeping (about once a second, a leftover removed on its second sighting, 2 s old)
+    /// time to remove leftovers; panics after `guard` naming the files.
+    pub fn wait_files_at_most(&self, limit: usize, what: &str, guard: Duration) {
+        let start = Instant::now();
+        loop {
+            let files = self.iox_files();
+            if files.len() <= limit {
+                return;
+            }
+            assert!(
+                start.elapsed() < guard,
+                "{what}: iceoryx2 files grow: {} > {limit} after {guard:?}: {files:?}",
+                files.len()
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
     /// Every iceoryx2 file of this rig: under its root, and in `/dev/shm` with its prefix.
     pub fn iox_files(&self) -> Vec<PathBuf> {
         let mut out = Vec::new();
