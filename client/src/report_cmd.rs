@@ -170,14 +170,24 @@ pub fn run(conn: &ConnArgs, a: &ReportArgs) -> Result<()> {
         ..Default::default()
     })?;
     check(&r)?;
+    // The instance's iceoryx2 files, from a status snapshot (an operator sees growth here).
+    let status = crate::conn::Conn::open(conn)
+        .and_then(|c| c.request(ipc::Request::default()))
+        .map(|r| r.status)
+        .ok();
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report_json(&r.since_start, &r.last_interval))?
-        );
+        let mut j = report_json(&r.since_start, &r.last_interval);
+        if let (Some(s), Some(o)) = (&status, j.as_object_mut()) {
+            o.insert("iceoryx2".into(), crate::status_cmd::iox_json(s));
+        }
+        println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
         print!("{}", scope_text("since start", &r.since_start));
         print!("{}", scope_text("last interval", &r.last_interval));
+        match &status {
+            Some(s) => println!("iceoryx2: {}", crate::status_cmd::iox_text(s)),
+            None => println!("iceoryx2: no status answer"),
+        }
     }
     if let Some(path) = &a.hdr_log {
         let log = c.log(report_log::INTERVALS)?;

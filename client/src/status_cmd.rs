@@ -46,7 +46,34 @@ pub fn to_json(s: &Status) -> serde_json::Value {
         "contract_version": s.contract_version,
         "trigger": trigger::name(s.trigger),
         "rt": rt_json(s),
+        "iceoryx2": iox_json(s),
     })
+}
+
+/// The instance's iceoryx2 files as the daemon's housekeeping counts them (contract 7).
+pub fn iox_json(s: &Status) -> serde_json::Value {
+    json!({
+        "files": s.iox_files,
+        "bytes": s.iox_bytes,
+        "segments": s.iox_segments,
+        "segment_bytes": s.iox_segment_bytes,
+        "leftovers_removed": s.iox_leftovers_removed,
+        "dead_nodes_removed": s.iox_dead_nodes_removed,
+    })
+}
+
+/// One line: the instance's iceoryx2 files and what the daemon's housekeeping removed.
+pub fn iox_text(s: &Status) -> String {
+    format!(
+        "{} files, {} bytes; {} shared-memory segments, {} bytes; removed since start: {} dead \
+         nodes, {} leftover files",
+        s.iox_files,
+        s.iox_bytes,
+        s.iox_segments,
+        s.iox_segment_bytes,
+        s.iox_dead_nodes_removed,
+        s.iox_leftovers_removed
+    )
 }
 
 /// Where the hand velocity comes from (contract 6).
@@ -155,6 +182,7 @@ pub fn to_text(s: &Status) -> String {
     out += &format!("dropped samples  {}\n", s.dropped);
     out += &format!("trigger          {}\n", trigger::name(s.trigger));
     out += &format!("real-time        {}\n", rt_text(s));
+    out += &format!("iceoryx2         {}\n", iox_text(s));
     if s.collect_target > 0 {
         out += &format!("collected        {}/{}\n", s.collected, s.collect_target);
     }

@@ -18,6 +18,7 @@
 mod bad_files;
 mod collect_signals;
 mod kills;
+mod startup_kills;
 
 use handeye_contract::ipc::{
     self, qos, result, service, GroundTruth, IoxService, IpcSettings, Request, RequestKind,

@@ -354,8 +354,9 @@ pub enum Reason {
     /// A liveness token stuck "starting" whose files no process holds open: its process was
     /// killed while creating it, and `Node::list` never shows it.
     TokenNeverFinished,
-    /// A data segment (or connection) of ports that no node's port tag names. A port's tag is
-    /// created before its segment and removed after it, so no live port owns it.
+    /// A data segment that no node's port tag names, or a connection whose sending port no tag
+    /// names. A port's tag is created before its segment and connections and removed after
+    /// them, so no live port owns it.
     UntaggedSegment,
     /// A static service config that no node's service tag names. A node creates its tag before
     /// the service's static config and holds it while it uses the service, so no live node
@@ -443,6 +444,8 @@ pub struct Sweeper {
     pub removed_bytes: u64,
     /// Dead nodes repaired since creation.
     pub repaired: u64,
+    /// How old a leftover must be ([`GRACE`]).
+    pub grace: Duration,
 }
 
 /// The mode iceoryx2 creates a static-storage file (tag, details) with; it makes it read-only
@@ -476,6 +479,7 @@ impl Sweeper {
             removed: 0,
             removed_bytes: 0,
             repaired: 0,
+            grace: GRACE,
         }
     }
 
@@ -496,7 +500,7 @@ impl Sweeper {
         let old = |f: &IoxFile| {
             f.modified
                 .and_then(|m| now.duration_since(m).ok())
-                .is_some_and(|age| age >= GRACE)
+                .is_some_and(|age| age >= self.grace)
         };
         let mut monitors: HashMap<u128, Vec<&IoxFile>> = HashMap::new();
         let mut dirs: HashMap<u128, Vec<&IoxFile>> = HashMap::new();
@@ -573,9 +577,9 @@ impl Sweeper {
         for f in files {
             let untagged = match f.kind {
                 Kind::DataSegment { port } => !tagged.contains(&port),
-                Kind::Connection { sender, receiver } => {
-                    !tagged.contains(&sender) && !tagged.contains(&receiver)
-                }
+                // Its sending port is gone (killed after it connected to a live receiver, before
+                // it registered, so that nobody would ever disconnect it).
+                Kind::Connection { sender, .. } => !tagged.contains(&sender),
                 _ => false,
             };
             if untagged && old(f) {
@@ -727,3 +731,6 @@ impl Housekeeping {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;
