@@ -28,8 +28,9 @@ ICEORYX2_VERSION = "0.10"
 #: services, and a 64-sample subscriber buffer on every latest-value stream; version 4 added
 #: ``late_wakeups`` to the daemon's latency reports, a service this plant does not use; version 5
 #: appended the feature estimator's fields to Status, which a plant does not read; version 6 added
-#: the optional hand_state service (HandState, section 3.12), which this plant publishes.)
-CONTRACT_VERSION = 6
+#: the optional hand_state service (HandState, section 3.12), which this plant publishes; version
+#: 7 appended the instance's iceoryx2 file counts to Status, which a plant does not read.)
+CONTRACT_VERSION = 7
 
 
 # --- payloads (docs/ipc.md section 3) ---------------------------------------------------------

@@ -188,7 +188,8 @@ pub fn spawn_reporter(
             // The plant's own iceoryx2 housekeeping (docs/operations.md, "Leftover files"):
             // about once a second, the dead nodes of a killed daemon, client or earlier plant are
             // removed, with what iceoryx2's cleanup cannot see, even while no daemon runs.
-            let mut housekeeping = handeye_contract::iox_files::Housekeeping::new(&settings, &node)?;
+            let mut housekeeping =
+                handeye_contract::iox_files::Housekeeping::new(&settings, &node)?;
             let mut last_housekeeping = std::time::Instant::now();
             loop {
                 if last_housekeeping.elapsed() >= HOUSEKEEPING {

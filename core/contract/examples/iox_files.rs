@@ -1,8 +1,8 @@
 //! Lists an iceoryx2 instance's files with the state of their nodes, and the leftovers the
 //! housekeeping would remove (a diagnostic): `iox_files <root> <prefix> [sweep N]`. With
 //! `sweep N` it creates a node on the instance and runs N housekeeping rounds a second apart.
-use handeye_contract::ipc::IpcSettings;
 use handeye_contract::iox_files::{list_nodes, Housekeeping, Instance, Kind, Listed, Sweeper};
+use handeye_contract::ipc::IpcSettings;
 use iceoryx2::prelude::*;
 
 fn main() {

@@ -84,7 +84,16 @@ pub enum Kind {
         receiver: u128,
     },
     /// Shared memory `P<h>_<id>.dynamic`: a service's dynamic config.
-    DynamicConfig,
+    DynamicConfig {
+        /// The service's unique id (its static config's `unique_service_id`).
+        service: u128,
+    },
+    /// An empty directory `nodes/<node>/` (a node killed between creating its directory and its
+    /// details file). It carries no prefix: the root should be the instance's own.
+    EmptyNodeDir {
+        /// Node id.
+        node: u128,
+    },
     /// Shared memory `….global_mgmt`: the instance's id counter (kept for the instance's life).
     GlobalMgmt,
     /// Any other file with the prefix.
@@ -176,6 +185,10 @@ impl Instance {
                 let Ok(node) = name.parse::<u128>() else {
                     continue;
                 };
+                if read_dir(&path).next().is_none() {
+                    push(&mut out, path, Kind::EmptyNodeDir { node }, false);
+                    continue;
+                }
                 for f in read_dir(&path) {
                     let fname = f.file_name().to_string_lossy().into_owned();
                     let Some(rest) = fname.strip_prefix(&self.prefix) else {
@@ -273,13 +286,19 @@ fn shm_kind(rest: &str) -> Kind {
     {
         return Kind::DataSegment { port };
     }
-    if let Some((s, r)) = name.strip_suffix(".connection").and_then(|c| c.split_once('_')) {
+    if let Some((s, r)) = name
+        .strip_suffix(".connection")
+        .and_then(|c| c.split_once('_'))
+    {
         if let (Ok(sender), Ok(receiver)) = (s.parse(), r.parse()) {
             return Kind::Connection { sender, receiver };
         }
     }
-    if name.ends_with(".dynamic") {
-        return Kind::DynamicConfig;
+    if let Some(service) = name
+        .strip_suffix(".dynamic")
+        .and_then(|p| p.parse::<u128>().ok())
+    {
+        return Kind::DynamicConfig { service };
     }
     if name.ends_with(".global_mgmt") {
         return Kind::GlobalMgmt;
@@ -304,7 +323,10 @@ impl InUse {
         let under = |p: &Path| dirs.iter().any(|d| p.starts_with(d));
         for e in read_dir(Path::new("/proc")) {
             let name = e.file_name();
-            let Some(pid) = name.to_str().filter(|s| s.bytes().all(|b| b.is_ascii_digit())) else {
+            let Some(pid) = name
+                .to_str()
+                .filter(|s| s.bytes().all(|b| b.is_ascii_digit()))
+            else {
                 continue;
             };
             match std::fs::read_dir(Path::new("/proc").join(pid).join("fd")) {
@@ -330,6 +352,33 @@ impl InUse {
     pub fn holds(&self, p: &Path) -> bool {
         self.incomplete || self.paths.contains(p)
     }
+}
+
+/// The `unique_service_id` of a static service config (iceoryx2 0.10 writes it as TOML: a
+/// table `[unique_service_id]` with `payload_value` and `unique_value`; the id is their u128
+/// `payload_value | unique_value << 64`, the name of the dynamic config).
+fn unique_service_id(text: &str) -> Option<u128> {
+    let mut in_table = false;
+    let (mut payload, mut unique) = (None, None);
+    for line in text.lines() {
+        let line = line.trim();
+        if line.starts_with('[') {
+            in_table = line == "[unique_service_id]";
+            continue;
+        }
+        if !in_table {
+            continue;
+        }
+        if let Some((k, v)) = line.split_once('=') {
+            let v = v.trim().parse::<u64>().ok();
+            match k.trim() {
+                "payload_value" => payload = v,
+                "unique_value" => unique = v,
+                _ => {}
+            }
+        }
+    }
+    Some(u128::from(payload?) | u128::from(unique?) << 64)
 }
 
 /// `name` of `dir/<prefix><name><suffix>`.
@@ -363,6 +412,11 @@ pub enum Reason {
     /// uses it; it is what a process killed while creating the service left (iceoryx2 issue
     /// #1584).
     UntaggedService,
+    /// A service's dynamic config whose static config is gone (a process killed while it
+    /// removed the service, static config first): no process can open the service any more.
+    OrphanDynamicConfig,
+    /// An empty node directory with no token of any prefix for its id.
+    EmptyNodeDir,
     /// An unfinished (empty, never made read-only) tag of a dead node: its process was killed
     /// while creating it. iceoryx2 does not list it, so it keeps the node's directory from being
     /// removed and the node's cleanup from ever completing.
@@ -524,6 +578,26 @@ impl Sweeper {
                 _ => {}
             }
         }
+        // The unique ids of the services whose static config exists (None: one is unreadable,
+        // then no dynamic config is judged).
+        let static_ids: Option<HashSet<u128>> = files
+            .iter()
+            .filter(|f| f.kind == Kind::Service && f.path.extension() == Some("service".as_ref()))
+            .map(|f| {
+                std::fs::read_to_string(&f.path)
+                    .ok()
+                    .and_then(|t| unique_service_id(&t))
+            })
+            .collect();
+        let any_token = |node: u128| {
+            let id = node.to_string();
+            read_dir(&self.instance.root.join("nodes")).any(|e| {
+                e.file_name()
+                    .to_str()
+                    .and_then(|n| n.split_once(".node_monitor"))
+                    .is_some_and(|(stem, _)| stem.ends_with(&id))
+            })
+        };
         let leftover = |f: &IoxFile, reason| Leftover {
             path: f.path.clone(),
             bytes: f.bytes,
@@ -585,6 +659,20 @@ impl Sweeper {
             if untagged && old(f) {
                 out.push(leftover(f, Reason::UntaggedSegment));
             }
+            if let Kind::DynamicConfig { service } = f.kind {
+                if old(f)
+                    && static_ids
+                        .as_ref()
+                        .is_some_and(|ids| !ids.contains(&service))
+                {
+                    out.push(leftover(f, Reason::OrphanDynamicConfig));
+                }
+            }
+            if let Kind::EmptyNodeDir { node } = f.kind {
+                if old(f) && !listed.contains_key(&node) && !any_token(node) {
+                    out.push(leftover(f, Reason::EmptyNodeDir));
+                }
+            }
             if f.kind == Kind::Service && old(f) {
                 if let Some(h) = file_stem(&f.path, &self.instance.prefix, ".service") {
                     if f.path.parent() == Some(&self.instance.root.join("services"))
@@ -611,7 +699,13 @@ impl Sweeper {
         for l in found {
             let key = (l.path.clone(), l.reason);
             if l.reason == Reason::UnfinishedTag || self.seen.contains(&key) {
-                if std::fs::remove_file(&l.path).is_ok() {
+                let gone = if l.reason == Reason::EmptyNodeDir {
+                    // Fails, harmlessly, if a file appeared meanwhile.
+                    std::fs::remove_dir(&l.path)
+                } else {
+                    std::fs::remove_file(&l.path)
+                };
+                if gone.is_ok() {
                     self.removed += 1;
                     self.removed_bytes += l.bytes;
                     report.removed.push(l);

@@ -80,6 +80,26 @@ fn a_live_nodes_files_are_never_swept_however_old() {
     // and its segments are tagged: nothing of it is a candidate.
     let c = sw.candidates(&inst.files(), &HashMap::new(), SystemTime::now());
     assert!(c.is_empty(), "{c:?}");
+    // The service ids read from the static configs name the dynamic configs.
+    let ids: HashSet<u128> = before
+        .iter()
+        .filter(|f| f.kind == Kind::Service)
+        .filter_map(|f| unique_service_id(&std::fs::read_to_string(&f.path).unwrap()))
+        .collect();
+    let dynamic: Vec<u128> = before
+        .iter()
+        .filter_map(|f| match f.kind {
+            Kind::DynamicConfig { service } => Some(service),
+            _ => None,
+        })
+        .collect();
+    assert!(!dynamic.is_empty());
+    for d in dynamic {
+        assert!(
+            ids.contains(&d),
+            "dynamic config {d} has no static config in {ids:?}"
+        );
+    }
     assert_eq!(paths(&inst.files()), paths(&before), "files changed");
     let u = inst.usage();
     assert_eq!(u.files as usize, before.len());
@@ -136,13 +156,38 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
     touch(&to_live, 0o600);
     touch(&from_live, 0o600);
     let service = root.join("services").join(format!("{p}deadbeef.service"));
-    touch(&service, 0o400);
+    std::fs::create_dir_all(root.join("services")).unwrap();
+    std::fs::write(
+        &service,
+        "service_hash = \"deadbeef\"\n[unique_service_id]\npayload_value = 9\nunique_value = 1\n",
+    )
+    .unwrap();
+    // A dynamic config whose static config is gone, one whose static config is there (a
+    // service in use: its static config is tagged by the sweeper's node), and an empty node
+    // directory.
+    let kept_service = root.join("services").join(format!("{p}cafe.service"));
+    std::fs::write(
+        &kept_service,
+        "service_hash = \"cafe\"\n[unique_service_id]\npayload_value = 7\nunique_value = 1\n",
+    )
+    .unwrap();
+    let kept_tag = nodes
+        .join(node.id().value().to_string())
+        .join(format!("{p}cafe.service_tag"));
+    touch(&kept_tag, 0o400);
+    let kept_dynamic = shm.join(format!("{p}112437_{}.dynamic", 7u128 | 1u128 << 64));
+    let orphan_dynamic = shm.join(format!("{p}112437_{}.dynamic", 8u128 | 1u128 << 64));
+    touch(&kept_dynamic, 0o600);
+    touch(&orphan_dynamic, 0o600);
+    let empty_dir = nodes.join("888");
+    std::fs::create_dir_all(&empty_dir).unwrap();
     // Another instance's identical leftovers (a prefix that merely starts like ours, too).
     let other = format!("{}x_", p.trim_end_matches('_'));
     let foreign = [
         nodes.join("555").join(format!("{other}node.details")),
         shm.join(format!("{other}0354a2_666.data")),
-        root.join("services").join(format!("{other}deadbeef.service")),
+        root.join("services")
+            .join(format!("{other}deadbeef.service")),
         nodes.join(format!("{other}777.node_monitor")),
     ];
     for f in &foreign {
@@ -160,6 +205,8 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
     let second = sw.sweep(&listed(&s));
     let removed: HashSet<PathBuf> = second.removed.iter().map(|l| l.path.clone()).collect();
     assert!(from_live.exists(), "a live port's connection was removed");
+    assert!(kept_dynamic.exists() && kept_service.exists());
+    assert!(!empty_dir.exists(), "the empty node directory is left");
     let expected: HashSet<PathBuf> = [
         &no_token,
         &stuck_details,
@@ -167,11 +214,13 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
         &connection,
         &service,
         &to_live,
+        &orphan_dynamic,
+        &empty_dir,
     ]
-        .into_iter()
-        .chain(&stuck)
-        .cloned()
-        .collect();
+    .into_iter()
+    .chain(&stuck)
+    .cloned()
+    .collect();
     assert_eq!(removed, expected, "{second:?}");
     assert!(!nodes.join("111").exists() && !nodes.join("222").exists());
     for f in &foreign {
@@ -182,6 +231,7 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
     assert_eq!(listed(&s).get(&node.id().value()), Some(&Listed::Alive));
     assert!(live_tag.exists());
     std::fs::remove_file(&live_tag).unwrap();
+    std::fs::remove_file(&kept_tag).unwrap();
 }
 
 #[test]

@@ -354,8 +354,9 @@ fn bad_files_give_errors_naming_file_offset_and_reason() {
     let e = err(&v);
     assert!(e.contains("contract version 2"), "{e}");
     let mut v = full.clone();
-    v[12] = 7;
-    assert!(err(&v).contains("contract version 7"));
+    // A contract newer than this build's.
+    v[12] = (CONTRACT_VERSION + 1) as u8;
+    assert!(err(&v).contains(&format!("contract version {}", CONTRACT_VERSION + 1)));
     // Version 3 recorded the same payload layouts (4 changed only the latency reports).
     let mut v = full.clone();
     v[12] = 3;

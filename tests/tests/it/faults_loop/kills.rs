@@ -43,9 +43,11 @@ fn plant_kill_loop(n: usize) {
         }
         // A snapshot taken after `lost` (on a loaded machine the servo thread may be starved
         // of a status period, and the control thread then publishes the same snapshot again).
-        let later = rig.wait("status while the plant is gone", Duration::from_secs(5), |s| {
-            s.time_ns > lost.time_ns
-        });
+        let later = rig.wait(
+            "status while the plant is gone",
+            Duration::from_secs(5),
+            |s| s.time_ns > lost.time_ns,
+        );
         assert_keeps_period(&lost, &later, period, &format!("loop {i}, no plant"));
         // A fresh plant (frame counter from 1 again) is picked up by the same daemon.
         plant = rig.plant(MOVING);
