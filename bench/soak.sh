@@ -73,19 +73,18 @@ rss() { awk '/^VmRSS:/ { print $2 }' "/proc/$1/status"; }
 field() { python3 -c "import json,sys; print(json.load(sys.stdin)['$1'])"; }
 # iceoryx2 files of this instance: everything under its root, and the /dev/shm entries whose
 # names carry an id (service hash, node or port id) named by a file or directory under its root.
-iox_files() {
-    local n ids
-    n=$(find "$root" -type f | wc -l)
-    ids="$work/ids"
+# iox_list prints their paths (so that growth can be named), iox_files counts them.
+iox_list() {
+    local ids="$work/ids"
     { find "$root" -type f -printf '%f\n' | sed -E 's/^iox2_//; s/\.[a-z_]+$//'
       find "$root/nodes" -mindepth 1 -maxdepth 1 -type d -printf '%f\n' 2>/dev/null; } |
         grep -E '^[0-9a-f]{16,}$' | sort -u >"$ids"
-    local shm=0
+    find "$root" -type f
     if [ -s "$ids" ]; then
-        shm=$(ls /dev/shm | grep -c -F -f "$ids" || true)
+        ls /dev/shm | grep -F -f "$ids" | sed 's|^|/dev/shm/|' || true
     fi
-    echo $((n + shm))
 }
+iox_files() { iox_list | wc -l; }
 printf '%8s %10s %10s %12s %10s %8s\n' "t [s]" "daemon KB" "plant KB" "cycles" "misses" "iox"
 start=$(date +%s)
 first_d="" first_p="" first_f="" first_c="" first_m="" first_t=""
@@ -115,6 +114,7 @@ print(0 if h['compute']['count'] == s['cycles'] == h['wakeup']['count'] else 1)"
     printf '%8d %10d %10d %12d %10d %8d\n' "$now" "$d" "$p" "$c" "$m" "$f"
     if [ -z "$first_d" ] && [ "$now" -ge "$warmup" ]; then
         first_d=$d first_p=$p first_f=$f first_c=$c first_m=$m first_t=$now
+        iox_list | sort >"$work/iox-first"
     fi
     if [ -n "$first_d" ]; then
         [ "$d" -gt "$max_d" ] && max_d=$d
@@ -138,7 +138,11 @@ echo "histogram counts equal to cycles in $((hist_checks - hist_fail)) of ${hist
 ok=1
 [ $((max_d - first_d)) -le "$slack_kb" ] || { echo "FAIL: daemon RSS grew by $((max_d - first_d)) KB"; ok=0; }
 [ $((max_p - first_p)) -le "$slack_kb" ] || { echo "FAIL: plant RSS grew by $((max_p - first_p)) KB"; ok=0; }
-[ "$max_f" -le "$first_f" ] || { echo "FAIL: iceoryx2 files grew from ${first_f} to ${max_f}"; ok=0; }
+if [ "$max_f" -gt "$first_f" ]; then
+    echo "FAIL: iceoryx2 files grew from ${first_f} to ${max_f}; new since the warm-up:"
+    iox_list | sort | comm -13 "$work/iox-first" - | sed 's/^/  /'
+    ok=0
+fi
 [ "$unanswered" = 0 ] || { echo "FAIL: the daemon left ${unanswered} samples unanswered (3 tries of 5 s)"; ok=0; }
 [ "$hist_fail" = 0 ] || { echo "FAIL: histogram counts differed from cycles in ${hist_fail} reports"; ok=0; }
 if [ "$elapsed" -gt 0 ]; then

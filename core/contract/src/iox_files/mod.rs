@@ -36,6 +36,11 @@ pub const SHM_DIR: &str = "/dev/shm";
 /// process spends between creating a node's files.
 pub const GRACE: Duration = Duration::from_secs(2);
 
+/// iceoryx2's default prefix. Shared memory carries the prefix but not the root, so under this
+/// prefix the shared-memory files of every iceoryx2 program with the default prefix look alike:
+/// [`Sweeper`] then leaves shared memory alone.
+pub const DEFAULT_PREFIX: &str = "iox2_";
+
 /// iceoryx2's default root when none is configured.
 pub const DEFAULT_ROOT: &str = "/tmp/iceoryx2/";
 
@@ -648,7 +653,12 @@ impl Sweeper {
                     .map(|f| leftover(f, Reason::TokenNeverFinished)),
             );
         }
+        // Shared memory is named by prefix only: with a prefix of its own it is the instance's.
+        let own_shm = self.instance.prefix != DEFAULT_PREFIX;
         for f in files {
+            if f.shm && !own_shm {
+                continue;
+            }
             let untagged = match f.kind {
                 Kind::DataSegment { port } => !tagged.contains(&port),
                 // Its sending port is gone (killed after it connected to a live receiver, before
@@ -736,10 +746,13 @@ impl Sweeper {
         report
     }
 
-    /// Writes the template details for a dead node (as iceoryx2 does: written, then made
-    /// read-only), replacing an unfinished one.
+    /// Writes the template details for a dead node whose details iceoryx2 cannot read
+    /// (missing, unfinished, or left empty by a housekeeper killed while it repaired them): into
+    /// a temporary file, made read-only as iceoryx2 makes its own, then renamed over the node's
+    /// details in one step, so that a kill at any point leaves either the old state or the
+    /// repaired one (and at worst the temporary file, which the next repair replaces).
     fn write_details(&self, node: u128) -> bool {
-        use std::os::unix::fs::PermissionsExt;
+        use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
         let Some(template) = &self.template else {
             return false;
         };
@@ -748,27 +761,24 @@ impl Sweeper {
         };
         let dir = self.instance.root.join("nodes").join(node.to_string());
         let path = dir.join(format!("{}node.details", self.instance.prefix));
-        if let Ok(m) = std::fs::symlink_metadata(&path) {
-            if m.permissions().mode() & 0o777 != UNFINISHED_MODE {
-                // A finished details file is there after all: nothing to repair.
-                return false;
-            }
-            let _ = std::fs::remove_file(&path);
-        }
+        let tmp = dir.join(format!("{}node.details.repair", self.instance.prefix));
         if std::fs::create_dir_all(&dir).is_err() {
             return false;
         }
+        let _ = std::fs::remove_file(&tmp);
         let ok = std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)
-            .open(&path)
+            .mode(UNFINISHED_MODE)
+            .open(&tmp)
             .and_then(|mut f| std::io::Write::write_all(&mut f, &bytes))
             .and_then(|()| {
-                std::fs::set_permissions(&path, std::fs::Permissions::from_mode(FINISHED_MODE))
+                std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(FINISHED_MODE))
             })
+            .and_then(|()| std::fs::rename(&tmp, &path))
             .is_ok();
         if !ok {
-            let _ = std::fs::remove_file(&path);
+            let _ = std::fs::remove_file(&tmp);
         }
         ok
     }

@@ -294,10 +294,14 @@ fn a_dead_node_whose_cleanup_an_unfinished_tag_blocks_is_repaired_and_removed() 
     let root = PathBuf::from(&s.iceoryx2_root);
     let dir = root.join("nodes").join(dead_id.to_string());
     // The state a killed tag creation and a first cleanup leave: an unfinished (empty, 0600)
-    // service tag, and no details.
+    // service tag, and no details; then a housekeeper killed while it repaired them leaves an
+    // empty details file (0644) or its temporary file.
     let tag = dir.join(format!("{}0cd481a0.service_tag", s.iceoryx2_prefix));
     touch(&tag, 0o600);
-    std::fs::remove_file(dir.join(format!("{}node.details", s.iceoryx2_prefix))).unwrap();
+    let details = dir.join(format!("{}node.details", s.iceoryx2_prefix));
+    std::fs::remove_file(&details).unwrap();
+    touch(&details, 0o644);
+    touch(&dir.join(format!("{}node.details.repair", s.iceoryx2_prefix)), 0o600);
     let node = s.node("cleaner").unwrap();
     let l = listed(&s);
     assert_eq!(l.get(&dead_id), Some(&Listed::Dead { details: false }));
@@ -343,4 +347,24 @@ fn helper_node_then_wait() {
     loop {
         std::thread::sleep(Duration::from_secs(1));
     }
+}
+
+#[test]
+fn shared_memory_is_left_alone_under_the_default_prefix() {
+    // Another root with the default prefix: its /dev/shm files could be anybody's.
+    let s = settings("default-prefix");
+    let shm = PathBuf::from(&s.iceoryx2_root).join("shm");
+    let inst = Instance {
+        root: PathBuf::from(&s.iceoryx2_root),
+        prefix: DEFAULT_PREFIX.into(),
+        shm: shm.clone(),
+    };
+    let segment = shm.join(format!("{DEFAULT_PREFIX}0354a2_333.data"));
+    touch(&segment, 0o600);
+    let files = inst.files();
+    age(&files);
+    let sw = Sweeper::new(inst, None);
+    assert!(sw
+        .candidates(&files, &HashMap::new(), SystemTime::now())
+        .is_empty());
 }

@@ -218,14 +218,41 @@ impl Rig {
         dead
     }
 
+    /// The dead nodes, each with its directory's files (mode and size), for a failure message.
+    pub fn dead_nodes_report(&self) -> String {
+        use iceoryx2::node::NodeView;
+        use std::os::unix::fs::PermissionsExt;
+        let cfg = self.settings.iceoryx2_config().expect("iceoryx2 config");
+        let mut out = String::new();
+        let _ = Node::<IoxService>::list(&cfg, |s| {
+            if let NodeState::Dead(v) = &s {
+                let id = v.id().value();
+                out += &format!("\n  dead node {id} (details readable: {}):", v.details().is_some());
+                let dir = self.inst.iox_root.join("nodes").join(id.to_string());
+                for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+                    let m = e.metadata().ok();
+                    out += &format!(
+                        " {} ({:o}, {} B)",
+                        e.file_name().to_string_lossy(),
+                        m.as_ref().map_or(0, |m| m.permissions().mode() & 0o777),
+                        m.as_ref().map_or(0, |m| m.len())
+                    );
+                }
+            }
+            CallbackProgression::Continue
+        });
+        out
+    }
+
     /// Waits (bounded) until no dead node is left; panics after `guard`.
     pub fn wait_no_dead_nodes(&self, what: &str, guard: Duration) {
         let start = Instant::now();
         while self.dead_nodes() > 0 {
             assert!(
                 start.elapsed() < guard,
-                "{what}: {} dead nodes still listed after {guard:?}; files: {:?}",
+                "{what}: {} dead nodes still listed after {guard:?}:{}\nfiles: {:?}",
                 self.dead_nodes(),
+                self.dead_nodes_report(),
                 self.iox_files()
             );
             std::thread::sleep(Duration::from_millis(50));
