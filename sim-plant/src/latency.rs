@@ -166,9 +166,6 @@ impl Reporter {
     }
 }
 
-/// How often the reporting thread runs the iceoryx2 housekeeping.
-const HOUSEKEEPING: std::time::Duration = std::time::Duration::from_secs(1);
-
 /// The reporting thread: every [`POLL`], publishes the intervals handed over and returns them
 /// emptied; ends when the loop has finished.
 pub fn spawn_reporter(
@@ -185,30 +182,7 @@ pub fn spawn_reporter(
                 .create()
                 .context("cannot create the plant-latency publisher")?;
             let mut reporter = Reporter::new(peer);
-            // The plant's own iceoryx2 housekeeping (docs/operations.md, "Leftover files"):
-            // about once a second, the dead nodes of a killed daemon, client or earlier plant are
-            // removed, with what iceoryx2's cleanup cannot see, even while no daemon runs.
-            let mut housekeeping =
-                handeye_contract::iox_files::Housekeeping::new(&settings, &node)?;
-            let mut last_housekeeping = std::time::Instant::now();
             loop {
-                if last_housekeeping.elapsed() >= HOUSEKEEPING {
-                    let round = housekeeping.run(&node);
-                    if !round.sweep.removed.is_empty() {
-                        let names: Vec<String> = round
-                            .sweep
-                            .removed
-                            .iter()
-                            .map(|l| l.path.display().to_string())
-                            .collect();
-                        eprintln!(
-                            "sim-plant: removed {} leftover iceoryx2 files of dead processes: {}",
-                            names.len(),
-                            names.join(", ")
-                        );
-                    }
-                    last_housekeeping = std::time::Instant::now();
-                }
                 // Connect to a new subscriber (a restarted daemon) promptly, not only at the next
                 // report a second later.
                 let _ = publisher.update_connections();

@@ -25,6 +25,7 @@ pub mod camera;
 pub mod geometry;
 pub mod hand_state;
 pub mod hardware;
+pub mod housekeeping;
 pub mod latency;
 pub mod lockstep;
 pub mod object;

@@ -376,6 +376,8 @@ where
         .context("cannot create the frame-event notifier")?;
     let (e2e, e2e_peer) = E2e::new(monotonic_ns());
     let reporter = crate::latency::spawn_reporter(settings.clone(), e2e_peer)?;
+    let hk_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let housekeeping = crate::housekeeping::spawn(settings.clone(), hk_stop.clone())?;
     let mut ports = Ports {
         feature_pub,
         truth_pub,
@@ -391,6 +393,11 @@ where
     let counts = serve(hw, &mut ports, &Monotonic, params, stop);
     ports.e2e.finish(monotonic_ns());
     let joined = reporter.join();
+    hk_stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    // The housekeeping's own failure (say, its node) does not fail the run.
+    if let Ok(Err(e)) = housekeeping.join() {
+        eprintln!("sim-plant: iceoryx2 housekeeping: {e:#}");
+    }
     let counts = counts?;
     match joined {
         Ok(r) => r?,

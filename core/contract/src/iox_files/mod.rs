@@ -408,9 +408,9 @@ pub enum Reason {
     /// A liveness token stuck "starting" whose files no process holds open: its process was
     /// killed while creating it, and `Node::list` never shows it.
     TokenNeverFinished,
-    /// A data segment that no node's port tag names, or a connection whose sending port no tag
+    /// A data segment that no node's port tag names, or a connection with an end no port tag
     /// names. A port's tag is created before its segment and connections and removed after
-    /// them, so no live port owns it.
+    /// them, so no live port owns the segment, and the connection has a dead end.
     UntaggedSegment,
     /// A static service config that no node's service tag names. A node creates its tag before
     /// the service's static config and holds it while it uses the service, so no live node
@@ -661,9 +661,12 @@ impl Sweeper {
             }
             let untagged = match f.kind {
                 Kind::DataSegment { port } => !tagged.contains(&port),
-                // Its sending port is gone (killed after it connected to a live receiver, before
-                // it registered, so that nobody would ever disconnect it).
-                Kind::Connection { sender, .. } => !tagged.contains(&sender),
+                // One end is gone (killed after the connection was made, before it registered,
+                // so that the other end never disconnects it): a connection with a dead end
+                // carries nothing any more.
+                Kind::Connection { sender, receiver } => {
+                    !tagged.contains(&sender) || !tagged.contains(&receiver)
+                }
                 _ => false,
             };
             if untagged && old(f) {

@@ -139,9 +139,9 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
     }
     let stuck_details = nodes.join("222").join(format!("{p}node.details"));
     touch(&stuck_details, 0o400);
-    // A data segment and a connection of ports nobody tags; a static config nobody tags; a
-    // connection from a port nobody tags to a live one (the sweeper's own node's port is
-    // tagged: its id is in the name of the tag below).
+    // A data segment and a connection of ports nobody tags; a static config nobody tags;
+    // connections between a port nobody tags and a live one, and between two live ones (tags
+    // in the sweeper's own node's directory below).
     let segment = shm.join(format!("{p}0354a2_333.data"));
     let connection = shm.join(format!("{p}b9fc73_333_444.connection"));
     touch(&segment, 0o600);
@@ -151,10 +151,17 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
         .join(node.id().value().to_string())
         .join(format!("{p}{live_port}.port_tag"));
     touch(&live_tag, 0o400);
+    let live_port2 = 987_654_322u128;
+    let live_tag2 = nodes
+        .join(node.id().value().to_string())
+        .join(format!("{p}{live_port2}.port_tag"));
+    touch(&live_tag2, 0o400);
     let to_live = shm.join(format!("{p}b9fc73_333_{live_port}.connection"));
     let from_live = shm.join(format!("{p}b9fc73_{live_port}_333.connection"));
+    let between_live = shm.join(format!("{p}b9fc73_{live_port}_{live_port2}.connection"));
     touch(&to_live, 0o600);
     touch(&from_live, 0o600);
+    touch(&between_live, 0o600);
     let service = root.join("services").join(format!("{p}deadbeef.service"));
     std::fs::create_dir_all(root.join("services")).unwrap();
     std::fs::write(
@@ -204,7 +211,10 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
     assert!(first.removed.is_empty(), "first sighting: {first:?}");
     let second = sw.sweep(&listed(&s));
     let removed: HashSet<PathBuf> = second.removed.iter().map(|l| l.path.clone()).collect();
-    assert!(from_live.exists(), "a live port's connection was removed");
+    assert!(
+        between_live.exists(),
+        "a connection between live ports was removed"
+    );
     assert!(kept_dynamic.exists() && kept_service.exists());
     assert!(!empty_dir.exists(), "the empty node directory is left");
     let expected: HashSet<PathBuf> = [
@@ -214,6 +224,7 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
         &connection,
         &service,
         &to_live,
+        &from_live,
         &orphan_dynamic,
         &empty_dir,
     ]
@@ -231,6 +242,7 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
     assert_eq!(listed(&s).get(&node.id().value()), Some(&Listed::Alive));
     assert!(live_tag.exists());
     std::fs::remove_file(&live_tag).unwrap();
+    std::fs::remove_file(&live_tag2).unwrap();
     std::fs::remove_file(&kept_tag).unwrap();
 }
 
@@ -301,7 +313,10 @@ fn a_dead_node_whose_cleanup_an_unfinished_tag_blocks_is_repaired_and_removed() 
     let details = dir.join(format!("{}node.details", s.iceoryx2_prefix));
     std::fs::remove_file(&details).unwrap();
     touch(&details, 0o644);
-    touch(&dir.join(format!("{}node.details.repair", s.iceoryx2_prefix)), 0o600);
+    touch(
+        &dir.join(format!("{}node.details.repair", s.iceoryx2_prefix)),
+        0o600,
+    );
     let node = s.node("cleaner").unwrap();
     let l = listed(&s);
     assert_eq!(l.get(&dead_id), Some(&Listed::Dead { details: false }));

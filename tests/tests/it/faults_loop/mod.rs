@@ -227,7 +227,10 @@ impl Rig {
         let _ = Node::<IoxService>::list(&cfg, |s| {
             if let NodeState::Dead(v) = &s {
                 let id = v.id().value();
-                out += &format!("\n  dead node {id} (details readable: {}):", v.details().is_some());
+                out += &format!(
+                    "\n  dead node {id} (details readable: {}):",
+                    v.details().is_some()
+                );
                 let dir = self.inst.iox_root.join("nodes").join(id.to_string());
                 for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
                     let m = e.metadata().ok();
