@@ -11,19 +11,17 @@
 //! - `/dev/shm/P<h>_<port>.data` (a port's data segment), `P<h>_<sender>_<receiver>.connection`,
 //!   `P<h>_<service id>.dynamic`, `P<h>_node.<version>.global_mgmt` (shared memory).
 //!
-//! A process SIGKILLed in the middle of creating its node can leave files that no `Node::list`
-//! entry points to: a node directory whose liveness token was never created (killed between the
-//! two), or a token stuck in its "starting" state (killed while creating it), which `Node::list`
-//! skips, so `try_cleanup_dead_nodes` never removes it (docs/operations.md, "Leftover files").
-//! [`Sweeper`] removes exactly those, and only once it has proved that no live process owns them:
-//! no process has any of the node's token files open (a live token keeps them open from the
-//! moment they exist), the files are older than [`GRACE`], and the same leftover was seen by the
-//! previous sweep too. Data segments of ports whose port tag is gone are removed under the same
-//! proof (no process maps or holds them open). Nothing outside the instance's root and prefix is
-//! ever looked at for removal.
+//! A process SIGKILLed in the middle of creating its node, a tag, a service or a port can leave
+//! files that no `Node::list` entry points to, or a dead node whose cleanup can never complete
+//! (docs/operations.md §7, "Leftover files", has the table). [`Sweeper`] removes exactly those,
+//! under the instance's root and prefix only (shared memory only under a prefix of the
+//! instance's own, [`DEFAULT_PREFIX`]), and only once it has proved that no live process owns
+//! them ([`Reason`] states each proof); a leftover must also be older than [`GRACE`] and have
+//! been seen by the previous sweep too. For a dead node whose details are lost it writes them
+//! back, so that iceoryx2's own cleanup can finish it.
 //!
-//! This runs on non-real-time threads only (the daemon's control thread, the plant's cleanup
-//! thread): it reads directories and `/proc`, and allocates.
+//! This runs on non-real-time threads only (the daemon's control thread, the plant's
+//! housekeeping thread): it reads directories and `/proc`, and allocates.
 
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
