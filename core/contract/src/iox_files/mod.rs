@@ -420,6 +420,11 @@ pub enum Reason {
     OrphanDynamicConfig,
     /// An empty node directory with no token of any prefix for its id.
     EmptyNodeDir,
+    /// A shared-memory file of size 0: its creator was killed between creating it and giving
+    /// it its size (a live creator does both at once). iceoryx2 0.10's open of such a file
+    /// waits for it for ever, ignoring its timeout, so a dead-node cleanup that meets it never
+    /// returns; [`Housekeeping::run`] skips the cleanup while one exists.
+    EmptySegment,
     /// An unfinished (empty, never made read-only) tag of a dead node: its process was killed
     /// while creating it. iceoryx2 does not list it, so it keeps the node's directory from being
     /// removed and the node's cleanup from ever completing.
@@ -667,6 +672,10 @@ impl Sweeper {
                 }
                 _ => false,
             };
+            if f.shm && f.bytes == 0 && old(f) {
+                out.push(leftover(f, Reason::EmptySegment));
+                continue;
+            }
             if untagged && old(f) {
                 out.push(leftover(f, Reason::UntaggedSegment));
             }
@@ -828,7 +837,21 @@ impl Housekeeping {
             Some(listed) => self.sweeper.sweep(&listed),
             None => SweepReport::default(),
         };
-        let cleaned = node.try_cleanup_dead_nodes().cleanups;
+        // iceoryx2's cleanup would hang on an empty segment (Reason::EmptySegment): wait until
+        // the sweep has removed it (a few seconds).
+        let own_shm = self.sweeper.instance.prefix != DEFAULT_PREFIX;
+        let empty_segment = own_shm
+            && self
+                .sweeper
+                .instance
+                .files()
+                .iter()
+                .any(|f| f.shm && f.bytes == 0);
+        let cleaned = if empty_segment {
+            0
+        } else {
+            node.try_cleanup_dead_nodes().cleanups
+        };
         Round {
             sweep,
             cleaned,

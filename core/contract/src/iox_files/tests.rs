@@ -146,6 +146,8 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
     let connection = shm.join(format!("{p}b9fc73_333_444.connection"));
     touch(&segment, 0o600);
     touch(&connection, 0o600);
+    // Shared memory of live ports has a size; an empty one (its creator killed before giving
+    // it one) is swept even between live ports.
     let live_port = 987_654_321u128;
     let live_tag = nodes
         .join(node.id().value().to_string())
@@ -161,7 +163,9 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
     let between_live = shm.join(format!("{p}b9fc73_{live_port}_{live_port2}.connection"));
     touch(&to_live, 0o600);
     touch(&from_live, 0o600);
-    touch(&between_live, 0o600);
+    std::fs::write(&between_live, b"x").unwrap();
+    let empty_between_live = shm.join(format!("{p}b9fc73_{live_port2}_{live_port}.connection"));
+    touch(&empty_between_live, 0o600);
     let service = root.join("services").join(format!("{p}deadbeef.service"));
     std::fs::create_dir_all(root.join("services")).unwrap();
     std::fs::write(
@@ -184,7 +188,7 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
     touch(&kept_tag, 0o400);
     let kept_dynamic = shm.join(format!("{p}112437_{}.dynamic", 7u128 | 1u128 << 64));
     let orphan_dynamic = shm.join(format!("{p}112437_{}.dynamic", 8u128 | 1u128 << 64));
-    touch(&kept_dynamic, 0o600);
+    std::fs::write(&kept_dynamic, b"x").unwrap();
     touch(&orphan_dynamic, 0o600);
     let empty_dir = nodes.join("888");
     std::fs::create_dir_all(&empty_dir).unwrap();
@@ -225,6 +229,7 @@ fn leftovers_of_killed_start_ups_are_swept_on_their_second_sighting_and_no_other
         &service,
         &to_live,
         &from_live,
+        &empty_between_live,
         &orphan_dynamic,
         &empty_dir,
     ]
