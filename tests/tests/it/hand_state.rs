@@ -66,7 +66,10 @@ fn without_hand_state_the_old_path_tracks_on_dead_reckoning() {
     assert_eq!(h["source"], "dead-reckoning", "{s}");
     assert!(h["state_age_us"].is_null(), "{h}");
     assert_eq!(h["states"], 0);
-    assert_eq!(s["contract_version"], handeye_contract::ipc::CONTRACT_VERSION);
+    assert_eq!(
+        s["contract_version"],
+        handeye_contract::ipc::CONTRACT_VERSION
+    );
     std::thread::sleep(Duration::from_secs(1));
     let s = inst.status().expect("status");
     assert!(num(&s, "error") < BOUND, "error {}", s["error"]);
