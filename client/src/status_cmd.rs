@@ -49,6 +49,7 @@ pub fn to_json(s: &Status) -> serde_json::Value {
         "trigger": trigger::name(s.trigger),
         "rt": rt_json(s),
         "adaptation": adapt_json(s),
+        "iceoryx2": iox_json(s),
     })
 }
 
@@ -81,6 +82,32 @@ pub fn adapt_text(s: &Status) -> String {
         s.adapt_updates,
         s.adapt_refused,
         g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7], g[8]
+    )
+}
+
+/// The instance's iceoryx2 files as the daemon's housekeeping counts them (contract 7).
+pub fn iox_json(s: &Status) -> serde_json::Value {
+    json!({
+        "files": s.iox_files,
+        "bytes": s.iox_bytes,
+        "segments": s.iox_segments,
+        "segment_bytes": s.iox_segment_bytes,
+        "leftovers_removed": s.iox_leftovers_removed,
+        "dead_nodes_removed": s.iox_dead_nodes_removed,
+    })
+}
+
+/// One line: the instance's iceoryx2 files and what the daemon's housekeeping removed.
+pub fn iox_text(s: &Status) -> String {
+    format!(
+        "{} files, {} bytes; {} shared-memory segments, {} bytes; removed since start: {} dead \
+         nodes, {} leftover files",
+        s.iox_files,
+        s.iox_bytes,
+        s.iox_segments,
+        s.iox_segment_bytes,
+        s.iox_dead_nodes_removed,
+        s.iox_leftovers_removed
     )
 }
 
@@ -208,6 +235,7 @@ pub fn to_text(s: &Status) -> String {
     out += &format!("dropped samples  {}\n", s.dropped);
     out += &format!("trigger          {}\n", trigger::name(s.trigger));
     out += &format!("real-time        {}\n", rt_text(s));
+    out += &format!("iceoryx2         {}\n", iox_text(s));
     if s.collect_target > 0 {
         out += &format!("collected        {}/{}\n", s.collected, s.collect_target);
     }

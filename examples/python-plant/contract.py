@@ -29,8 +29,9 @@ ICEORYX2_VERSION = "0.10"
 #: ``late_wakeups`` to the daemon's latency reports, a service this plant does not use; version 5
 #: appended the feature estimator's fields to Status, which a plant does not read; version 6 added
 #: the optional hand_state service (HandState, section 3.12), which this plant publishes; version
-#: 7 reused Status's reserved6 as extrapolating, appended the adaptive mapping's fields to Status
-#: and added the ResetAdaptation request, which a plant does not use.)
+#: 7 reused Status's reserved6 as extrapolating, appended the adaptive mapping's fields and the
+#: instance's iceoryx2 file counts to Status and added the ResetAdaptation request, none of which
+#: a plant uses.)
 CONTRACT_VERSION = 7
 
 

@@ -806,6 +806,13 @@ impl<M: InverseMapping> Controller<M> {
             weights_fingerprint: 0,
             adapt_state: 0,
             reserved7: 0,
+            // Filled in by the daemon's control thread (its iceoryx2 housekeeping).
+            iox_files: 0,
+            iox_bytes: 0,
+            iox_segments: 0,
+            iox_segment_bytes: 0,
+            iox_leftovers_removed: 0,
+            iox_dead_nodes_removed: 0,
         };
         if let Some(a) = self.adaptation() {
             st.adapt_correction = a.correction;

@@ -502,6 +502,21 @@ pub struct Status {
     pub adapt_state: u32,
     /// Zero; reserved.
     pub reserved7: u32,
+    // --- contract 7: the iceoryx2 housekeeping ---
+    /// iceoryx2 files of this instance (under its root with its prefix, plus its shared-memory
+    /// files), as the daemon's housekeeping last counted them (about once a second).
+    pub iox_files: u64,
+    /// Their total size, bytes.
+    pub iox_bytes: u64,
+    /// Of those, shared-memory segments (`/dev/shm`).
+    pub iox_segments: u64,
+    /// Their total size, bytes.
+    pub iox_segment_bytes: u64,
+    /// Leftover files of dead processes that the daemon's housekeeping removed since start
+    /// (files iceoryx2's own dead-node cleanup cannot see; docs/operations.md).
+    pub iox_leftovers_removed: u64,
+    /// Dead nodes whose resources the daemon removed since start (iceoryx2's cleanup).
+    pub iox_dead_nodes_removed: u64,
 }
 
 /// Bits of [`Status::extrapolating`] (contract 7): the network's inputs outside the box it was

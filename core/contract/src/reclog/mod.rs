@@ -32,7 +32,7 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, HandState, Status, Tick, C
 /// `reserved5`, now `hand_source`, was 0: dead reckoning, which it was). The `hand_state`
 /// stream is recorded since format kind 7 ([`kind::HAND_STATE`], additive: a recording without
 /// it reads as before, and a reader that does not know the kind skips its records). Version 7
-/// appended the adaptive mapping's fields and a request kind, so a recording of 6 holds
+/// appended the adaptive mapping's fields, a request kind and the iceoryx2 file counts, so a recording of 6 holds
 /// [`STATUS_V6_SIZE`]-byte `Status` payloads.
 pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7];
 
@@ -316,6 +316,12 @@ le_struct!(Status {
     weights_fingerprint,
     adapt_state,
     reserved7,
+    iox_files,
+    iox_bytes,
+    iox_segments,
+    iox_segment_bytes,
+    iox_leftovers_removed,
+    iox_dead_nodes_removed,
 });
 le_struct!(GroundTruth {
     step,

@@ -77,6 +77,12 @@ fn items() -> Vec<Item> {
         weights_fingerprint: 0xdead_beef,
         adapt_state: 1,
         reserved7: 0,
+        iox_files: 50,
+        iox_bytes: 51,
+        iox_segments: 52,
+        iox_segment_bytes: 53,
+        iox_leftovers_removed: 54,
+        iox_dead_nodes_removed: 55,
     };
     let g = GroundTruth {
         step: 1,
@@ -357,8 +363,9 @@ fn bad_files_give_errors_naming_file_offset_and_reason() {
     // The first version after this build's is refused.
     let next = (CONTRACT_VERSION + 1) as u8;
     let mut v = full.clone();
-    v[12] = next;
-    assert!(err(&v).contains(&format!("contract version {next}")));
+    // A contract newer than this build's.
+    v[12] = (CONTRACT_VERSION + 1) as u8;
+    assert!(err(&v).contains(&format!("contract version {}", CONTRACT_VERSION + 1)));
     // Version 3 recorded the same payload layouts (4 changed only the latency reports).
     let mut v = full.clone();
     v[12] = 3;
