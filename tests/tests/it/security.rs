@@ -80,9 +80,17 @@ fn every_request_field_is_validated_over_the_wire() {
         ..Default::default()
     };
     let mut cases = vec![
+        // Kind 4 (`ResetAdaptation`, contract 7) from a daemon whose mapping does not adapt.
         (
             Request {
                 kind: 4,
+                ..Default::default()
+            },
+            result::NOT_ADAPTIVE,
+        ),
+        (
+            Request {
+                kind: 5,
                 ..Default::default()
             },
             result::UNKNOWN_REQUEST,

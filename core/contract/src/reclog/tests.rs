@@ -360,8 +360,6 @@ fn bad_files_give_errors_naming_file_offset_and_reason() {
     v[12] = 2;
     let e = err(&v);
     assert!(e.contains("contract version 2"), "{e}");
-    // The first version after this build's is refused.
-    let next = (CONTRACT_VERSION + 1) as u8;
     let mut v = full.clone();
     // A contract newer than this build's.
     v[12] = (CONTRACT_VERSION + 1) as u8;
