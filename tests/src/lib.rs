@@ -341,6 +341,33 @@ impl Instance {
             .expect("running handeyectl")
     }
 
+    /// `handeyectl scenario run FILE --lockstep --controller CONTROLLER --out DIR/OUT` from the
+    /// repository root (`file` relative to it); panics unless it succeeds; its `metrics.json`.
+    pub fn scenario_lockstep(&self, file: &str, controller: &str, out: &str) -> serde_json::Value {
+        let dir = self.dir.join(out);
+        let file = repo_root().join(file);
+        let run = self.ctl_in(
+            &repo_root(),
+            &[
+                "scenario",
+                "run",
+                &file.display().to_string(),
+                "--out",
+                &dir.display().to_string(),
+                "--lockstep",
+                "--controller",
+                controller,
+            ],
+        );
+        assert!(
+            run.status.success(),
+            "{controller}: {}\n{}",
+            String::from_utf8_lossy(&run.stdout),
+            String::from_utf8_lossy(&run.stderr)
+        );
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
+    }
+
     /// `handeyectl status --json`, or None when the daemon does not answer.
     pub fn status(&self) -> Option<serde_json::Value> {
         let out = self.ctl(&["status", "--json"]);

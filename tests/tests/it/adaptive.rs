@@ -8,28 +8,7 @@ use handeye_tests::{num, repo_root, Instance};
 use std::time::Duration;
 
 fn lockstep(inst: &Instance, file: &str, controller: &str) -> serde_json::Value {
-    let dir = inst.dir.join(controller);
-    let file = repo_root().join(file);
-    let run = inst.ctl_in(
-        &repo_root(),
-        &[
-            "scenario",
-            "run",
-            &file.display().to_string(),
-            "--out",
-            &dir.display().to_string(),
-            "--lockstep",
-            "--controller",
-            controller,
-        ],
-    );
-    assert!(
-        run.status.success(),
-        "{controller}: {}\n{}",
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
+    inst.scenario_lockstep(file, controller, controller)
 }
 
 fn rms(m: &serde_json::Value) -> f64 {

@@ -3,7 +3,7 @@
 //! far outside that box is still reached (`mapping.extrapolation = "scale-depth"`,
 //! `docs/method.md` §4).
 
-use handeye_tests::{num, repo_root, Instance};
+use handeye_tests::{num, Instance};
 use std::time::Duration;
 
 /// The names in `status --json`'s `extrapolating` list.
@@ -73,31 +73,6 @@ fn a_target_deeper_than_trained_is_reached_and_status_says_so() {
     );
 }
 
-fn run(inst: &Instance, file: &str, controller: &str, out: &str) -> serde_json::Value {
-    let dir = inst.dir.join(out);
-    let file = repo_root().join(file);
-    let run = inst.ctl_in(
-        &repo_root(),
-        &[
-            "scenario",
-            "run",
-            &file.display().to_string(),
-            "--out",
-            &dir.display().to_string(),
-            "--lockstep",
-            "--controller",
-            controller,
-        ],
-    );
-    assert!(
-        run.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
-}
-
 /// Lockstep, `scenarios/generalisation/depth-3x.toml`: a target at three times the trained depth.
 /// The goal: reached within 2× the calibrated controller's settling time. Measured
 /// (deterministic): network 10.58 s, calibrated 9.63 s, and the network settles exactly (no
@@ -107,8 +82,8 @@ fn run(inst: &Instance, file: &str, controller: &str, out: &str) -> serde_json::
 fn lockstep_three_times_the_trained_depth_within_twice_the_calibrated_settling_time() {
     let inst = Instance::new("range-3x");
     let file = "scenarios/generalisation/depth-3x.toml";
-    let net = run(&inst, file, "network", "network");
-    let cal = run(&inst, file, "jacobian-oracle", "calibrated");
+    let net = inst.scenario_lockstep(file, "network", "network");
+    let cal = inst.scenario_lockstep(file, "jacobian-oracle", "calibrated");
     let t_net = num(&net["metrics"], "settling_time_s");
     let t_cal = num(&cal["metrics"], "settling_time_s");
     assert!(
