@@ -1,6 +1,10 @@
 #!/usr/bin/env bash
 # Wake-up latency of handeyed's servo loop against cyclictest (issue 4), at the same interval,
 # SCHED_FIFO priority, pinned CPU and memory locking, idle and under stress-ng, in the same run.
+# For the tail (p99.9 and beyond) use bench/tail_latency.sh (issue 14) instead: here cyclictest
+# runs alone, without the plant and the daemon's other threads beside it, in a few long runs, so
+# its turn and the daemon's do not see the same neighbours nor the same background load
+# (docs/performance.md, "Wake-up latency against cyclictest, like for like").
 #
 #   bench/cyclictest.sh
 #

@@ -64,13 +64,19 @@ bench_need() {
 }
 
 # Starts handeyed and sim-plant with the given config files on a fresh prefix; sets
-# $run_dir, $daemon_pid, $plant_pid and waits until the daemon answers.
+# $run_dir, $daemon_pid, $plant_pid and waits until the daemon answers. The optional third and
+# fourth arguments are CPU lists for taskset: sim-plant's and the whole daemon's (empty: not
+# pinned; the daemon then places its own threads by its `[rt]` section).
 bench_start() {
-    local dcfg="$1" pcfg="$2" plant_taskset="${3:-}"
+    local dcfg="$1" pcfg="$2" plant_taskset="${3:-}" daemon_taskset="${4:-}"
     run_dir="$(mktemp -d "$bench_work/run.XXXXXX")"
     run_prefix="bench-$$-$(basename "$run_dir")/"
     mkdir -p "$run_dir/iox"
-    "$BIN/handeyed" --config "$dcfg" --prefix "$run_prefix" --iox-root "$run_dir/iox" 2>"$run_dir/handeyed.log" &
+    if [ -n "$daemon_taskset" ]; then
+        taskset -c "$daemon_taskset" "$BIN/handeyed" --config "$dcfg" --prefix "$run_prefix" --iox-root "$run_dir/iox" 2>"$run_dir/handeyed.log" &
+    else
+        "$BIN/handeyed" --config "$dcfg" --prefix "$run_prefix" --iox-root "$run_dir/iox" 2>"$run_dir/handeyed.log" &
+    fi
     daemon_pid=$!
     bench_pids+=("$daemon_pid")
     if [ -n "$plant_taskset" ]; then

@@ -17,4 +17,5 @@ root=..
 "$bin/samples" "$root/config/weights/default-samples.csv"
 "$bin/request" "$root/config/handeyed.toml"
 "$bin/recording" seeds/recording-short-session.hel "$root/config/handeyed.toml"
-echo "fuzz targets: 6 built, each ran over the repository's files"
+"$bin/bridge_envelope" seeds/bridge-envelope-feature.bin "$root/config/bridge-plant.toml"
+echo "fuzz targets: 7 built, each ran over the repository's files"

@@ -17,7 +17,7 @@ runs="${1:-1000000}"
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(daemon_config plant_config weights samples request recording)
+    targets=(daemon_config plant_config weights samples request recording bridge_envelope)
 fi
 root=..
 seed() {
@@ -57,6 +57,10 @@ JSON
     recording)
         # A 50 ms recording of a tracking session (handeyectl record), committed as the seed.
         cp seeds/recording-short-session.hel "corpus/$t/"
+        ;;
+    bridge_envelope)
+        # Type byte 0 (FeatureSample), then one envelope as handeye-bridge sends it.
+        cp seeds/bridge-envelope-feature.bin "corpus/$t/"
         ;;
     esac
 }

@@ -1,16 +1,17 @@
-//! Benchmark helper (not part of the product): reads an HdrHistogram interval log written by
-//! `handeyectl report --hdr-log`, adds up every interval of one tag, and prints one JSON line:
+//! Benchmark helper (not part of the product): reads one or more HdrHistogram interval logs
+//! written by `handeyectl report --hdr-log`, adds up every interval of one tag (over all the
+//! logs given: bench/tail_latency.sh pools its blocks this way), and prints one JSON line:
 //! count, p50, p99, p99.9, p99.99, max (ns), and, for a period `--period-ns P`, the number of
 //! values above P (late wake-ups) and the sum of floor(value / P) over them (the periods such
 //! a wake-up skipped, as the daemon's skip policy counts deadline misses).
 //!
-//!   cargo run --release -p handeyed --example hdr_stats -- LOG --tag wakeup --period-ns 1000000
+//!   cargo run --release -p handeyed --example hdr_stats -- LOG... --tag wakeup --period-ns 1000000
 
 use handeye_contract::latency::{add_saturating, new_histogram, parse_log};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let mut path = None;
+    let mut paths = Vec::new();
     let mut tag = "wakeup".to_string();
     let mut period: u64 = 1_000_000;
     let mut i = 0;
@@ -24,16 +25,21 @@ fn main() {
                 period = args[i + 1].parse().expect("--period-ns: an integer");
                 i += 1;
             }
-            p => path = Some(p.to_string()),
+            p => paths.push(p.to_string()),
         }
         i += 1;
     }
-    let path = path.expect("usage: hdr_stats LOG [--tag T] [--period-ns P]");
-    let bytes = std::fs::read(&path).expect("reading the log");
+    assert!(
+        !paths.is_empty(),
+        "usage: hdr_stats LOG... [--tag T] [--period-ns P]"
+    );
     let mut total = new_histogram();
-    for iv in parse_log(&bytes).expect("parsing the log") {
-        if iv.tag == tag {
-            add_saturating(&mut total, &iv.hist);
+    for path in &paths {
+        let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("reading {path}: {e}"));
+        for iv in parse_log(&bytes).unwrap_or_else(|e| panic!("parsing {path}: {e:?}")) {
+            if iv.tag == tag {
+                add_saturating(&mut total, &iv.hist);
+            }
         }
     }
     let (mut above, mut skipped) = (0u64, 0u64);

@@ -288,7 +288,7 @@ where
             input_seq: out.input_seq,
             target: out.target.unwrap_or([0.0; 3]),
             target_set: u32::from(out.target.is_some()),
-            reserved: 0,
+            hand_seq: out.hand_seq,
         };
         self.ports.send(&cmd);
         self.last_cmd = cmd;

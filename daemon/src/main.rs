@@ -139,6 +139,9 @@ fn run(cfg: DaemonConfig, net: Option<Mapping>) -> anyhow::Result<()> {
     // Process-wide measures first, so that every thread's memory is locked; then keep this
     // thread (and the threads it spawns, which inherit its mask) off the servo CPU.
     let process_rt = rt::setup_process(&cfg.rt);
+    if process_rt.heap_retained {
+        eprintln!("handeyed: heap retained: freed memory is never returned to the kernel");
+    }
     rt::keep_off_servo_cpu(&cfg.rt);
     let has_net = net.is_some();
     let links = handeyed::links::Links::new();

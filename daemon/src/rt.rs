@@ -36,7 +36,38 @@ fn has_capability(cap: u32) -> bool {
 pub struct ProcessRt {
     /// [`rt_flags::MEMORY_LOCKED`] and [`rt_flags::DMA_LATENCY`] bits.
     pub flags: u32,
+    /// `rt.retain_heap` is in force (no contract bit: reported in the start-up log).
+    pub heap_retained: bool,
     _dma_latency: Option<File>,
+}
+
+/// Makes glibc's malloc keep every freed byte in the process: no trimming of the heap top or of
+/// a thread's arena (`M_TRIM_THRESHOLD` -1: `brk` shrink and `madvise(MADV_DONTNEED)`), and no
+/// allocation served by its own `mmap` (`M_MMAP_MAX` 0), whose `free` would be a `munmap`. Each
+/// of those returns pages to the kernel, which flushes them from the TLB of every CPU that has
+/// run one of the process's threads: the servo CPU receives a TLB-shootdown interrupt for work
+/// done by the control and reporting threads (docs/performance.md, "Where late wake-ups come
+/// from"). Call once, before the other threads start.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn retain_heap() -> Result<(), String> {
+    // libc: rustix has no mallopt (a glibc function, not a system call).
+    // SAFETY: mallopt only sets allocator parameters, under malloc's own lock.
+    let trim = unsafe { libc::mallopt(libc::M_TRIM_THRESHOLD, -1) };
+    // SAFETY: as above.
+    let mmap = unsafe { libc::mallopt(libc::M_MMAP_MAX, 0) };
+    if trim == 1 && mmap == 1 {
+        Ok(())
+    } else {
+        Err(format!(
+            "rt.retain_heap: mallopt refused (M_TRIM_THRESHOLD: {trim}, M_MMAP_MAX: {mmap}); \
+             freed heap memory may be returned to the kernel"
+        ))
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn retain_heap() -> Result<(), String> {
+    Err("rt.retain_heap: only implemented for glibc (mallopt); not applied".to_string())
 }
 
 fn lock_memory() -> Result<(), String> {
@@ -71,7 +102,8 @@ fn hold_dma_latency() -> Result<File, String> {
     Ok(f)
 }
 
-/// Locks memory and holds the DMA latency at 0, as configured; call before any thread starts.
+/// Locks memory, keeps the heap and holds the DMA latency at 0, as configured; call before any
+/// thread starts.
 pub fn setup_process(p: &RtParams) -> ProcessRt {
     let mut flags = 0;
     if p.lock_memory {
@@ -80,6 +112,14 @@ pub fn setup_process(p: &RtParams) -> ProcessRt {
             Err(why) => warn(&why),
         }
     }
+    let heap_retained = p.retain_heap
+        && match retain_heap() {
+            Ok(()) => true,
+            Err(why) => {
+                warn(&why);
+                false
+            }
+        };
     let dma = if p.cpu_dma_latency {
         match hold_dma_latency() {
             Ok(f) => {
@@ -96,6 +136,7 @@ pub fn setup_process(p: &RtParams) -> ProcessRt {
     };
     ProcessRt {
         flags,
+        heap_retained,
         _dma_latency: dma,
     }
 }
@@ -340,8 +381,11 @@ mod tests {
             lock_memory: false,
             prefault_stack_bytes: 0,
             cpu_dma_latency: false,
+            retain_heap: false,
         };
-        assert_eq!(setup_process(&p).flags, 0);
+        let process = setup_process(&p);
+        assert_eq!(process.flags, 0);
+        assert!(!process.heap_retained);
         let t = std::thread::spawn(move || setup_servo_thread(&p))
             .join()
             .unwrap();
@@ -353,6 +397,32 @@ mod tests {
                 cpu: -1
             }
         );
+    }
+
+    /// glibc serves an allocation above its largest mmap threshold (32 MiB on 64-bit) with its
+    /// own mmap (counted in `mallinfo2().hblkhd`, the bytes in mmapped chunks), so its free
+    /// would be a munmap; after `retain_heap` the same allocation comes from the heap.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    #[test]
+    fn retain_heap_serves_large_allocations_from_the_heap() {
+        const BYTES: usize = 48 << 20;
+        // libc: mallinfo2 is glibc's; rustix has none.
+        // SAFETY: mallinfo2 only reads the allocator's statistics.
+        let mmapped = || unsafe { libc::mallinfo2() }.hblkhd;
+        let base = mmapped();
+        let v = std::hint::black_box(vec![1u8; BYTES]);
+        let before = mmapped() - base;
+        drop(v);
+        retain_heap().unwrap();
+        let base = mmapped();
+        let v = std::hint::black_box(vec![1u8; BYTES]);
+        let after = mmapped().saturating_sub(base);
+        drop(v);
+        assert!(
+            before >= BYTES,
+            "before retain_heap: {before} bytes mmapped for a {BYTES}-byte allocation"
+        );
+        assert_eq!(after, 0, "after retain_heap: {after} bytes mmapped");
     }
 
     #[test]

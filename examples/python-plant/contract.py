@@ -31,8 +31,9 @@ ICEORYX2_VERSION = "0.10"
 #: the optional hand_state service (HandState, section 3.12), which this plant publishes; version
 #: 7 reused Status's reserved6 as extrapolating, appended the adaptive mapping's fields and the
 #: instance's iceoryx2 file counts to Status and added the ResetAdaptation request, none of which
-#: a plant uses.)
-CONTRACT_VERSION = 7
+#: a plant uses; version 8 named Command's reserved last field hand_seq, a replay aid a plant
+#: ignores, with no layout change.)
+CONTRACT_VERSION = 8
 
 
 # --- payloads (docs/ipc.md section 3) ---------------------------------------------------------
@@ -70,7 +71,7 @@ class Command(ctypes.Structure):
         ("input_seq", ctypes.c_uint64),  # FeatureSample.seq read this cycle (0: none)
         ("target", Vec3),  # target feature in force
         ("target_set", ctypes.c_uint32),  # 1 when a target is set
-        ("reserved", ctypes.c_uint32),  # 0
+        ("hand_seq", ctypes.c_uint32),  # HandState.seq read this cycle (0: none; contract 8)
     ]
 
     @staticmethod
@@ -128,7 +129,7 @@ _check_layout(
     Command,
     104,
     {"feature_seq": 8, "send_time_ns": 24, "accel": 32, "mode": 56, "regime": 60,
-     "input_seq": 64, "target": 72, "target_set": 96, "reserved": 100},
+     "input_seq": 64, "target": 72, "target_set": 96, "hand_seq": 100},
 )
 _check_layout(
     GroundTruth,

@@ -3,17 +3,18 @@
 //! a lockstep `handeyed` step them (per physics step: the hand state, the controller's cycle with
 //! the newest frame published after the previous step, the plant's step). Deterministic.
 //!
-//! `cargo run --release -p sim-plant --example collect_sim -- PLANT.toml DAEMON.toml SECONDS [TRACE.csv]`
+//! `cargo run --release -p sim-plant --example collect_sim -- PLANT.toml DAEMON.toml SECONDS [TRACE.csv|-] [SEED]`
 //!
 //! Prints when the run stopped and why, the largest true excursion, and the dead-reckoning
 //! error against the truth; TRACE.csv gets one row per frame (time from the collect request,
-//! the dead-reckoned and true hand velocity and position, the feature, the status's drift).
+//! the dead-reckoned and true hand velocity and position, the feature, the status's drift);
+//! SEED is the exploration's seed (1, as `scenarios/real-arm/collect/run.sh` uses, by default).
 
 use handeye_config::daemon::DaemonConfig;
 use handeye_config::plant::PlantConfig;
 use handeye_config::IpcOverrides;
 use handeye_contract::clock::Clock;
-use handeye_contract::ipc::{Command, Mode};
+use handeye_contract::ipc::{validity, Command, Mode};
 use handeye_contract::lockstep::step_time_ns;
 use handeye_contract::vec3::{norm, sub};
 use handeye_control::controller::{Controller, ControllerParams};
@@ -33,14 +34,16 @@ fn main() -> anyhow::Result<()> {
     let a: Vec<String> = std::env::args().skip(1).collect();
     anyhow::ensure!(
         a.len() >= 3,
-        "usage: collect_sim PLANT.toml DAEMON.toml SECONDS [TRACE.csv]"
+        "usage: collect_sim PLANT.toml DAEMON.toml SECONDS [TRACE.csv|-] [SEED]"
     );
     let ov = IpcOverrides::default();
     let pcfg = PlantConfig::from_file(Some(a[0].as_ref()), &ov)?;
     let dcfg = DaemonConfig::load(Some(a[1].as_ref()), &ov)?;
     let secs: f64 = a[2].parse()?;
+    let seed: u64 = a.get(4).map_or(Ok(1), |s| s.parse())?;
     let mut trace = a
         .get(3)
+        .filter(|p| *p != "-")
         .map(std::fs::File::create)
         .transpose()?
         .map(std::io::BufWriter::new);
@@ -63,6 +66,17 @@ fn main() -> anyhow::Result<()> {
     let mut max_err = (0.0f64, 0.0f64);
     let mut first_over = None;
     let mut first_report = None;
+    // The true drift (docs/method.md §3b): the slope over the last second of
+    // G·q_dr(t − τ) − q(t), G and τ the arm's gain and velocity lag (neither is drift).
+    let gain = 1.0 + pcfg.arm.accel_gain_error;
+    let lag_steps = (pcfg.arm.velocity_lag_ms * 1e6 / period as f64).round() as usize;
+    let second = (1_000_000_000 / period) as usize;
+    let mut qdr_hist: Vec<[f64; 3]> = Vec::new();
+    let mut d_hist: Vec<[f64; 3]> = Vec::new();
+    let mut first_true = None;
+    // Frames without the object (out of view) while collecting.
+    let mut invalid = 0u64;
+    let mut first_estimate = None;
     if let Some(w) = trace.as_mut() {
         writeln!(
             w,
@@ -73,7 +87,7 @@ fn main() -> anyhow::Result<()> {
     for k in 0..end_step {
         let t = step_time_ns(k, period);
         if k == start_step {
-            ctl.start_collect(3000, 1);
+            ctl.start_collect(3000, seed);
         }
         if let Some(h) = plant.hand_state(t) {
             ctl.hand_state(&h);
@@ -92,7 +106,7 @@ fn main() -> anyhow::Result<()> {
             input_seq: out.input_seq,
             target: [0.0; 3],
             target_set: 0,
-            reserved: 0,
+            hand_seq: out.hand_seq,
         };
         let st = ctl.status();
         if k >= start_step {
@@ -102,6 +116,9 @@ fn main() -> anyhow::Result<()> {
         }
         let gt = plant.step(&At(t), Some(&cmd));
         while let Some(f) = plant.pop_due() {
+            if k >= start_step && stopped.is_none() && f.valid != validity::VALID {
+                invalid += 1;
+            }
             newest = Some(f);
         }
         if k < start_step {
@@ -119,10 +136,23 @@ fn main() -> anyhow::Result<()> {
         if err > 0.005 && first_over.is_none() {
             first_over = Some(tc);
         }
+        qdr_hist.push(q_dr);
+        let n = qdr_hist.len();
+        let lagged = qdr_hist[n.saturating_sub(1 + lag_steps)];
+        d_hist.push([0, 1, 2].map(|i| gain * lagged[i] - d[i]));
+        if n > second && first_true.is_none() {
+            let slope = norm(sub(d_hist[n - 1], d_hist[n - 1 - second]));
+            if slope > 0.005 {
+                first_true = Some(tc);
+            }
+        }
         if st.drift_flags & handeye_contract::ipc::drift_flags::DRIFTING != 0
             && first_report.is_none()
         {
             first_report = Some((tc, st.feature_drift));
+        }
+        if first_estimate.is_none() && ctl.hand().feature_drift().estimate().is_some() {
+            first_estimate = Some(tc);
         }
         if stopped.is_none() && k > start_step + 10 && st.mode == Mode::Rest as u32 {
             stopped = Some((tc, st.rest_reason, st.collected));
@@ -164,8 +194,9 @@ fn main() -> anyhow::Result<()> {
     }
     println!(
         "{}: largest true excursion {max_exc:.4} m; largest |v_dr − v| {:.4} m/s at {:.2} s; \
-         first above 5 mm/s at {:?} s; first DRIFTING {:?}; stopped {:?}",
-        a[0], max_err.0, max_err.1, first_over, first_report, stopped
+         first above 5 mm/s at {:?} s; true drift above 5 mm/s at {:?} s; first DRIFTING {:?}; \
+         stopped {:?}; {invalid} invalid frames while collecting; first estimate at {:?} s",
+        a[0], max_err.0, max_err.1, first_over, first_true, first_report, stopped, first_estimate
     );
     Ok(())
 }

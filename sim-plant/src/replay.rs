@@ -10,8 +10,8 @@
 //!   time, and compares every command it answers with the recorded one, field by field and
 //!   floats bitwise. For each recorded command, in seq order: set the recorded target through
 //!   the control service if it differs from the one in force; publish the feature sample the
-//!   recorded cycle read (`input_seq`), if any, and the recorded hand state it read, if any
-//!   ([`Session::hand_states`]); publish `Tick { step: i, time_ns:
+//!   recorded cycle read (`input_seq`), if any, and the recorded hand state it read
+//!   (`hand_seq`, contract 8), if any ([`Session::hand_states`]); publish `Tick { step: i, time_ns:
 //!   send_time_ns }`; wait for the daemon's command with that `send_time_ns` (resending the
 //!   tick every 50 ms of wall time, giving up after 10 s) and compare.
 //!
@@ -42,12 +42,9 @@ pub struct Session {
     pub commands: Vec<Command>,
     /// For each command, the feature sample its cycle read (`input_seq`), if any.
     pub inputs: Vec<Option<FeatureSample>>,
-    /// For each command, the hand state its cycle read, if a new one: the newest recorded
-    /// state measured at or before the cycle's clock reading (`send_time_ns`) and not given to
-    /// an earlier cycle. Exact for a lockstep recording (the plant publishes the state of step
-    /// k, stamped with its time, before the tick of step k); in real time a state published
-    /// within microseconds of a cycle's read may be given to the cycle after the one that read
-    /// it.
+    /// For each command, the hand state its cycle read, if a new one: since contract 8 the one
+    /// its `hand_seq` names; in older recordings the newest recorded state measured at or before
+    /// the cycle's clock reading and not given to an earlier cycle (exact in lockstep only).
     pub hand_states: Vec<Option<HandState>>,
     /// Commands after the session (a later daemon run), not replayed.
     pub later: usize,
@@ -135,8 +132,8 @@ pub fn lockstep_session(rec: &Recording, file: &Path) -> Result<Session> {
             .or_else(|| cands.iter().min_by_key(|s| s.capture_time_ns));
         inputs.push(pick.copied());
     }
-    // The hand states (recorded since session 7), in measurement order.
-    let mut hands: Vec<HandState> = rec
+    // The hand states (recorded since session 7).
+    let hands: Vec<HandState> = rec
         .records
         .iter()
         .filter_map(|r| match r.item {
@@ -144,10 +141,68 @@ pub fn lockstep_session(rec: &Recording, file: &Path) -> Result<Session> {
             _ => None,
         })
         .collect();
+    let hand_states = if rec.header.contract_version >= HAND_SEQ_CONTRACT {
+        hand_states_named(&commands, &hands, file)?
+    } else {
+        hand_states_by_time(&commands, hands)
+    };
+    Ok(Session {
+        commands,
+        inputs,
+        hand_states,
+        later,
+    })
+}
+
+/// The contract whose commands name the hand state their cycle read (`Command::hand_seq`).
+pub const HAND_SEQ_CONTRACT: u32 = 8;
+
+/// Contract 8: each command's `hand_seq` names the hand state its cycle read; of the recorded
+/// states with that value, the one measured nearest the cycle's clock reading (the value
+/// repeats only after 2³² − 1 states, or after a plant restart).
+fn hand_states_named(
+    commands: &[Command],
+    hands: &[HandState],
+    file: &Path,
+) -> Result<Vec<Option<HandState>>> {
+    let mut by_wire: std::collections::HashMap<u32, Vec<HandState>> = Default::default();
+    for h in hands {
+        by_wire
+            .entry(ipc::hand_seq_wire(h.seq))
+            .or_default()
+            .push(*h);
+    }
+    let mut out = Vec::with_capacity(commands.len());
+    for c in commands {
+        if c.hand_seq == 0 {
+            out.push(None);
+            continue;
+        }
+        let Some(cands) = by_wire.get(&c.hand_seq) else {
+            bail!(
+                "{}: command seq {} read hand state seq {}, which is not in the recording (lost \
+                 by the recorder), so the session cannot be replayed exactly",
+                file.display(),
+                c.seq,
+                c.hand_seq
+            );
+        };
+        let at = |h: &HandState| h.vel_time_ns.max(h.pos_time_ns).abs_diff(c.send_time_ns);
+        out.push(cands.iter().min_by_key(|h| at(h)).copied());
+    }
+    Ok(out)
+}
+
+/// Before contract 8 the command does not say which hand state its cycle read: each cycle gets
+/// the newest recorded state measured at or before its clock reading and not given to an earlier
+/// cycle. Exact for a lockstep recording (the plant publishes the state of step k, stamped with
+/// its time, before the tick of step k); in real time a state published within microseconds of
+/// a cycle's read may be given to the cycle after the one that read it.
+fn hand_states_by_time(commands: &[Command], mut hands: Vec<HandState>) -> Vec<Option<HandState>> {
     hands.sort_by_key(|h| (h.vel_time_ns.max(h.pos_time_ns), h.seq));
-    let mut hand_states = Vec::with_capacity(commands.len());
+    let mut out = Vec::with_capacity(commands.len());
     let mut next = 0usize;
-    for c in &commands {
+    for c in commands {
         let mut newest = None;
         while next < hands.len()
             && hands[next].vel_time_ns.max(hands[next].pos_time_ns) <= c.send_time_ns
@@ -155,14 +210,9 @@ pub fn lockstep_session(rec: &Recording, file: &Path) -> Result<Session> {
             newest = Some(hands[next]);
             next += 1;
         }
-        hand_states.push(newest);
+        out.push(newest);
     }
-    Ok(Session {
-        commands,
-        inputs,
-        hand_states,
-        later,
-    })
+    out
 }
 
 /// The fields of `got` that differ from `want` (floats compared bitwise), as
@@ -186,7 +236,7 @@ pub fn diff_commands(want: &Command, got: &Command) -> Vec<String> {
     int("regime", want.regime.into(), got.regime.into());
     int("input_seq", want.input_seq, got.input_seq);
     int("target_set", want.target_set.into(), got.target_set.into());
-    int("reserved", want.reserved.into(), got.reserved.into());
+    int("hand_seq", want.hand_seq.into(), got.hand_seq.into());
     let mut float = |name: &str, a: &[f64; 3], b: &[f64; 3]| {
         for i in 0..3 {
             if a[i].to_bits() != b[i].to_bits() {
@@ -677,6 +727,59 @@ mod tests {
         assert!(e.contains("feature seq 9"), "{e}");
         let e = err(vec![Item::Features(feat(1, 1))]);
         assert!(e.contains("no commands"), "{e}");
+    }
+
+    fn hand(seq: u64, t: u64) -> HandState {
+        HandState {
+            seq,
+            vel_time_ns: t,
+            pos_time_ns: t,
+            valid: 3,
+            ..Default::default()
+        }
+    }
+
+    fn cmd_hand(seq: u64, send: u64, hand_seq: u32) -> Command {
+        Command {
+            hand_seq,
+            ..cmd(seq, 0, send)
+        }
+    }
+
+    #[test]
+    fn contract_8_commands_get_the_hand_state_they_name() {
+        // Cycle 2 read state 2, stamped after its clock reading (a real-time cycle reads what
+        // has arrived): the time rule would give it to cycle 3. A restarted plant's state 1
+        // has the value 1 too; the one nearest the cycle's clock is taken.
+        let items = vec![
+            Item::HandState(hand(1, 90)),
+            Item::Command(cmd_hand(1, 100, 1)),
+            Item::HandState(hand(2, 201)),
+            Item::Command(cmd_hand(2, 200, 2)),
+            Item::Command(cmd_hand(3, 300, 0)),
+            Item::HandState(hand(1, 5000)),
+        ];
+        let s = lockstep_session(&recording(items.clone()), Path::new("f.hel")).unwrap();
+        assert_eq!(
+            s.hand_states,
+            vec![Some(hand(1, 90)), Some(hand(2, 201)), None]
+        );
+        // The same file written by contract 7 (hand_seq reserved, 0): matched by time.
+        let mut old = recording(items);
+        old.header.contract_version = HAND_SEQ_CONTRACT - 1;
+        let s = lockstep_session(&old, Path::new("f.hel")).unwrap();
+        assert_eq!(
+            s.hand_states,
+            vec![Some(hand(1, 90)), None, Some(hand(2, 201))]
+        );
+        // A state the recorder lost is named in the refusal.
+        let e = lockstep_session(
+            &recording(vec![Item::Command(cmd_hand(1, 100, 7))]),
+            Path::new("f.hel"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("f.hel") && e.contains("hand state seq 7"), "{e}");
     }
 
     #[test]

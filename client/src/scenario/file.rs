@@ -218,7 +218,8 @@ impl Scenario {
             }
             last = time;
             let fkey = format!("targets[{i}].feature");
-            let f = c.vec3(&fkey, t.feature, -100.0, 100.0)?;
+            // Finite here; the range is the daemon's own, in its feature units (pixels too).
+            let f = c.vec3(&fkey, t.feature, f64::MIN, f64::MAX)?;
             if !daemon.target_in_range(f) {
                 return Err(c.err(
                     &fkey,
@@ -471,6 +472,17 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("targets[0].feature"), "{e}");
+        // With the daemon's scale in pixels the same target is inside its range (the range,
+        // not a fixed ±100, decides: it once refused every pixel target).
+        let s = load(
+            &format!(
+                "{OK}[plant.camera]\nunits = \"pixels\"\n\
+                 [daemon.features]\nunit_scale = 800.0\n"
+            )
+            .replace("[0.0, 0.0, 0.1]", "[320.0, 240.0, 80.0]"),
+        )
+        .unwrap();
+        assert_eq!(s.targets[0].1, [320.0, 240.0, 80.0]);
     }
 
     /// `scenario check` on the committed real-camera scenarios: none is a config that cannot

@@ -172,6 +172,8 @@ fn daemon_keys_agree_in_code_readme_and_the_commented_toml() {
 fn plant_keys_agree_in_code_readme_and_the_commented_toml() {
     let src = read("core/config/src/plant/mod.rs")
         + &read("core/config/src/plant/arm.rs")
+        + &read("core/config/src/plant/camera.rs")
+        + &read("core/config/src/plant/object.rs")
         + &read("core/config/src/plant/hand_state.rs")
         + &read("core/config/src/lib.rs");
     let code = struct_keys(&src, "RawPlantConfig");

@@ -73,6 +73,9 @@ pub struct TickOutput {
     pub feature_capture_time_ns: u64,
     /// `seq` of the sample passed to this tick, accepted or not (0: none).
     pub input_seq: u64,
+    /// The hand state offered since the previous tick ([`Self::hand_state`]), accepted or not,
+    /// as [`handeye_contract::ipc::hand_seq_wire`] of its `seq` (0: none): `Command::hand_seq`.
+    pub hand_seq: u32,
     /// Velocity-generator regime of this tick (0 none, 1 approach, 2 slow-down, 3 PI).
     pub regime: u32,
     /// The target in force.
@@ -145,6 +148,8 @@ pub struct Controller<M: InverseMapping> {
     hand: HandSource,
     last_accel: V3,
     last_mode: CommandMode,
+    /// `hand_seq_wire` of the hand state offered since the last tick (0: none).
+    hand_offered: u32,
     last_now: u64,
     cycle_dt: f64,
     rejected: u64,
@@ -166,6 +171,7 @@ impl<M: InverseMapping> Controller<M> {
         hand.set_feature_drift(crate::hand::FeatureDriftParams {
             half_extent: p.collect.half_extent,
             speed_scale: p.collect.max_speed,
+            accel_scale: p.collect.max_accel,
             noise_floor: d.noise_floor * p.unit_scale,
             ..d
         });
@@ -205,6 +211,7 @@ impl<M: InverseMapping> Controller<M> {
             hand,
             last_accel: [0.0; 3],
             last_mode: CommandMode::Rest,
+            hand_offered: 0,
             last_now: 0,
             cycle_dt: 0.0,
             rejected: 0,
@@ -291,6 +298,7 @@ impl<M: InverseMapping> Controller<M> {
     /// Offers the newest hand state received from the plant (contract 6); the next
     /// [`Self::tick`] gates it and, when fresh, uses it for the hand velocity and position.
     pub fn hand_state(&mut self, h: &HandState) {
+        self.hand_offered = handeye_contract::ipc::hand_seq_wire(h.seq);
         self.hand.offer(h);
     }
 
@@ -485,6 +493,7 @@ impl<M: InverseMapping> Controller<M> {
             feature_seq: self.feature_seq,
             feature_capture_time_ns: self.feature_capture_ns,
             input_seq: newest.map_or(0, |f| f.seq),
+            hand_seq: std::mem::take(&mut self.hand_offered),
             regime: self.regime,
             target: self.target,
             sample,

@@ -14,7 +14,8 @@
 //! - whatever hand state the plant offers (contract 6: non-finite or huge components, random
 //!   validity bits, old, from the future, reordered, faster than the gate allows), the same
 //!   holds, the hand velocity in use stays finite, and every state offered is either accepted or
-//!   rejected and counted, once.
+//!   rejected and counted, once; and the command names the state its cycle read
+//!   (`hand_seq`, contract 8), 0 when none.
 //!
 //! A second property (`camera.rs`, issue 11) extends this to the feature estimator: random valid
 //! estimator settings and unit scales, and random camera streams (noise, latency and its jitter,
@@ -27,7 +28,7 @@
 
 use handeye_config::daemon::{DaemonConfig, RawDaemonConfig};
 use handeye_contract::ipc::{
-    hand_source, hand_valid, validity, CommandMode, FeatureSample, HandState,
+    hand_seq_wire, hand_source, hand_valid, validity, CommandMode, FeatureSample, HandState,
 };
 use handeye_contract::vec3::{is_finite, norm, V3};
 use handeye_control::controller::{Controller, ControllerParams};
@@ -172,17 +173,27 @@ fn run_case(c: &Cfg, steps: &[Step], cov: &mut Coverage) -> Result<(), TestCaseE
             sh.calls_this_cycle = 0;
         }
         let gate_speed = cfg.hand.gate.max_speed;
-        if let Some(h) = hand_state(
+        let offered = hand_state(
             st.hand,
             now,
             &mut hand_seq,
             cfg.hand.gate.max_age_ns,
             gate_speed,
-        ) {
+        );
+        if let Some(h) = offered {
             cov.hand_offered += 1;
             ctl.hand_state(&h);
         }
         let out = ctl.tick(now, f.as_ref());
+        // Contract 8: the command names the hand state this cycle read, accepted or not, and
+        // never one of an earlier cycle.
+        prop_assert_eq!(
+            out.hand_seq,
+            offered.map_or(0, |h| hand_seq_wire(h.seq)),
+            "step {}: hand_seq for {:?}",
+            k,
+            offered
+        );
         let sh = shared.borrow();
         cov.inputs += 1;
         cov.mapping_calls += sh.calls_this_cycle as u64;

@@ -9,11 +9,14 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// Each library crate and the handeye crates it may depend on.
-const LAYERS: [(&str, &[&str]); 4] = [
+const LAYERS: [(&str, &[&str]); 5] = [
     ("core/contract", &[]),
     ("core/control", &["handeye-contract"]),
     ("core/config", &["handeye-contract", "handeye-control"]),
     ("core/train", &["handeye-contract", "handeye-control"]),
+    // The bridge's library: the contract's types and the config layer's TOML helpers, never
+    // the algorithms.
+    ("bridge", &["handeye-config", "handeye-contract"]),
 ];
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {

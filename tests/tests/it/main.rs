@@ -2,12 +2,14 @@
 //! shared memory, one module per topic. Each test owns a unique service prefix and iceoryx2 root.
 
 mod adaptive;
+mod bridge;
 mod cli;
 mod collect_train;
 mod faults;
 mod faults_loop;
 mod hand_state;
 mod layering;
+mod pixels;
 mod plant_guide;
 mod python_plant;
 mod realtime;

@@ -485,10 +485,11 @@ fn a_session_with_hand_state_is_recorded_and_replayed_exactly_in_lockstep() {
     hand_state_session_replays_exactly("recrep-hand", DAEMON, DAEMON_LOCKSTEP);
 }
 
+/// A real-time Broyden session with hand state replays exactly: each command names the hand
+/// state its cycle read (`Command.hand_seq`, contract 8). Before contract 8 the replay matched
+/// states by time and this session differed from seq 1256 on (of 4032): a real-time cycle may
+/// read a state stamped microseconds after its own clock reading.
 #[test]
-#[ignore = "not exact yet: measured 1255 of 4032 commands identical, first difference at seq \
-            1256 (a real-time cycle may read a hand state published microseconds after the \
-            one its time stamp matches; the command does not say which state it read)"]
 fn a_broyden_session_with_hand_state_is_replayed_exactly_in_lockstep() {
     hand_state_session_replays_exactly("recrep-hand-b", DAEMON_HAND, DAEMON_HAND_LOCKSTEP);
 }

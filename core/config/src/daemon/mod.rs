@@ -84,6 +84,8 @@ pub struct RtParams {
     pub prefault_stack_bytes: usize,
     /// Hold /dev/cpu_dma_latency at 0.
     pub cpu_dma_latency: bool,
+    /// Keep freed heap memory in the process (no trimming, no mmap'd allocations).
+    pub retain_heap: bool,
 }
 
 /// Validated `[report]`.
@@ -338,6 +340,7 @@ impl RawDaemonConfig {
             lock_memory: r.lock_memory,
             prefault_stack_bytes: r.prefault_stack_kib as usize * 1024,
             cpu_dma_latency: r.cpu_dma_latency,
+            retain_heap: r.retain_heap,
         };
         let p = &self.report;
         let interval_ms = c.range("report.interval_ms", p.interval_ms, 10.0, 3_600_000.0)?;

@@ -178,6 +178,10 @@ pub struct RawRt {
     pub prefault_stack_kib: u64,
     /// Hold /dev/cpu_dma_latency at 0.
     pub cpu_dma_latency: bool,
+    /// Never hand heap memory back to the kernel (glibc: mallopt M_TRIM_THRESHOLD -1,
+    /// M_MMAP_MAX 0), so that no thread's free() unmaps memory and sends TLB shootdowns to the
+    /// servo CPU.
+    pub retain_heap: bool,
 }
 
 impl Default for RawRt {
@@ -188,6 +192,7 @@ impl Default for RawRt {
             lock_memory: true,
             prefault_stack_kib: 256,
             cpu_dma_latency: true,
+            retain_heap: true,
         }
     }
 }

@@ -132,13 +132,13 @@ fn rt_trigger_and_report_keys_parse() {
     let c = load(
         "[servo]\ntrigger = \"frame\"\nframe_wait = \"poll\"\n[rt]\npriority = 0\ncpu = -1\n\
          lock_memory = false\nprefault_stack_kib = 0\ncpu_dma_latency = false\n\
-         [report]\ninterval_ms = 250.0\nlog_intervals = 4\nfinal_path = \"/tmp/r.json\"\n",
+         retain_heap = false\n[report]\ninterval_ms = 250.0\nlog_intervals = 4\nfinal_path = \"/tmp/r.json\"\n",
     )
     .unwrap();
     assert_eq!(c.trigger, Trigger::FramePoll);
     assert_eq!(c.rt.priority, 0);
     assert_eq!(c.rt.cpu, None);
-    assert!(!c.rt.lock_memory && !c.rt.cpu_dma_latency);
+    assert!(!c.rt.lock_memory && !c.rt.cpu_dma_latency && !c.rt.retain_heap);
     assert_eq!(c.report.interval_ns, 250_000_000);
     assert_eq!(c.report.log_intervals, 4);
     assert_eq!(c.report.final_path, Some(PathBuf::from("/tmp/r.json")));
@@ -146,6 +146,7 @@ fn rt_trigger_and_report_keys_parse() {
     assert_eq!(d.trigger, Trigger::FixedRate);
     assert_eq!(d.rt.priority, 80);
     assert_eq!(d.rt.prefault_stack_bytes, 256 * 1024);
+    assert!(d.rt.retain_heap);
     assert_eq!(d.report.final_path, None);
     let e = load("[rt]\ncpu = 100000\n").unwrap_err().to_string();
     assert!(e.contains("CPUs"), "{e}");

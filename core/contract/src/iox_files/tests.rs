@@ -4,8 +4,11 @@
 
 use super::*;
 use crate::ipc::{self, qos, service, Command, FeatureSample, IpcSettings};
+use std::collections::{HashMap, HashSet};
 use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::SystemTime;
 
 static N: AtomicU32 = AtomicU32::new(0);
 

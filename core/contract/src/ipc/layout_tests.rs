@@ -76,7 +76,7 @@ pub(super) fn layouts() -> Vec<Layout> {
     vec![
         layout!(FeatureSample, true; seq, capture_time_ns, feature, valid, reserved),
         layout!(Command, true; seq, feature_seq, feature_capture_time_ns, send_time_ns, accel,
-            mode, regime, input_seq, target, target_set, reserved),
+            mode, regime, input_seq, target, target_set, hand_seq),
         layout!(Tick, true; step, time_ns),
         layout!(Permit, true; until_step, time_ns),
         layout!(GroundTruth, true; step, time_ns, hand_pos, hand_vel, object_pos,
@@ -471,5 +471,56 @@ fn constants_match_docs_ipc_md() {
                 "CONTRACT_VERSION{context}"
             );
         }
+    }
+}
+
+/// `Command` as contract 7 declared it (its last field reserved), which a plant written against
+/// contract 7 still declares.
+#[derive(Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::Command")]
+struct Command7 {
+    seq: u64,
+    feature_seq: u64,
+    feature_capture_time_ns: u64,
+    send_time_ns: u64,
+    accel: [f64; 3],
+    mode: u32,
+    regime: u32,
+    input_seq: u64,
+    target: [f64; 3],
+    target_set: u32,
+    reserved: u32,
+}
+
+#[test]
+fn a_contract_7_plant_opens_the_contract_8_command_stream() {
+    // iceoryx2 compares the type name, the size and the alignment: all equal, and every field a
+    // plant reads is where contract 7 put it; contract 8 named the reserved u32 `hand_seq`.
+    let mut ours = layout!(Command, true; seq, feature_seq, feature_capture_time_ns,
+        send_time_ns, accel, mode, regime, input_seq, target, target_set, hand_seq);
+    let old = layout!(Command7, true; seq, feature_seq, feature_capture_time_ns, send_time_ns,
+        accel, mode, regime, input_seq, target, target_set, reserved);
+    assert_eq!(ours.type_name, old.type_name);
+    assert_eq!((ours.size, ours.align), (old.size, old.align));
+    let last = ours.fields.last_mut().unwrap();
+    assert_eq!((last.name.as_str(), last.ty.as_str()), ("hand_seq", "u32"));
+    last.name = "reserved".into();
+    assert_eq!(ours.fields, old.fields);
+}
+
+#[test]
+fn hand_seq_wire_is_the_seq_below_its_period_and_never_zero() {
+    let m = u64::from(u32::MAX);
+    for seq in [1, 2, 1000, m - 1, m] {
+        assert_eq!(u64::from(hand_seq_wire(seq)), seq, "seq {seq}");
+    }
+    for seq in [m + 1, 2 * m + 1] {
+        assert_eq!(hand_seq_wire(seq), 1, "seq {seq}");
+    }
+    assert_eq!(hand_seq_wire(m + 5), 5);
+    // Never 0 (a cycle that read no hand state), also for a bad plant's seq 0 and u64::MAX.
+    for seq in [0, u64::MAX, u64::MAX - 1, 1 << 40, (1 << 32) - 1, 1 << 32] {
+        assert_ne!(hand_seq_wire(seq), 0, "seq {seq}");
     }
 }

@@ -16,7 +16,7 @@ pub use ports::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 7;
+pub const CONTRACT_VERSION: u32 = 8;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -170,8 +170,18 @@ pub struct Command {
     pub target: [f64; 3],
     /// 1 when a target is set.
     pub target_set: u32,
-    /// Zero; reserved.
-    pub reserved: u32,
+    /// The [`HandState`] read in this cycle, accepted or not, as [`hand_seq_wire`] of its `seq`
+    /// (0: none arrived). Contract 8 (a reserved 0 before): what a replay needs to give the
+    /// cycle the state it read. A plant ignores it.
+    pub hand_seq: u32,
+}
+
+/// The [`Command::hand_seq`] of a [`HandState`] with `seq`: `seq` itself below 2³² − 1, and
+/// then counted round from 1 again (((seq − 1) mod (2³² − 1)) + 1), so that it is never 0, the
+/// value of a cycle that read no hand state. At 1 kHz it repeats after 49 days; a replay picks
+/// the recorded state with this value nearest the cycle's clock.
+pub const fn hand_seq_wire(seq: u64) -> u32 {
+    (seq.wrapping_sub(1) % (u32::MAX as u64)) as u32 + 1
 }
 
 /// Lockstep: the plant's request for the command of one step ([`service::LOCKSTEP_TICK`]).

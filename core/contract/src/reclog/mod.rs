@@ -33,8 +33,10 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, HandState, Status, Tick, C
 /// stream is recorded since format kind 7 ([`kind::HAND_STATE`], additive: a recording without
 /// it reads as before, and a reader that does not know the kind skips its records). Version 7
 /// appended the adaptive mapping's fields, a request kind and the iceoryx2 file counts, so a recording of 6 holds
-/// [`STATUS_V6_SIZE`]-byte `Status` payloads.
-pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7];
+/// [`STATUS_V6_SIZE`]-byte `Status` payloads. Version 8 changed no layout: it named
+/// `Command`'s last (reserved, 0) `u32` `hand_seq`, so a recording of 7 reads with `hand_seq` 0
+/// ("no hand state read"), and a replay of it falls back to matching hand states by time.
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7, 8];
 
 /// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
 pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us);
@@ -266,7 +268,7 @@ le_struct!(Command {
     input_seq,
     target,
     target_set,
-    reserved,
+    hand_seq,
 });
 le_struct!(Status {
     contract_version,

@@ -27,7 +27,7 @@ fn items() -> Vec<Item> {
         input_seq: 7,
         target: [0.0, 0.01, 0.1],
         target_set: 1,
-        reserved: 0,
+        hand_seq: 0,
     };
     let s = Status {
         contract_version: CONTRACT_VERSION,

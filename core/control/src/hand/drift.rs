@@ -5,36 +5,41 @@
 //! hand's true position: s = f(q). Dead reckoning gives q_dr = q + D(t), D the accumulated drift
 //! (a plant that does not realise the commands exactly), e = Ḋ the drift rate. Then
 //!
-//!   s(t) = g(q_dr) + L·v_dr + c(t),
+//!   s(t) = g(q_dr) + L·v_dr + M·a_dr + c(t),
 //!
 //! with g = f, expanded as a cubic polynomial in q_dr over the collect box (a gain error of the
 //! arm, q = G·q_dr, is absorbed in g: it is invisible in the features, and harmless: it scales
-//! the box), L·v_dr the first-order effect of a lag of the arm behind the commands (q ≈ q_dr −
-//! τ·v_dr), and c(t) ≈ −J·D(t) the drift seen in the features, J = ∂g/∂q_dr. The model is fitted
-//! in the position domain, where the drift accumulates (its signal grows with time), by a Kalman
-//! filter per feature axis: the 22 coefficients of g and L are constant, c(t) is driven by a
-//! drift rate ċ that changes as a random walk (`rate_walk`, in m/s per √s through ‖J‖). The drift
+//! the box), L·v_dr + M·a_dr the effect of a lag of the arm behind the commands to second order
+//! (q ≈ q_dr − τ·v_dr + τ²·a_dr for a first-order velocity servo), and c(t) ≈ −J·D(t) the drift
+//! seen in the features, J = ∂g/∂q_dr. The model is fitted in the position domain, where the
+//! drift accumulates (its signal grows with time), by a Kalman filter per feature axis: the 25
+//! coefficients of g, L and M are constant, c(t) is driven by a drift rate ċ that changes as a
+//! random walk (`rate_walk`, in m/s per √s through ‖J‖). The drift
 //! is e = −J⁻¹·ċ, in m/s, with its standard deviation from the filter's covariance; it is
-//! *significant* when it exceeds `significance` standard deviations (a test with a known
-//! false-alarm rate, not a threshold on a biased estimate).
+//! *significant* when the χ² of ċ against its covariance exceeds `significance` (a test with a
+//! known false-alarm rate, not a threshold on a biased estimate).
 //!
 //! The measurement noise of the filter is the larger of the feature noise the caller gives, a
-//! floor (the cubic's own model error), and the noise measured online from the filter's
-//! innovations (which also takes in whatever model error the cubic leaves).
+//! floor (the cubic's own model error), and the noise measured from the frames' third
+//! differences; no frame is fitted before that measurement has `min_noise_samples` samples, so
+//! that the covariance, and the test, is honest from the first frame fitted. There is no
+//! warm-up and no span rule: early in a run ċ is confounded with the cubic along the short path
+//! the hand has taken, which the covariance says, and e is given as soon as every column of J
+//! (a hand axis) is known to `max_jacobian_uncertainty` (each axis excited enough).
 //!
 //! General, not tuned to a scenario: nothing is calibrated, g is identified as the exploration
-//! covers the box, and the estimate is refused during a warm-up and while J is badly
-//! conditioned. An object at constant velocity adds a linear trend to c and reads as drift:
-//! collect runs need a static object for this check to mean what it says (the collect procedure
-//! asks for one). Pure arithmetic, fixed-size state, no allocation.
+//! covers the box, and the estimate is refused while J is uncertain or badly conditioned. An
+//! object at constant velocity adds a linear trend to c and reads as drift: collect runs need a
+//! static object for this check to mean what it says (the collect procedure asks for one). Pure
+//! arithmetic, fixed-size state, no allocation.
 
 use crate::mapping::mat3::{self, Mat3};
 use handeye_contract::vec3::{is_finite, norm, sub, V3};
 
 /// Monomials of degree 1 to 3 in three variables.
 const NM: usize = 19;
-/// Velocity regressors (the lag term).
-const NV: usize = 3;
+/// Velocity and acceleration regressors (the lag terms, to second order).
+const NV: usize = 6;
 /// Index of c (the constant and drift offset) and of ċ (the drift rate) in the state.
 const IC: usize = NM + NV;
 const IR: usize = NM + NV + 1;
@@ -48,17 +53,23 @@ pub struct FeatureDriftParams {
     pub half_extent: f64,
     /// Scale of the velocity regressors, m/s (the collect speed limit).
     pub speed_scale: f64,
+    /// Scale of the acceleration regressors, m/s² (the collect acceleration limit).
+    pub accel_scale: f64,
     /// How fast the drift rate may change: its random walk, m/s per √s.
     pub rate_walk: f64,
     /// Smallest measurement noise of the filter, feature units (the cubic's model error).
     pub noise_floor: f64,
-    /// Memory of the noise measured from the innovations, s.
+    /// Memory of the noise measured from the frames' third differences, s.
     pub noise_memory_s: f64,
-    /// No estimate before this long of fitted frames, s.
-    pub warm_up_s: f64,
-    /// Nor before the dead-reckoned positions fitted span this fraction of the box's
-    /// half-extent on every axis (the cubic is identified only where the hand has been).
-    pub min_span: f64,
+    /// No frame is fitted before the feature noise has been measured from this many third
+    /// differences of the frames: a frame fitted with a noise not yet known (the floor, for a
+    /// daemon told nothing of its camera) counts as nearly exact, and the fit's covariance,
+    /// and with it the test, is then overconfident for good.
+    pub min_noise_samples: u64,
+    /// Largest relative standard deviation of any column of J (a hand axis) for an estimate:
+    /// the drift in m/s, e = −J⁻¹·ċ, is given only once every axis has been excited enough
+    /// for J to be known ([`FeatureDrift::jacobian_uncertainty`]).
+    pub max_jacobian_uncertainty: f64,
     /// Smallest conditioning |det J| / (‖J‖_F/√3)³ of an identified J.
     pub min_conditioning: f64,
     /// The χ² (3 degrees of freedom) the drift rate seen in the features must exceed to be
@@ -71,11 +82,12 @@ impl Default for FeatureDriftParams {
         Self {
             half_extent: 0.2,
             speed_scale: 0.25,
+            accel_scale: 1.5,
             rate_walk: 1e-3,
             noise_floor: 1e-5,
             noise_memory_s: 10.0,
-            warm_up_s: 2.0,
-            min_span: 1.0,
+            min_noise_samples: 30,
+            max_jacobian_uncertainty: 0.2,
             min_conditioning: 0.05,
             significance: 16.27,
         }
@@ -86,26 +98,26 @@ impl Default for FeatureDriftParams {
 #[derive(Debug, Clone)]
 pub struct FeatureDrift {
     p: FeatureDriftParams,
-    /// Per feature axis: the state [g (19), L (3), c, ċ].
+    /// Per feature axis: the state [g (19), L (3), M (3), c, ċ].
     theta: [[f64; N]; 3],
-    /// Shared covariance, in units of the measurement noise variance.
+    /// Shared covariance, absolute (feature units²).
     cov: [[f64; N]; N],
     /// The first frame's dead-reckoned position (the origin of the regressors).
     origin: Option<V3>,
     /// The previous frame: (capture time, dead-reckoned position), for the velocity.
     prev: Option<(u64, V3)>,
-    /// The range of the scaled positions fitted: (lowest, highest) per axis.
-    span: (V3, V3),
-    /// Time of the first fitted frame, ns.
-    first_ns: u64,
+    /// The previous pair's velocity and its midpoint, for the acceleration.
+    prev_v: Option<(u64, V3)>,
     /// The time of the last fitted frame, ns.
     last_ns: u64,
-    /// Measurement noise variance measured from the innovations (None: none yet).
+    /// Measurement noise variance measured from the third differences (None: none yet).
     r_meas: Option<f64>,
     /// Variance in use at the last update.
     r: f64,
     /// Samples of the measured noise.
     noise_samples: u64,
+    /// The frame of the last noise sample, ns.
+    noise_ns: Option<u64>,
     /// The last four frames (time, feature), newest last, for the measured noise.
     recent: [(u64, V3); 4],
     recent_len: usize,
@@ -157,12 +169,12 @@ impl FeatureDrift {
             cov: [[0.0; N]; N],
             origin: None,
             prev: None,
-            span: ([0.0; 3], [0.0; 3]),
-            first_ns: 0,
+            prev_v: None,
             last_ns: 0,
             r_meas: None,
             r: 0.0,
             noise_samples: 0,
+            noise_ns: None,
             recent: [(0, [0.0; 3]); 4],
             recent_len: 0,
             estimate: None,
@@ -189,12 +201,12 @@ impl FeatureDrift {
         }
         self.origin = None;
         self.prev = None;
-        self.span = ([0.0; 3], [0.0; 3]);
-        self.first_ns = 0;
+        self.prev_v = None;
         self.last_ns = 0;
         self.r_meas = None;
         self.r = 0.0;
         self.noise_samples = 0;
+        self.noise_ns = None;
         self.recent_len = 0;
         self.estimate = None;
         self.sd = 0.0;
@@ -204,6 +216,7 @@ impl FeatureDrift {
     /// kept.
     pub fn break_frames(&mut self) {
         self.prev = None;
+        self.prev_v = None;
         self.recent_len = 0;
     }
 
@@ -238,6 +251,29 @@ impl FeatureDrift {
         j
     }
 
+    /// The largest relative standard deviation of a column of J at `u` (a hand axis): the
+    /// filter's covariance of the cubic's coefficients through ∂m/∂u, against the column's norm
+    /// (∞ for a zero column). Small once the hand has moved along that axis enough, against
+    /// the noise, for the features' gradient there to be known.
+    fn jacobian_uncertainty(&self, u: V3, j: &Mat3) -> f64 {
+        let mut m = [0.0; NM];
+        let mut d = [[0.0; 3]; NM];
+        monomials(u, &mut m, Some(&mut d));
+        let mut worst = 0.0f64;
+        for b in 0..3 {
+            let mut var = 0.0;
+            for (k, dk) in d.iter().enumerate() {
+                let row: f64 = (0..NM).map(|l| self.cov[k][l] * d[l][b]).sum();
+                var += dk[b] * row;
+            }
+            // Each of the three rows has this variance (shared covariance).
+            let sd = (3.0 * var.max(0.0)).sqrt() / self.p.half_extent;
+            let col = (j[0][b] * j[0][b] + j[1][b] * j[1][b] + j[2][b] * j[2][b]).sqrt();
+            worst = worst.max(if col > 0.0 { sd / col } else { f64::INFINITY });
+        }
+        worst
+    }
+
     /// A valid frame `s` captured at `t_ns`, with the dead-reckoned hand position `q` at that
     /// instant; `noise` is the feature noise the caller knows (standard deviation, feature
     /// units; the configured or measured camera noise).
@@ -252,24 +288,45 @@ impl FeatureDrift {
             return;
         };
         self.prev = Some((t_ns, q));
+        // The noise measured from the frames themselves: third differences of equally spaced
+        // frames (the hand's smooth motion cancels to its jerk), var(Δ³s) = 20σ².
+        if let Some(d3) = self.third_difference(t_ns, s) {
+            let sample = (d3[0] * d3[0] + d3[1] * d3[1] + d3[2] * d3[2]) / 60.0;
+            self.noise_samples += 1;
+            let since = self
+                .noise_ns
+                .map_or(0.0, |t| t_ns.saturating_sub(t) as f64 * 1e-9);
+            self.noise_ns = Some(t_ns);
+            let w = (since / self.p.noise_memory_s)
+                .max(1.0 / self.noise_samples as f64)
+                .min(1.0);
+            self.r_meas = Some(match self.r_meas {
+                Some(x) => x + w * (sample - x),
+                None => sample,
+            });
+        }
         let dt_pair = (t_ns - t0) as f64 * 1e-9;
         let v = sub(q, q0).map(|d| d / dt_pair);
+        // The acceleration between this pair's velocity and the previous pair's (centred at the
+        // pairs' midpoints).
+        let mid = t0 / 2 + t_ns / 2;
+        let prev_v = self.prev_v.replace((mid, v));
+        let Some((m0, v0)) = prev_v.filter(|(m0, _)| mid > *m0) else {
+            return;
+        };
+        let a = sub(v, v0).map(|d| d / ((mid - m0) as f64 * 1e-9));
+        if self.noise_samples < self.p.min_noise_samples {
+            return;
+        }
         let origin = *self.origin.get_or_insert(q);
         let h = self.p.half_extent;
         let u = sub(q, origin).map(|d| d / h);
-        for i in 0..3 {
-            self.span.0[i] = self.span.0[i].min(u[i]);
-            self.span.1[i] = self.span.1[i].max(u[i]);
-        }
         // Predict: c += ċ·dt; ċ random walk, its density through the current ‖J‖.
         let dt = if self.last_ns == 0 {
             0.0
         } else {
             t_ns.saturating_sub(self.last_ns) as f64 * 1e-9
         };
-        if self.last_ns == 0 {
-            self.first_ns = t_ns;
-        }
         self.last_ns = t_ns;
         if dt > 0.0 {
             for th in self.theta.iter_mut() {
@@ -292,6 +349,7 @@ impl FeatureDrift {
         phi[..NM].copy_from_slice(&m);
         for i in 0..3 {
             phi[NM + i] = v[i] / self.p.speed_scale;
+            phi[NM + 3 + i] = a[i] / self.p.accel_scale;
         }
         phi[IC] = 1.0;
         let mut pp = [0.0; N];
@@ -305,19 +363,6 @@ impl FeatureDrift {
         }
         let floor = noise.max(self.p.noise_floor);
         let r = floor * floor;
-        // The noise measured from the frames themselves: third differences of equally spaced
-        // frames (the hand's smooth motion cancels to its jerk), var(Δ³s) = 20σ².
-        if let Some(d3) = self.third_difference(t_ns, s) {
-            let sample = (d3[0] * d3[0] + d3[1] * d3[1] + d3[2] * d3[2]) / 60.0;
-            self.noise_samples += 1;
-            let w = (dt / self.p.noise_memory_s)
-                .max(1.0 / self.noise_samples as f64)
-                .min(1.0);
-            self.r_meas = Some(match self.r_meas {
-                Some(x) => x + w * (sample - x),
-                None => sample,
-            });
-        }
         let r_meas = self.r_meas.unwrap_or(r);
         let r = r.max(r_meas);
         self.r = r;
@@ -347,14 +392,11 @@ impl FeatureDrift {
         self.estimate = None;
         self.sd = 0.0;
         self.chi2 = 0.0;
-        let warm = (self.p.warm_up_s * 1e9) as u64;
-        if self.last_ns.saturating_sub(self.first_ns) < warm
-            || (0..3).any(|i| self.span.1[i] - self.span.0[i] < self.p.min_span)
-        {
-            return;
-        }
         let j = self.jacobian(u);
-        if !mat3::is_finite(&j) || mat3::conditioning(&j) < self.p.min_conditioning {
+        if !mat3::is_finite(&j)
+            || mat3::conditioning(&j) < self.p.min_conditioning
+            || self.jacobian_uncertainty(u, &j) > self.p.max_jacobian_uncertainty
+        {
             return;
         }
         let Some(inv) = mat3::inverse(&j) else {

@@ -90,9 +90,18 @@ fn an_arm_that_follows_the_commands_shows_no_drift() {
         largest_after(&est, 10.0)
     );
     // Never significant. The estimate itself exceeds the 5 mm/s limit at times (measured: up to
-    // 7.9 mm/s with this camera's 1e-4 noise), which is why the stop needs the test too.
+    // 32 mm/s with this camera's 1e-4 noise, in the first seconds, where J is known to 20 % only;
+    // 7.1 mm/s after 10 s), which is why the stop needs the test too.
     assert_eq!(flagged, 0, "a false drift");
-    assert!(worst < 0.02, "false drift {worst} m/s");
+    let late = largest_after(&est, 10.0);
+    assert!(late < 0.02, "false drift {late} m/s after 10 s");
+    // Given as soon as every hand axis is excited (measured: 3.75 s), not after a warm-up of a
+    // full half-extent on every axis (7.9 s in session 7's runs).
+    assert!(
+        est[first.unwrap()].0 < 5.0,
+        "first estimate at {} s",
+        est[first.unwrap()].0
+    );
 }
 
 #[test]
