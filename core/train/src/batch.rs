@@ -49,8 +49,42 @@ pub(super) fn weight_penalty(theta: &[f64], h: usize, lambda: f64) -> f64 {
     0.5 * lambda * weight_indices(h).map(|i| theta[i] * theta[i]).sum::<f64>()
 }
 
-/// Samples are padded to a multiple of this (the widest path's lanes).
-const PAD: usize = 8;
+/// Logical lanes of every path: each sum over samples (the loss, every gradient entry) is
+/// accumulated in this many lanes, lane l taking the samples l, l + 8, l + 16, … in order, and
+/// the lanes are then summed in one fixed tree ([`sum_lanes`]). A path with fewer physical
+/// lanes (AVX2: 4, NEON and portable: 2) runs each block of 8 samples as 2 or 4 sub-blocks with
+/// their own accumulators, so every sample and every lane sees the same operations in the same
+/// order on every path: the FMA paths (avx512, avx2, neon) give bit-identical results. The
+/// samples are padded to a multiple of this.
+const LANES: usize = 8;
+/// Most sub-blocks of a block of [`LANES`] (paths of 2 physical lanes).
+const MAX_SUB: usize = LANES / 2;
+
+/// Sub-blocks of `V::N` lanes per block of [`LANES`] samples.
+fn sub_blocks<V: Lanes>() -> usize {
+    assert!(LANES.is_multiple_of(V::N) && LANES / V::N <= MAX_SUB);
+    LANES / V::N
+}
+
+/// The sum of the [`LANES`] logical lanes held in `v[..LANES / V::N]` (sub-block j holds lanes
+/// j·N … j·N + N − 1), in the tree of the 8-lane path: halves added lane-wise until one vector
+/// is left, then its pairwise [`Lanes::sum`], i.e. ((l0+l4) + (l2+l6)) + ((l1+l5) + (l3+l7)).
+///
+/// # Safety
+/// The CPU runs `V`'s features.
+#[inline(always)]
+unsafe fn sum_lanes<V: Lanes>(mut v: [V; MAX_SUB]) -> f64 {
+    let mut n = sub_blocks::<V>();
+    unsafe {
+        while n > 1 {
+            n /= 2;
+            for i in 0..n {
+                v[i] = v[i].add(v[i + n]);
+            }
+        }
+        v[0].sum()
+    }
+}
 
 /// One normalised data set, stored sample-minor (for each input, output and hidden unit, its
 /// values over the samples are contiguous), with every work buffer of the passes.
@@ -66,7 +100,7 @@ pub(super) struct Batch {
     pub(super) hidden: usize,
     /// Real samples.
     n: usize,
-    /// Samples including padding, a multiple of [`PAD`].
+    /// Samples including padding, a multiple of [`LANES`].
     np: usize,
     /// 9 × np normalised inputs.
     x: Vec<f64>,
@@ -85,7 +119,7 @@ pub(super) struct Batch {
 impl Batch {
     pub(super) fn new(set: &[&Sample], norm: &Normalisation, h: usize, simd: Simd) -> Self {
         let n = set.len();
-        let np = n.div_ceil(PAD).max(1) * PAD;
+        let np = n.div_ceil(LANES).max(1) * LANES;
         let mut x = vec![0.0; INPUTS * np];
         let mut t = vec![0.0; OUTPUTS * np];
         let mut mask = vec![0.0; np];
@@ -194,7 +228,8 @@ impl Batch {
     #[inline(always)]
     unsafe fn forward_body<V: Lanes>(&mut self, theta: &[f64]) -> f64 {
         let (h, np) = (self.hidden, self.np);
-        assert!(theta.len() == parameter_count(h) && np.is_multiple_of(V::N));
+        let sub = sub_blocks::<V>();
+        assert!(theta.len() == parameter_count(h) && np.is_multiple_of(LANES));
         assert!(self.x.len() == INPUTS * np && self.a.len() == h * np);
         assert!(self.t.len() == OUTPUTS * np && self.r.len() == OUTPUTS * np);
         let (w1, w2) = theta.split_at(layer1_len(h));
@@ -205,34 +240,38 @@ impl Batch {
         // within its layout (`layers`).
         unsafe {
             let s = V::splat;
-            let mut loss = s(0.0);
-            let mut b = 0;
-            while b < np {
-                let mut xs = [s(0.0); INPUTS];
-                for (i, xi) in xs.iter_mut().enumerate() {
-                    *xi = V::load(x.add(i * np + b));
-                }
-                let mut y: [V; OUTPUTS] = std::array::from_fn(|o| s(w2[o * (h + 1) + h]));
-                for k in 0..h {
-                    let mut z = s(w1[INPUTS * h + k]);
-                    for (i, &xi) in xs.iter().enumerate() {
-                        z = s(w1[i * h + k]).madd(xi, z);
+            // Sub-block j of every block of LANES samples accumulates into loss[j].
+            let mut loss = [s(0.0); MAX_SUB];
+            let mut b8 = 0;
+            while b8 < np {
+                for (j, lj) in loss[..sub].iter_mut().enumerate() {
+                    let b = b8 + j * V::N;
+                    let mut xs = [s(0.0); INPUTS];
+                    for (i, xi) in xs.iter_mut().enumerate() {
+                        *xi = V::load(x.add(i * np + b));
                     }
-                    let ak = tanh(z);
-                    ak.store(a.add(k * np + b));
-                    for (o, yo) in y.iter_mut().enumerate() {
-                        *yo = s(w2[o * (h + 1) + k]).madd(ak, *yo);
+                    let mut y: [V; OUTPUTS] = std::array::from_fn(|o| s(w2[o * (h + 1) + h]));
+                    for k in 0..h {
+                        let mut z = s(w1[INPUTS * h + k]);
+                        for (i, &xi) in xs.iter().enumerate() {
+                            z = s(w1[i * h + k]).madd(xi, z);
+                        }
+                        let ak = tanh(z);
+                        ak.store(a.add(k * np + b));
+                        for (o, yo) in y.iter_mut().enumerate() {
+                            *yo = s(w2[o * (h + 1) + k]).madd(ak, *yo);
+                        }
+                    }
+                    let mb = V::load(m.add(b));
+                    for (o, yo) in y.iter().enumerate() {
+                        let d = yo.sub(V::load(t.add(o * np + b))).mul(mb);
+                        d.store(r.add(o * np + b));
+                        *lj = d.madd(d, *lj);
                     }
                 }
-                let mb = V::load(m.add(b));
-                for (o, yo) in y.iter().enumerate() {
-                    let d = yo.sub(V::load(t.add(o * np + b))).mul(mb);
-                    d.store(r.add(o * np + b));
-                    loss = d.madd(d, loss);
-                }
-                b += V::N;
+                b8 += LANES;
             }
-            loss.sum() / (self.n * OUTPUTS) as f64
+            sum_lanes(loss) / (self.n * OUTPUTS) as f64
         }
     }
 
@@ -245,48 +284,61 @@ impl Batch {
         let (h, np) = (self.hidden, self.np);
         let l1 = layer1_len(h);
         assert!(theta.len() == parameter_count(h) && grad.len() == theta.len());
-        assert!(np.is_multiple_of(V::N) && self.a.len() == h * np && self.r.len() == OUTPUTS * np);
+        assert!(np.is_multiple_of(LANES) && self.a.len() == h * np && self.r.len() == OUTPUTS * np);
         let w2 = &theta[l1..];
         let scale = 2.0 / (self.n * OUTPUTS) as f64;
+        let sub = sub_blocks::<V>();
         let (x, a, r) = (self.x.as_ptr(), self.a.as_ptr(), self.r.as_ptr());
         // SAFETY (all pointer arithmetic below): as in `forward_body`.
         unsafe {
             let s = V::splat;
-            // Output biases: the summed residuals.
+            // Output biases: the summed residuals. Each sum is LANES logical lanes: sub-block
+            // j of every block of LANES samples is swept into its own accumulators.
             for o in 0..OUTPUTS {
-                let mut acc = s(0.0);
-                let mut b = 0;
-                while b < np {
-                    acc = acc.add(V::load(r.add(o * np + b)));
-                    b += V::N;
+                let mut acc = [s(0.0); MAX_SUB];
+                for (j, aj) in acc[..sub].iter_mut().enumerate() {
+                    let mut b = j * V::N;
+                    while b < np {
+                        *aj = aj.add(V::load(r.add(o * np + b)));
+                        b += LANES;
+                    }
                 }
-                grad[l1 + o * (h + 1) + h] = scale * acc.sum();
+                grad[l1 + o * (h + 1) + h] = scale * sum_lanes(acc);
             }
             for k in 0..h {
                 let w: [V; OUTPUTS] = std::array::from_fn(|o| s(w2[o * (h + 1) + k]));
-                let mut g1 = [s(0.0); INPUTS + 1];
-                let mut g2 = [s(0.0); OUTPUTS];
-                let mut b = 0;
-                while b < np {
-                    let ak = V::load(a.add(k * np + b));
-                    let g: [V; OUTPUTS] = std::array::from_fn(|o| V::load(r.add(o * np + b)));
-                    for (g2o, go) in g2.iter_mut().zip(&g) {
-                        *g2o = go.madd(ak, *g2o);
+                let mut g1s = [[s(0.0); INPUTS + 1]; MAX_SUB];
+                let mut g2s = [[s(0.0); OUTPUTS]; MAX_SUB];
+                for j in 0..sub {
+                    // One sweep per sub-block keeps only 13 accumulators live (AVX2 has 16
+                    // registers); a unit's rows are in L1 for the next sweep.
+                    let mut g1 = [s(0.0); INPUTS + 1];
+                    let mut g2 = [s(0.0); OUTPUTS];
+                    let mut b = j * V::N;
+                    while b < np {
+                        let ak = V::load(a.add(k * np + b));
+                        let g: [V; OUTPUTS] = std::array::from_fn(|o| V::load(r.add(o * np + b)));
+                        for (g2o, go) in g2.iter_mut().zip(&g) {
+                            *g2o = go.madd(ak, *g2o);
+                        }
+                        // dz = (W2ᵀ · g) ⊙ (1 − a²)
+                        let back = w[2].madd(g[2], w[1].madd(g[1], w[0].mul(g[0])));
+                        let dz = back.mul(s(1.0).sub(ak.mul(ak)));
+                        for (i, g1i) in g1[..INPUTS].iter_mut().enumerate() {
+                            *g1i = dz.madd(V::load(x.add(i * np + b)), *g1i);
+                        }
+                        g1[INPUTS] = g1[INPUTS].add(dz);
+                        b += LANES;
                     }
-                    // dz = (W2ᵀ · g) ⊙ (1 − a²)
-                    let back = w[2].madd(g[2], w[1].madd(g[1], w[0].mul(g[0])));
-                    let dz = back.mul(s(1.0).sub(ak.mul(ak)));
-                    for (i, g1i) in g1[..INPUTS].iter_mut().enumerate() {
-                        *g1i = dz.madd(V::load(x.add(i * np + b)), *g1i);
-                    }
-                    g1[INPUTS] = g1[INPUTS].add(dz);
-                    b += V::N;
+                    g1s[j] = g1;
+                    g2s[j] = g2;
                 }
-                for (i, gi) in g1.iter().enumerate() {
-                    grad[i * h + k] = scale * gi.sum();
+                for i in 0..=INPUTS {
+                    grad[i * h + k] = scale * sum_lanes(std::array::from_fn(|j| g1s[j][i]));
                 }
-                for (o, go) in g2.iter().enumerate() {
-                    grad[l1 + o * (h + 1) + k] = scale * go.sum();
+                for o in 0..OUTPUTS {
+                    let g = sum_lanes(std::array::from_fn(|j| g2s[j][o]));
+                    grad[l1 + o * (h + 1) + k] = scale * g;
                 }
             }
         }

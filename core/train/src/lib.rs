@@ -244,13 +244,37 @@ pub enum TrainError {
 /// is monitored and reported, not used for early stopping. Its [`Mlp::training`] is filled in
 /// except for `source`, which the caller sets.
 ///
-/// Deterministic: the same samples and options give bit-identical weights (on the same machine
-/// and build; kernels may differ between CPUs).
+/// The passes run on the path [`Simd::selected`] (the widest this CPU runs, or the one
+/// `HANDEYE_SIMD` names); [`train_on`] takes it as an argument.
+///
+/// Deterministic: the same samples and options give bit-identical weights, whatever the thread
+/// count, and on every path with fused multiply-adds (`avx512`, `avx2`, `neon`: the passes keep
+/// eight logical lanes and one order of operations on all of them), so a workstation and a
+/// robot PC of either architecture train the same network. The `portable` path rounds each
+/// product before its add and gives different (equally accurate) weights.
 pub fn train(
     samples: &[Sample],
     opts: &TrainOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Mlp, TrainReport), TrainError> {
+    let simd = Simd::selected()?;
+    train_on(samples, opts, simd, progress)
+}
+
+/// [`train`] on a given code path of the passes; an error if this CPU cannot run it.
+pub fn train_on(
+    samples: &[Sample],
+    opts: &TrainOptions,
+    simd: Simd,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Mlp, TrainReport), TrainError> {
+    if let Some(missing) = simd.missing() {
+        return Err(TrainError::Simd(SimdError::Unsupported {
+            value: simd.name().into(),
+            path: simd.name(),
+            missing,
+        }));
+    }
     let n_val = check(samples, opts)?;
     let h = opts.hidden;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
@@ -268,7 +292,6 @@ pub fn train(
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         t => t,
     };
-    let simd = Simd::selected()?;
     let mut train_batch = Sharded::new(&train_set, &norm, h, TRAIN_SHARDS, threads, simd);
     let mut val_batch = Batch::new(&val_set, &norm, h, simd);
 

@@ -506,3 +506,5 @@ fn training_records_the_box_of_the_samples() {
         assert_eq!((r.min[i], r.max[i]), (lo, hi), "input {i}");
     }
 }
+
+mod paths;
