@@ -519,6 +519,7 @@ mod batch;
 mod lbfgs;
 pub mod relabel;
 pub mod samples;
+mod twice;
 
 #[cfg(test)]
 mod tests;
