@@ -58,24 +58,17 @@ pub(super) fn weight_penalty(theta: &[f64], h: usize, lambda: f64) -> f64 {
 /// order on every path: the FMA paths (avx512, avx2, neon) give bit-identical results. The
 /// samples are padded to a multiple of this.
 const LANES: usize = 8;
-/// Most sub-blocks of a block of [`LANES`] (paths of 2 physical lanes).
-const MAX_SUB: usize = LANES / 2;
-
-/// Sub-blocks of `V::N` lanes per block of [`LANES`] samples.
-fn sub_blocks<V: Lanes>() -> usize {
-    assert!(LANES.is_multiple_of(V::N) && LANES / V::N <= MAX_SUB);
-    LANES / V::N
-}
-
-/// The sum of the [`LANES`] logical lanes held in `v[..LANES / V::N]` (sub-block j holds lanes
-/// j·N … j·N + N − 1), in the tree of the 8-lane path: halves added lane-wise until one vector
-/// is left, then its pairwise [`Lanes::sum`], i.e. ((l0+l4) + (l2+l6)) + ((l1+l5) + (l3+l7)).
+/// The sum of the [`LANES`] logical lanes held in `S` vectors of `V::N` lanes (`v[j]` holds
+/// lanes j·N … j·N + N − 1), in the tree of the 8-lane path: halves added lane-wise until one
+/// vector is left, then its pairwise [`Lanes::sum`], i.e. ((l0+l4) + (l2+l6)) + ((l1+l5) +
+/// (l3+l7)).
 ///
 /// # Safety
 /// The CPU runs `V`'s features.
 #[inline(always)]
-unsafe fn sum_lanes<V: Lanes>(mut v: [V; MAX_SUB]) -> f64 {
-    let mut n = sub_blocks::<V>();
+unsafe fn sum_lanes<V: Lanes, const S: usize>(mut v: [V; S]) -> f64 {
+    assert!(S * V::N == LANES);
+    let mut n = S;
     unsafe {
         while n > 1 {
             n /= 2;
@@ -166,9 +159,9 @@ impl Batch {
             Simd::Avx2Fma => unsafe { self.forward_avx2(theta) },
             // SAFETY: the aarch64 baseline has NEON and FMA; `Pair` needs nothing more.
             #[cfg(target_arch = "aarch64")]
-            Simd::Neon => unsafe { self.forward_body::<Twice<Pair<true>>>(theta) },
+            Simd::Neon => unsafe { self.forward_body::<Twice<Pair<true>>, 2>(theta) },
             // SAFETY: `Pair<false>` needs no CPU feature.
-            _ => unsafe { self.forward_body::<Twice<Pair<false>>>(theta) },
+            _ => unsafe { self.forward_body::<Twice<Pair<false>>, 2>(theta) },
         }
     }
 
@@ -189,51 +182,54 @@ impl Batch {
             // SAFETY: the aarch64 baseline has NEON and FMA; `Pair` needs nothing more.
             #[cfg(target_arch = "aarch64")]
             Simd::Neon => unsafe {
-                self.value_grad_body::<Twice<Pair<true>>, Pair<true>>(theta, grad)
+                self.value_grad_body::<Twice<Pair<true>>, 2, Pair<true>, 4>(theta, grad)
             },
             // SAFETY: `Pair<false>` needs no CPU feature.
-            _ => unsafe { self.value_grad_body::<Twice<Pair<false>>, Pair<false>>(theta, grad) },
+            _ => unsafe {
+                self.value_grad_body::<Twice<Pair<false>>, 2, Pair<false>, 4>(theta, grad)
+            },
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx2,fma")]
     unsafe fn forward_avx512(&mut self, theta: &[f64]) -> f64 {
-        unsafe { self.forward_body::<Avx512>(theta) }
+        unsafe { self.forward_body::<Avx512, 1>(theta) }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn forward_avx2(&mut self, theta: &[f64]) -> f64 {
-        unsafe { self.forward_body::<Twice<Avx2>>(theta) }
+        unsafe { self.forward_body::<Twice<Avx2>, 1>(theta) }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx2,fma")]
     unsafe fn value_grad_avx512(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
-        unsafe { self.value_grad_body::<Avx512, Avx512>(theta, grad) }
+        unsafe { self.value_grad_body::<Avx512, 1, Avx512, 1>(theta, grad) }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn value_grad_avx2(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
-        unsafe { self.value_grad_body::<Twice<Avx2>, Avx2>(theta, grad) }
+        unsafe { self.value_grad_body::<Twice<Avx2>, 1, Avx2, 2>(theta, grad) }
     }
 
-    /// The forward pass on `F`, the backward pass on `B` (the same path's lanes, one or two
-    /// vectors at a time: the results do not depend on the choice).
+    /// The forward pass on `F` in `FS` sub-blocks per block of [`LANES`] samples, the backward
+    /// pass on `B` in `BS` (the same path's lanes, one or two vectors at a time: the results do
+    /// not depend on the choice).
     ///
     /// # Safety
     /// The CPU runs `F`'s and `B`'s features.
     #[inline(always)]
-    unsafe fn value_grad_body<F: Lanes, B: Lanes>(
+    unsafe fn value_grad_body<F: Lanes, const FS: usize, B: Lanes, const BS: usize>(
         &mut self,
         theta: &[f64],
         grad: &mut [f64],
     ) -> f64 {
-        let f = unsafe { self.forward_body::<F>(theta) };
+        let f = unsafe { self.forward_body::<F, FS>(theta) };
         if f.is_finite() {
-            unsafe { self.backward_body::<B>(theta, grad) };
+            unsafe { self.backward_body::<B, BS>(theta, grad) };
         }
         f
     }
@@ -241,9 +237,9 @@ impl Batch {
     /// # Safety
     /// The CPU runs `V`'s features.
     #[inline(always)]
-    unsafe fn forward_body<V: Lanes>(&mut self, theta: &[f64]) -> f64 {
+    unsafe fn forward_body<V: Lanes, const S: usize>(&mut self, theta: &[f64]) -> f64 {
         let (h, np) = (self.hidden, self.np);
-        let sub = sub_blocks::<V>();
+        assert!(S * V::N == LANES);
         assert!(theta.len() == parameter_count(h) && np.is_multiple_of(LANES));
         assert!(self.x.len() == INPUTS * np && self.a.len() == h * np);
         assert!(self.t.len() == OUTPUTS * np && self.r.len() == OUTPUTS * np);
@@ -256,10 +252,10 @@ impl Batch {
         unsafe {
             let s = V::splat;
             // Sub-block j of every block of LANES samples accumulates into loss[j].
-            let mut loss = [s(0.0); MAX_SUB];
+            let mut loss = [s(0.0); S];
             let mut b8 = 0;
             while b8 < np {
-                for (j, lj) in loss[..sub].iter_mut().enumerate() {
+                for (j, lj) in loss.iter_mut().enumerate() {
                     let b = b8 + j * V::N;
                     let mut xs = [s(0.0); INPUTS];
                     for (i, xi) in xs.iter_mut().enumerate() {
@@ -295,14 +291,14 @@ impl Batch {
     /// # Safety
     /// The CPU runs `V`'s features.
     #[inline(always)]
-    unsafe fn backward_body<V: Lanes>(&mut self, theta: &[f64], grad: &mut [f64]) {
+    unsafe fn backward_body<V: Lanes, const S: usize>(&mut self, theta: &[f64], grad: &mut [f64]) {
         let (h, np) = (self.hidden, self.np);
         let l1 = layer1_len(h);
         assert!(theta.len() == parameter_count(h) && grad.len() == theta.len());
         assert!(np.is_multiple_of(LANES) && self.a.len() == h * np && self.r.len() == OUTPUTS * np);
         let w2 = &theta[l1..];
         let scale = 2.0 / (self.n * OUTPUTS) as f64;
-        let sub = sub_blocks::<V>();
+        assert!(S * V::N == LANES);
         let (x, a, r) = (self.x.as_ptr(), self.a.as_ptr(), self.r.as_ptr());
         // SAFETY (all pointer arithmetic below): as in `forward_body`.
         unsafe {
@@ -310,8 +306,8 @@ impl Batch {
             // Output biases: the summed residuals. Each sum is LANES logical lanes: sub-block
             // j of every block of LANES samples is swept into its own accumulators.
             for o in 0..OUTPUTS {
-                let mut acc = [s(0.0); MAX_SUB];
-                for (j, aj) in acc[..sub].iter_mut().enumerate() {
+                let mut acc = [s(0.0); S];
+                for (j, aj) in acc.iter_mut().enumerate() {
                     let mut b = j * V::N;
                     while b < np {
                         *aj = aj.add(V::load(r.add(o * np + b)));
@@ -322,9 +318,9 @@ impl Batch {
             }
             for k in 0..h {
                 let w: [V; OUTPUTS] = std::array::from_fn(|o| s(w2[o * (h + 1) + k]));
-                let mut g1s = [[s(0.0); INPUTS + 1]; MAX_SUB];
-                let mut g2s = [[s(0.0); OUTPUTS]; MAX_SUB];
-                for j in 0..sub {
+                let mut g1s = [[s(0.0); INPUTS + 1]; S];
+                let mut g2s = [[s(0.0); OUTPUTS]; S];
+                for j in 0..S {
                     // One sweep per sub-block keeps only 13 accumulators live (AVX2 has 16
                     // registers); a unit's rows are in L1 for the next sweep.
                     let mut g1 = [s(0.0); INPUTS + 1];
@@ -349,10 +345,10 @@ impl Batch {
                     g2s[j] = g2;
                 }
                 for i in 0..=INPUTS {
-                    grad[i * h + k] = scale * sum_lanes(std::array::from_fn(|j| g1s[j][i]));
+                    grad[i * h + k] = scale * sum_lanes::<V, S>(std::array::from_fn(|j| g1s[j][i]));
                 }
                 for o in 0..OUTPUTS {
-                    let g = sum_lanes(std::array::from_fn(|j| g2s[j][o]));
+                    let g = sum_lanes::<V, S>(std::array::from_fn(|j| g2s[j][o]));
                     grad[l1 + o * (h + 1) + k] = scale * g;
                 }
             }
