@@ -49,6 +49,19 @@ fn fma_paths_give_bit_identical_passes() {
     }
 }
 
+/// [`fingerprint`] of the weights and the validation MSE's bits of the network trained by
+/// `fma_paths_train_bit_identical_networks`.
+const RECORDED: (u64, u64) = (0xf7a5_aee8_922b_6725, 0x3fb8_35bd_b75f_17da);
+
+/// FNV-1a over the bits.
+fn fingerprint(bits: &[u64]) -> u64 {
+    bits.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        b.to_le_bytes()
+            .iter()
+            .fold(h, |h, &x| (h ^ x as u64).wrapping_mul(0x100_0000_01b3))
+    })
+}
+
 /// The bits of every weight and bias of `mlp`.
 fn weight_bits(mlp: &Mlp) -> Vec<u64> {
     let parts = [
@@ -81,6 +94,12 @@ fn fma_paths_train_bit_identical_networks() {
         let (mlp, rep) = train_on(&samples, &opts, simd, &mut no_progress()).unwrap();
         assert_eq!(rep.simd, simd);
         let doc = weight_bits(&mlp);
+        // The same network on every machine, of either architecture (a CPU with one FMA path
+        // has nothing to compare with in-process): the fingerprint recorded on the avx512 and
+        // avx2 paths of x86-64. A deliberate change of the trainer's arithmetic changes it;
+        // then record the new value printed here.
+        let print = (fingerprint(&doc), rep.validation_mse.to_bits());
+        assert_eq!(print, RECORDED, "{simd}: fingerprint {print:#x?}");
         match &first {
             None => first = Some((simd, doc, rep)),
             Some((s0, doc0, rep0)) => {
