@@ -5,7 +5,8 @@
 //! collected by random exploration (`handeyectl collect`), and this module is that fit. It
 //! exists in the core crate, not in the client, so that the fit is a pure, tested, seeded
 //! function of its inputs: the same sample set and [`TrainOptions`] always give bit-identical
-//! weights on the same machine and build.
+//! weights with the same build, whatever the thread count, and on every code path with fused
+//! multiply-adds (AVX-512, AVX2 + FMA, NEON; the portable path differs).
 //!
 //! # Method
 //!
@@ -29,14 +30,15 @@
 //! iterations are affordable and reach at least the same loss in practice.
 //!
 //! The forward and backward passes are hand-written loops vectorised across the samples of a
-//! shard (stored sample-minor), compiled for AVX-512, AVX2 + FMA and the baseline and chosen at
-//! run time ([`Simd::selected`]), into work buffers that are allocated once before the loop. The
+//! shard (stored sample-minor), compiled for AVX-512, AVX2 + FMA, NEON and the baseline and
+//! chosen at run time ([`Simd::selected`]; 8 logical lanes and one order of operations on every
+//! path), into work buffers that are allocated once before the loop. The
 //! training set is cut into [`TRAIN_SHARDS`] contiguous shards, evaluated on up to
 //! [`TrainOptions::threads`] threads and combined in shard order, so that the result does not
 //! depend on the thread count; small shards also keep each pass's buffers in cache.
 //!
-//! Modules: `batch` (parameter layout, passes, shards, the objective with its weight decay) and
-//! `lbfgs` (the optimiser and its line search).
+//! Modules: `batch` (parameter layout, passes, shards, the objective with its weight decay),
+//! `twice` (two vectors as one) and `lbfgs` (the optimiser and its line search).
 
 use crate::samples::{Sample, HEADER};
 use batch::{layer1_len, layers, parameter_count, Batch, Sharded};
