@@ -1,6 +1,7 @@
 //! Times `train` alone (no CLI, no file writing) for A/B comparisons of the passes:
 //!   cargo run --release -p handeye-train --example train_time -- SAMPLES.csv [ITERATIONS] [REPEATS]
-//! Prints, per repeat, the wall time, the evaluations and the final MSEs; H = 40, seed 1,
+//! Prints, per repeat, the wall time, the evaluations, the path and the final MSEs (exactly);
+//! `HANDEYE_SIMD` forces a path. H = 40, seed 1,
 //! weight decay 0, one thread (bench/train_vs_pytorch.sh's set-up).
 
 use handeye_train::{samples, train, TrainOptions};
@@ -25,10 +26,13 @@ fn main() {
     for _ in 0..repeats {
         let t = Instant::now();
         let (_, r) = train(&data, &opts, &mut |_| {}).expect("train");
+        // The MSEs in shortest round-trip form (equal text, equal bits: for comparing paths).
         println!(
-            "{:.3} s, {} iterations, train {:.4e}, validation {:.4e}",
+            "{:.3} s, {} iterations, {} evaluations, {} path, train {:e}, validation {:e}",
             t.elapsed().as_secs_f64(),
             r.iterations_run,
+            r.evaluations,
+            r.simd,
             r.train_mse,
             r.validation_mse
         );

@@ -58,6 +58,7 @@ pub(super) fn weight_penalty(theta: &[f64], h: usize, lambda: f64) -> f64 {
 /// order on every path: the FMA paths (avx512, avx2, neon) give bit-identical results. The
 /// samples are padded to a multiple of this.
 const LANES: usize = 8;
+
 /// The sum of the [`LANES`] logical lanes held in `S` vectors of `V::N` lanes (`v[j]` holds
 /// lanes j·N … j·N + N − 1), in the tree of the 8-lane path: halves added lane-wise until one
 /// vector is left, then its pairwise [`Lanes::sum`], i.e. ((l0+l4) + (l2+l6)) + ((l1+l5) +
@@ -169,8 +170,9 @@ impl Batch {
     ///
     /// The forward pass runs the paths of fewer than 8 physical lanes two vectors at a time
     /// ([`Twice`]: more independent work per `tanh`; 7 % faster on the AVX2 path and 8-11 % on the
-    /// portable one than one vector, measured on M1), the backward pass one vector at a time
-    /// (two vectors need 26 accumulators, more than AVX2's 16 registers: about 12 % slower).
+    /// portable one than one vector, measured on M1; NEON does the same, unmeasured), the
+    /// backward pass one vector at a time (two vectors need 26 accumulators, more than AVX2's 16
+    /// registers: about 12 % slower).
     pub(super) fn value_grad(&mut self, theta: &[f64], grad: &mut [f64]) -> f64 {
         match self.simd {
             // SAFETY: `simd` is a path this CPU supports (checked in `new`).
