@@ -130,7 +130,7 @@ fn bridged(a: IpcSettings, b: IpcSettings, n: usize) {
             capture_time_ns: t0,
             feature: [0.0, 0.0, 0.1],
             valid: 1,
-            reserved: 0,
+            link_latency_ns: 0,
         });
         let mut got = false;
         while monotonic_ns() < t0 + 1_000_000_000 {

@@ -126,6 +126,9 @@ pub struct RawBridge {
     pub clock_ping_interval_ms: u64,
     /// Exchanges the clock estimate is taken from (the shortest round trip wins).
     pub clock_window: usize,
+    /// The `bridge.name` of the peer whose clock this bridge maps from; empty: any peer
+    /// (right only when the key prefix has one other bridge).
+    pub clock_peer: String,
     /// After publishing an imported `features` sample, notify the `frame_event` service.
     pub notify_frame_event: bool,
     /// A file the bridge's status (JSON) is written to every `status_interval_ms`; empty: none.
@@ -147,6 +150,7 @@ impl Default for RawBridge {
             query_timeout_ms: 1000,
             clock_ping_interval_ms: 200,
             clock_window: 32,
+            clock_peer: String::new(),
             notify_frame_event: true,
             status_file: String::new(),
             status_interval_ms: 1000,
@@ -226,6 +230,8 @@ pub struct BridgeConfig {
     pub clock_ping_interval_ms: u64,
     /// Clock window.
     pub clock_window: usize,
+    /// The peer bridge whose clock is measured; `None`: whichever answers.
+    pub clock_peer: Option<String>,
     /// Notify `frame_event` after each imported feature sample.
     pub notify_frame_event: bool,
     /// Status file, if any.
@@ -315,6 +321,18 @@ impl RawBridgeConfig {
             return Err(c.err(
                 "bridge.name",
                 "must be non-empty and use only letters, digits, '_', '-', '.'",
+            ));
+        }
+        if !b.clock_peer.is_empty()
+            && (b.clock_peer == b.name
+                || !b
+                    .clock_peer
+                    .chars()
+                    .all(|ch| ch.is_ascii_alphanumeric() || "_-.".contains(ch)))
+        {
+            return Err(c.err(
+                "bridge.clock_peer",
+                "must be another bridge's bridge.name (letters, digits, '_', '-', '.'), or empty",
             ));
         }
         no_duplicates(&c, "bridge.export_streams", &b.export_streams)?;
@@ -408,6 +426,7 @@ impl RawBridgeConfig {
             query_timeout_ms: qt,
             clock_ping_interval_ms: ping,
             clock_window: window as usize,
+            clock_peer: (!b.clock_peer.is_empty()).then(|| b.clock_peer.clone()),
             notify_frame_event: b.notify_frame_event,
             status_file: (!b.status_file.is_empty()).then(|| b.status_file.clone()),
             status_interval_ms: st,
@@ -485,6 +504,8 @@ impl BridgeConfig {
              clock_ping_interval_ms = {}\n\
              # Ping exchanges the clock offset is estimated from (shortest round trip wins).\n\
              clock_window = {}\n\
+             # The peer bridge (its name) whose clock is measured; empty = whichever answers.\n\
+             clock_peer = {}\n\
              # Notify frame_event after each imported features sample.\n\
              notify_frame_event = {}\n\
              # Status JSON file, rewritten every status_interval_ms; empty = none.\n\
@@ -513,6 +534,7 @@ impl BridgeConfig {
             self.query_timeout_ms,
             self.clock_ping_interval_ms,
             self.clock_window,
+            q(self.clock_peer.as_deref().unwrap_or("")),
             self.notify_frame_event,
             q(self.status_file.as_deref().unwrap_or("")),
             self.status_interval_ms,

@@ -113,6 +113,9 @@ pub unsafe trait Wire: Copy + ZeroCopySend + core::fmt::Debug + 'static {
     /// Replaces every non-zero CLOCK_MONOTONIC time stamp `t` with `f(t)` (0 means "none" on the
     /// wire and stays 0).
     fn map_times(&mut self, f: &dyn Fn(u64) -> u64);
+    /// Adds the latency a bridge link added to this message, ns, where the type carries it
+    /// (`FeatureSample.link_latency_ns`, contract 9); nothing for the others.
+    fn add_link_latency(&mut self, _ns: u64) {}
 }
 
 fn all_finite(v: &[f64]) -> bool {
@@ -131,6 +134,12 @@ unsafe impl Wire for FeatureSample {
     }
     fn map_times(&mut self, f: &dyn Fn(u64) -> u64) {
         map(&mut self.capture_time_ns, f);
+    }
+    fn add_link_latency(&mut self, ns: u64) {
+        // At least 1: 0 means "not bridged". Saturates at u32::MAX ns (4.29 s), adding to an
+        // earlier hop's.
+        let ns = u32::try_from(ns.max(1)).unwrap_or(u32::MAX);
+        self.link_latency_ns = self.link_latency_ns.saturating_add(ns);
     }
 }
 
@@ -351,7 +360,7 @@ mod tests {
             capture_time_ns: 1_000_000,
             feature: [0.1, -0.2, 0.3],
             valid: 1,
-            reserved: 0,
+            link_latency_ns: 0,
         }
     }
 
@@ -369,6 +378,26 @@ mod tests {
                 seq: 3
             }
         );
+    }
+
+    #[test]
+    fn a_feature_carries_the_link_latency_of_every_hop() {
+        let mut f = feature();
+        f.add_link_latency(150_000);
+        assert_eq!(f.link_latency_ns, 150_000);
+        // A second bridge adds its own hop.
+        f.add_link_latency(50_000);
+        assert_eq!(f.link_latency_ns, 200_000);
+        // Never 0 ("not bridged"), saturating at u32::MAX ns.
+        let mut g = feature();
+        g.add_link_latency(0);
+        assert_eq!(g.link_latency_ns, 1);
+        g.add_link_latency(u64::MAX);
+        assert_eq!(g.link_latency_ns, u32::MAX);
+        // Other types carry none.
+        let mut c = Command::default();
+        c.add_link_latency(5);
+        assert_eq!(c, Command::default());
     }
 
     #[test]

@@ -113,8 +113,8 @@ impl<T> Shedding<T> {
 }
 
 /// Decodes, checks and maps an envelope arriving for `T`; counts a drop and logs a contract
-/// mismatch once.
-fn receive<T: Wire>(bytes: &[u8], stats: &Stats, flow: &Flow, what: &str) -> Option<T> {
+/// mismatch once. Returns the message and the sender's send time mapped into this host's clock.
+fn receive<T: Wire>(bytes: &[u8], stats: &Stats, flow: &Flow, what: &str) -> Option<(T, u64)> {
     let (mut v, meta) = match envelope::decode::<T>(bytes) {
         Ok(x) => x,
         Err(reason) => {
@@ -134,9 +134,7 @@ fn receive<T: Wire>(bytes: &[u8], stats: &Stats, flow: &Flow, what: &str) -> Opt
     };
     flow.saw_seq(meta.seq);
     v.map_times(&|t| to_local(t, offset));
-    let now = monotonic_ns();
-    stats.record_latency(now.saturating_sub(to_local(meta.send_time_ns, offset)));
-    Some(v)
+    Some((v, to_local(meta.send_time_ns, offset)))
 }
 
 // ---------------------------------------------------------------- local side: ports
@@ -171,16 +169,26 @@ trait Import {
     fn pump(&mut self);
 }
 
+/// An imported message and its sender's send time in this host's clock.
+type Inbound<T> = (T, u64);
+
 struct ImportStream<T: Wire> {
     publ: IoxPublisher<IoxService, T, ()>,
-    inq: Arc<Shedding<T>>,
+    inq: Arc<Shedding<Inbound<T>>>,
     flow: Arc<Flow>,
+    stats: Arc<Stats>,
     notifier: Option<Notifier<IoxService>>,
 }
 
 impl<T: Wire> Import for ImportStream<T> {
     fn pump(&mut self) {
-        while let Some(v) = self.inq.pop() {
+        while let Some((mut v, sent)) = self.inq.pop() {
+            // The link's added latency: from the sending bridge's take of the message to its
+            // publication here (Zenoh, both queues, this thread's wake-up). Features carry it
+            // to the daemon (`FeatureSample.link_latency_ns`, contract 9).
+            let link = monotonic_ns().saturating_sub(sent);
+            self.stats.record_latency(link);
+            v.add_link_latency(link);
             if self.publ.send_copy(v).is_ok() {
                 self.flow.forwarded.fetch_add(1, Relaxed);
             }
@@ -375,7 +383,7 @@ fn subscribe<T: Wire + Send>(
     stats: Arc<Stats>,
     flow: Arc<Flow>,
     local: std::thread::Thread,
-) -> Result<(Arc<Shedding<T>>, zenoh::pubsub::Subscriber<()>)> {
+) -> Result<(Arc<Shedding<Inbound<T>>>, zenoh::pubsub::Subscriber<()>)> {
     let q = Arc::new(Shedding::new(depth));
     let qc = q.clone();
     let what = key.clone();
@@ -431,7 +439,8 @@ fn query_worker<Resp: Wire + Send>(
             }
             if let Ok(sample) = reply.result() {
                 let bytes = sample.payload().to_bytes();
-                if let Some(resp) = receive::<Resp>(&bytes, &stats, &flow, &key) {
+                if let Some((resp, sent)) = receive::<Resp>(&bytes, &stats, &flow, &key) {
+                    stats.record_latency(monotonic_ns().saturating_sub(sent));
                     let _ = to_local.force_push((fwd.id, resp));
                     local.unpark();
                     answered = true;
@@ -485,7 +494,10 @@ pub fn run(cfg: &BridgeConfig, stop: &'static AtomicBool) -> Result<()> {
         .context("starting the local thread")?;
     let local = local_thread.thread().clone();
 
-    let mut plan = LocalPlan::default();
+    let mut plan = LocalPlan {
+        stats: stats.clone(),
+        ..Default::default()
+    };
     let mut _subs = Vec::new();
     let mut _queryables = Vec::new();
     let mut senders = Vec::new();
@@ -665,7 +677,11 @@ pub fn run(cfg: &BridgeConfig, stop: &'static AtomicBool) -> Result<()> {
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring the clock queryable: {e}"))?;
     let (sess_c, st_c, halt_c) = (session.clone(), stats.clone(), halt.clone());
-    let (all_clocks, me) = (clock_key("*"), cfg.name.clone());
+    // The peer's clock key, or every bridge's under the prefix (`bridge.clock_peer` empty).
+    let (all_clocks, me) = (
+        clock_key(cfg.clock_peer.as_deref().unwrap_or("*")),
+        cfg.name.clone(),
+    );
     let (ping, window) = (
         Duration::from_millis(cfg.clock_ping_interval_ms),
         cfg.clock_window,
@@ -760,6 +776,10 @@ fn clock_loop(
 ) {
     let mut est = OffsetEstimator::new(window);
     let mut next = monotonic_ns();
+    // The first peer that answered, to warn once when a second one does: their clocks would be
+    // mixed into one offset.
+    let mut peer_name: Option<Vec<u8>> = None;
+    let mut warned = false;
     while !halt.load(Relaxed) {
         next += period.as_nanos() as u64;
         let t0 = monotonic_ns();
@@ -792,6 +812,18 @@ fn clock_loop(
                     }
                     continue;
                 }
+                match &peer_name {
+                    None => peer_name = Some(b[16..].to_vec()),
+                    Some(n) if n.as_slice() != &b[16..] && !warned => {
+                        warned = true;
+                        eprintln!(
+                            "handeye-bridge: warning: bridges {:?} and {:?} both answer the clock                              ping under this key prefix; their clocks are mixed into one offset:                              set bridge.clock_peer to the bridge whose streams this one imports",
+                            String::from_utf8_lossy(n),
+                            String::from_utf8_lossy(&b[16..])
+                        );
+                    }
+                    Some(_) => {}
+                }
                 let peer = u64::from_le_bytes(b[8..16].try_into().expect("8"));
                 if est.add(Exchange { t0, peer, t3 }) {
                     answered = true;
@@ -819,14 +851,16 @@ struct LocalPlan {
     served: Vec<ServedPlan>,
     notify_frame_event: bool,
     timeout_ns: u64,
+    /// Where the imported streams record their link latency.
+    stats: Arc<Stats>,
 }
 
 enum ImportPlan {
-    Features(Arc<Shedding<FeatureSample>>, Arc<Flow>),
-    Commands(Arc<Shedding<Command>>, Arc<Flow>),
-    HandState(Arc<Shedding<HandState>>, Arc<Flow>),
-    GroundTruth(Arc<Shedding<GroundTruth>>, Arc<Flow>),
-    Status(Arc<Shedding<Status>>, Arc<Flow>),
+    Features(Arc<Shedding<Inbound<FeatureSample>>>, Arc<Flow>),
+    Commands(Arc<Shedding<Inbound<Command>>>, Arc<Flow>),
+    HandState(Arc<Shedding<Inbound<HandState>>>, Arc<Flow>),
+    GroundTruth(Arc<Shedding<Inbound<GroundTruth>>>, Arc<Flow>),
+    Status(Arc<Shedding<Inbound<Status>>>, Arc<Flow>),
 }
 
 type ToWorker = Arc<Shedding<Forward>>;
@@ -888,8 +922,9 @@ fn build_local(settings: &ipc::IpcSettings, name: &str, plan: LocalPlan) -> Resu
             node: &Node<IoxService>,
             st: &ipc::IpcSettings,
             suffix: &str,
-            inq: Arc<Shedding<T>>,
+            inq: Arc<Shedding<Inbound<T>>>,
             flow: Arc<Flow>,
+            stats: Arc<Stats>,
             notify: bool,
         ) -> Result<Box<dyn Import>> {
             let svc = ipc::open_stream::<T>(node, st, suffix, qos::LATEST_BUFFER)?;
@@ -911,16 +946,20 @@ fn build_local(settings: &ipc::IpcSettings, name: &str, plan: LocalPlan) -> Resu
                 publ,
                 inq,
                 flow,
+                stats,
                 notifier,
             }))
         }
         let n = plan.notify_frame_event;
+        let st = || plan.stats.clone();
         imports.push(match p {
-            ImportPlan::Features(q, f) => im(&node, settings, "features", q, f, n)?,
-            ImportPlan::Commands(q, f) => im(&node, settings, "commands", q, f, false)?,
-            ImportPlan::HandState(q, f) => im(&node, settings, "hand_state", q, f, false)?,
-            ImportPlan::GroundTruth(q, f) => im(&node, settings, "ground_truth", q, f, false)?,
-            ImportPlan::Status(q, f) => im(&node, settings, "status", q, f, false)?,
+            ImportPlan::Features(q, f) => im(&node, settings, "features", q, f, st(), n)?,
+            ImportPlan::Commands(q, f) => im(&node, settings, "commands", q, f, st(), false)?,
+            ImportPlan::HandState(q, f) => im(&node, settings, "hand_state", q, f, st(), false)?,
+            ImportPlan::GroundTruth(q, f) => {
+                im(&node, settings, "ground_truth", q, f, st(), false)?
+            }
+            ImportPlan::Status(q, f) => im(&node, settings, "status", q, f, st(), false)?,
         });
     }
     let mut offers: Vec<Box<dyn Offer>> = Vec::new();
@@ -1052,24 +1091,30 @@ mod tests {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)
     }
 
-    /// The access-control example of docs/security.md is a valid Zenoh config, and the file
-    /// under deploy/ is the same text.
+    /// The TLS and access-control examples of docs/security.md (the daemon host's and the
+    /// operator's) are valid Zenoh configs, and the files under deploy/ are the same text (the
+    /// integration test `bridge::tls` runs them).
     #[test]
     fn the_security_example_is_a_zenoh_config() {
-        let file = repo("deploy/zenoh-daemon-host.json5");
-        zenoh::Config::from_file(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
-        let text = std::fs::read_to_string(&file).unwrap();
-        let body: String = text
-            .lines()
-            .filter(|l| !l.starts_with("//"))
-            .map(|l| format!("{l}\n"))
-            .collect();
-        let doc = std::fs::read_to_string(repo("docs/security.md")).unwrap();
-        assert!(
-            doc.contains(&body),
-            "docs/security.md's example differs from {}",
-            file.display()
-        );
+        for f in [
+            "deploy/zenoh-daemon-host.json5",
+            "deploy/zenoh-operator.json5",
+        ] {
+            let file = repo(f);
+            zenoh::Config::from_file(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+            let text = std::fs::read_to_string(&file).unwrap();
+            let body: String = text
+                .lines()
+                .filter(|l| !l.starts_with("//"))
+                .map(|l| format!("{l}\n"))
+                .collect();
+            let doc = std::fs::read_to_string(repo("docs/security.md")).unwrap();
+            assert!(
+                doc.contains(&body),
+                "docs/security.md's example differs from {}",
+                file.display()
+            );
+        }
     }
 
     #[test]

@@ -240,7 +240,7 @@ mod tests {
             capture_time_ns: (ms * 1e6) as u64,
             feature: f,
             valid: validity::VALID,
-            reserved: 0,
+            link_latency_ns: 0,
         }
     }
 

@@ -23,7 +23,7 @@ pub struct ReportArgs {
     #[arg(long)]
     pub json: bool,
     /// Write every retained interval as a standard HdrHistogram interval log (tags: wakeup,
-    /// compute, feature_age, period, e2e; values in ns).
+    /// compute, feature_age, period, link, e2e; values in ns).
     #[arg(long, value_name = "FILE")]
     pub hdr_log: Option<PathBuf>,
     /// Write a percentile-distribution plot (SVG) of the since-start histograms.
@@ -147,6 +147,14 @@ pub fn scope_text(title: &str, s: &ReportScope) -> String {
     );
     for i in 0..HISTOGRAMS {
         let h = &s.histograms[i];
+        if i == histogram::LINK && h.count == 0 {
+            // A local plant (or one of contract 8 or older): its features crossed no bridge.
+            out += &format!(
+                "  {:<12} {:>10}   (no feature crossed a bridge)\n",
+                "link", 0
+            );
+            continue;
+        }
         out += &format!(
             "  {:<12} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}\n",
             histogram::NAMES[i],
@@ -160,6 +168,18 @@ pub fn scope_text(title: &str, s: &ReportScope) -> String {
         );
     }
     out
+}
+
+/// The daemon's summary report as `handeyectl report --json` prints it (without the iceoryx2
+/// file counts): for `scenario run`'s metrics.
+pub fn summary(conn: &ConnArgs) -> Result<serde_json::Value> {
+    let c = ReportConn::open(conn)?;
+    let r = c.request(ReportRequest {
+        kind: report_kind::SUMMARY,
+        ..Default::default()
+    })?;
+    check(&r)?;
+    Ok(report_json(&r.since_start, &r.last_interval))
 }
 
 /// Runs `handeyectl report`.

@@ -107,7 +107,7 @@ fn cycle(c: &mut Criterion) {
                 capture_time_ns: t,
                 feature: [1e-3 * ph.sin(), 1e-3 * ph.cos(), 0.1],
                 valid: validity::VALID,
-                reserved: 0,
+                link_latency_ns: 0,
             };
             black_box(ctl.tick(t, Some(&f)))
         })
@@ -165,7 +165,7 @@ fn adaptive(c: &mut Criterion) {
                 capture_time_ns: t,
                 feature: [1e-3 * ph.sin(), 1e-3 * ph.cos(), 0.1],
                 valid: validity::VALID,
-                reserved: 0,
+                link_latency_ns: 0,
             };
             black_box(ctl.tick(t, Some(&f)))
         })

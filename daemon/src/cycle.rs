@@ -300,6 +300,14 @@ where
                 histogram::FEATURE_AGE,
                 now.saturating_sub(out.feature_capture_time_ns),
             );
+            // The part of that age the bridge link added (contract 9; 0 from a local plant,
+            // which leaves the histogram empty).
+            if let Some(f) = newest
+                .as_ref()
+                .filter(|f| f.seq == out.feature_seq && f.link_latency_ns != 0)
+            {
+                set.record(histogram::LINK, u64::from(f.link_latency_ns));
+            }
             self.prev_feature_seq = out.feature_seq;
         }
         self.counts.cycles += 1;

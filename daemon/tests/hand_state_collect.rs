@@ -76,7 +76,7 @@ fn collect(secs: u64, publish: bool) -> (V3, u64) {
                 capture_time_ns: now,
                 feature: [0.0, 0.0, 0.1],
                 valid: validity::VALID,
-                reserved: 0,
+                link_latency_ns: 0,
             }
         });
         let out = ctl.tick(now, frame.as_ref());

@@ -6,7 +6,8 @@
 //! they allocate nothing themselves. Covered inside the counted calls: the wait (with overruns,
 //! late wake-ups, frames, the frame watchdog, lockstep resends), requests (target, collect),
 //! tracking and collecting, status and sample hand-offs, set rotation, the shutdown cycles, and
-//! the hand state (contract 6: measured, its gaps dead-reckoned, the cross-fade back).
+//! the hand state (contract 6: measured, its gaps dead-reckoned, the cross-fade back), and the
+//! bridge link's histogram (contract 9: bridged and local frames).
 
 use handeye_config::daemon::DaemonConfig;
 use handeye_config::IpcOverrides;
@@ -171,7 +172,8 @@ impl Plant {
                 0.1 + 0.001 * ph.sin() + 0.06 * (0.8 * ph).sin(),
             ],
             valid: validity::VALID,
-            reserved: 0,
+            // Every other frame as if it crossed a bridge: the link histogram (contract 9).
+            link_latency_ns: if seq % 2 == 0 { 120_000 } else { 0 },
         }
     }
 }

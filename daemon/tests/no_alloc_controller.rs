@@ -125,7 +125,7 @@ fn ten_thousand_cycles_allocate_nothing() {
             capture_time_ns: t - (k % 10) * period,
             feature: [0.01 * ph.sin(), 0.005 * ph.cos(), 0.1 + 0.001 * ph.sin()],
             valid: validity::VALID,
-            reserved: 0,
+            link_latency_ns: 0,
         };
         let out = ctl.tick(t, Some(&f));
         assert!(out.accel.iter().all(|a| a.is_finite()));
@@ -176,7 +176,7 @@ fn every_baseline_controller_allocates_nothing() {
                 capture_time_ns: t - (k % 10) * period,
                 feature: [0.01 * ph.sin(), 0.005 * ph.cos(), 0.1 + 0.001 * ph.sin()],
                 valid: validity::VALID,
-                reserved: 0,
+                link_latency_ns: 0,
             };
             let out = ctl.tick(t, Some(&f));
             assert!(out.accel.iter().all(|a| a.is_finite()));
@@ -231,7 +231,7 @@ fn the_adaptive_network_allocates_nothing() {
             capture_time_ns: t - (k % 10) * period,
             feature: [0.03 * ph.sin(), 0.02 * ph.cos(), 0.1 + 0.005 * ph.sin()],
             valid: validity::VALID,
-            reserved: 0,
+            link_latency_ns: 0,
         };
         let out = ctl.tick(t, Some(&f));
         assert!(out.accel.iter().all(|a| a.is_finite()));
@@ -321,13 +321,15 @@ fn latency_recording_and_set_rotation_allocate_nothing() {
                 capture_time_ns: woke - (k % 10) * period,
                 feature: [0.01, -0.005, 0.1],
                 valid: validity::VALID,
-                reserved: 0,
+                // As if bridged: the link's histogram (contract 9) is recorded too.
+                link_latency_ns: 150_000 + (k % 7) as u32,
             };
             let out = ctl.tick(woke, Some(&f));
             let set = rec.set();
             set.record(histogram::COMPUTE, 2_000 + k % 13);
             if out.feature_seq != prev_feature {
                 set.record(histogram::FEATURE_AGE, woke - out.feature_capture_time_ns);
+                set.record(histogram::LINK, u64::from(f.link_latency_ns));
                 prev_feature = out.feature_seq;
             }
             set.cycles += 1;

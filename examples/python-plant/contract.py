@@ -32,8 +32,11 @@ ICEORYX2_VERSION = "0.10"
 #: 7 reused Status's reserved6 as extrapolating, appended the adaptive mapping's fields and the
 #: instance's iceoryx2 file counts to Status and added the ResetAdaptation request, none of which
 #: a plant uses; version 8 named Command's reserved last field hand_seq, a replay aid a plant
-#: ignores, with no layout change.)
-CONTRACT_VERSION = 8
+#: ignores, with no layout change; version 9 named FeatureSample's reserved last field
+#: link_latency_ns, which a plant writes 0 (only handeye-bridge sets it), with no layout change,
+#: and added a sixth histogram to the daemon's latency reports, a service this plant does not
+#: use.)
+CONTRACT_VERSION = 9
 
 
 # --- payloads (docs/ipc.md section 3) ---------------------------------------------------------
@@ -49,7 +52,7 @@ class FeatureSample(ctypes.Structure):
         ("capture_time_ns", ctypes.c_uint64),  # CLOCK_MONOTONIC exposure instant
         ("feature", Vec3),  # [x, y, z], normalised image units
         ("valid", ctypes.c_uint32),  # VALID / INVALID
-        ("reserved", ctypes.c_uint32),  # 0
+        ("link_latency_ns", ctypes.c_uint32),  # 0: a plant's samples crossed no bridge
     ]
 
     @staticmethod
@@ -124,7 +127,7 @@ def _check_layout(t, size, offsets):
         assert getattr(t, name).offset == offset, (t.__name__, name)
 
 
-_check_layout(FeatureSample, 48, {"capture_time_ns": 8, "feature": 16, "valid": 40, "reserved": 44})
+_check_layout(FeatureSample, 48, {"capture_time_ns": 8, "feature": 16, "valid": 40, "link_latency_ns": 44})
 _check_layout(
     Command,
     104,

@@ -207,7 +207,7 @@ pub fn feature_sample(seq: u64, capture_time_ns: u64, feature: Option<V3>) -> Fe
         capture_time_ns,
         feature,
         valid,
-        reserved: 0,
+        link_latency_ns: 0,
     }
 }
 
@@ -310,7 +310,13 @@ mod tests {
     fn samples_keep_the_validity_rules() {
         let s = feature_sample(3, 42, Some([0.1, -0.2, 0.05]));
         assert_eq!(
-            (s.seq, s.capture_time_ns, s.feature, s.valid, s.reserved),
+            (
+                s.seq,
+                s.capture_time_ns,
+                s.feature,
+                s.valid,
+                s.link_latency_ns
+            ),
             (3, 42, [0.1, -0.2, 0.05], validity::VALID, 0)
         );
         let s = feature_sample(4, 43, None);

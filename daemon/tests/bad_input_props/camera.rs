@@ -316,7 +316,7 @@ pub(super) fn run_camera_case(
                     } else {
                         validity::VALID
                     },
-                    reserved: 0,
+                    link_latency_ns: 0,
                 },
             ));
         }

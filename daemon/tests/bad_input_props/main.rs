@@ -420,7 +420,7 @@ fn frame(seq: u64, t: u64, feature: V3) -> FeatureSample {
         capture_time_ns: t,
         feature,
         valid: validity::VALID,
-        reserved: 0,
+        link_latency_ns: 0,
     }
 }
 

@@ -115,7 +115,7 @@ pub(super) fn sample(
         capture_time_ns: t,
         feature,
         valid,
-        reserved: 0,
+        link_latency_ns: 0,
     };
     let next_seq = m.last_seq + 1;
     match step.feed {

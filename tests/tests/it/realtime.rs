@@ -98,6 +98,9 @@ fn report_has_every_histogram_writes_hdr_log_and_plot_and_resets() {
         assert!(r[scope]["deadline_misses"].is_u64());
     }
     assert!(num(&r["since_start"], "cycles") >= num(&r["last_interval"], "cycles"));
+    // A local plant's features crossed no bridge: the link histogram (contract 9) stays empty
+    // (`bridge::` fills it).
+    assert_eq!(count(&r, "since_start", "link"), 0, "{r}");
     // The period histogram holds one value per cycle but the first.
     assert!(count(&r, "since_start", "period") + 1 >= r["since_start"]["cycles"].as_u64().unwrap());
 
@@ -120,6 +123,7 @@ fn report_has_every_histogram_writes_hdr_log_and_plot_and_resets() {
         text.contains("since start") && text.contains("p99.99"),
         "{text}"
     );
+    assert!(text.contains("no feature crossed a bridge"), "{text}");
     let log = std::fs::read(&hdr).unwrap();
     let intervals = parse_log(&log).unwrap();
     for h in NAMES {

@@ -180,7 +180,7 @@ fn a_malicious_plant_cannot_make_the_daemon_command_motion() {
             capture_time_ns: now(),
             feature: [0.0, 0.0, 0.1],
             valid: validity::VALID,
-            reserved: 0,
+            link_latency_ns: 0,
         };
         match k % 7 {
             0 => f.feature[0] = f64::NAN,
@@ -234,7 +234,7 @@ fn a_malicious_plant_cannot_make_the_daemon_command_motion() {
                 capture_time_ns: now(),
                 feature: [0.05 * t.sin(), 0.03, 0.1],
                 valid: validity::VALID,
-                reserved: 0,
+                link_latency_ns: 0,
             })
             .expect("send");
         std::thread::sleep(Duration::from_millis(5));

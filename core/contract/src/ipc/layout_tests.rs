@@ -74,7 +74,7 @@ macro_rules! layout {
 
 pub(super) fn layouts() -> Vec<Layout> {
     vec![
-        layout!(FeatureSample, true; seq, capture_time_ns, feature, valid, reserved),
+        layout!(FeatureSample, true; seq, capture_time_ns, feature, valid, link_latency_ns),
         layout!(Command, true; seq, feature_seq, feature_capture_time_ns, send_time_ns, accel,
             mode, regime, input_seq, target, target_set, hand_seq),
         layout!(Tick, true; step, time_ns),
@@ -440,6 +440,7 @@ fn constants_match_docs_ipc_md() {
         ("HANDEYE_H_FEATURE_AGE", histogram::FEATURE_AGE as i64),
         ("HANDEYE_H_PERIOD", histogram::PERIOD as i64),
         ("HANDEYE_H_E2E", histogram::END_TO_END as i64),
+        ("HANDEYE_H_LINK", histogram::LINK as i64),
         ("HANDEYE_HISTOGRAMS", HISTOGRAMS as i64),
         ("HANDEYE_BLOB_CAPACITY", BLOB_CAPACITY as i64),
     ];
@@ -505,6 +506,38 @@ fn a_contract_7_plant_opens_the_contract_8_command_stream() {
     assert_eq!((ours.size, ours.align), (old.size, old.align));
     let last = ours.fields.last_mut().unwrap();
     assert_eq!((last.name.as_str(), last.ty.as_str()), ("hand_seq", "u32"));
+    last.name = "reserved".into();
+    assert_eq!(ours.fields, old.fields);
+}
+
+/// `FeatureSample` as contract 8 declared it (its last field reserved), which a plant written
+/// against contract 8 still declares.
+#[derive(Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handeye::FeatureSample")]
+struct FeatureSample8 {
+    seq: u64,
+    capture_time_ns: u64,
+    feature: [f64; 3],
+    valid: u32,
+    reserved: u32,
+}
+
+#[test]
+fn a_contract_8_plant_opens_the_contract_9_feature_stream() {
+    // iceoryx2 compares the type name, the size and the alignment: all equal, and every field a
+    // plant writes is where contract 8 put it; contract 9 named the reserved u32
+    // `link_latency_ns`, which a plant leaves 0 ("not bridged").
+    let mut ours = layout!(FeatureSample, true; seq, capture_time_ns, feature, valid,
+        link_latency_ns);
+    let old = layout!(FeatureSample8, true; seq, capture_time_ns, feature, valid, reserved);
+    assert_eq!(ours.type_name, old.type_name);
+    assert_eq!((ours.size, ours.align), (old.size, old.align));
+    let last = ours.fields.last_mut().unwrap();
+    assert_eq!(
+        (last.name.as_str(), last.ty.as_str()),
+        ("link_latency_ns", "u32")
+    );
     last.name = "reserved".into();
     assert_eq!(ours.fields, old.fields);
 }

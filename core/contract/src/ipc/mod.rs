@@ -16,7 +16,7 @@ pub use ports::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 8;
+pub const CONTRACT_VERSION: u32 = 9;
 
 /// Service name suffixes, appended to the configured prefix.
 pub mod service {
@@ -77,8 +77,13 @@ pub struct FeatureSample {
     pub feature: [f64; 3],
     /// [`validity::VALID`] or [`validity::INVALID`].
     pub valid: u32,
-    /// Zero; reserved for future use.
-    pub reserved: u32,
+    /// Latency the bridge link added to this sample, ns (contract 9; a reserved 0 before): 0
+    /// when the sample did not cross a `handeye-bridge` (a local plant writes 0). A receiving
+    /// bridge sets it to the time from the sending bridge's take of the sample to its own
+    /// local publication (mapped into one clock), adding to what an earlier hop wrote; it
+    /// saturates at `u32::MAX` (4.29 s). The daemon records it in [`histogram::LINK`]; the
+    /// capture time already includes it (the feature's age is the camera's latency plus this).
+    pub link_latency_ns: u32,
 }
 
 /// Bits of [`HandState::valid`] (contract 6): which parts of a hand state are measurements.
@@ -682,7 +687,7 @@ pub struct Response {
 pub const BLOB_CAPACITY: usize = 16 * 1024;
 
 /// Number of latency histograms in a report (indices: [`histogram`]).
-pub const HISTOGRAMS: usize = 5;
+pub const HISTOGRAMS: usize = 6;
 
 /// Indices and names of the latency histograms in [`ReportScope::histograms`]. Every value is in
 /// nanoseconds.
@@ -698,9 +703,13 @@ pub mod histogram {
     /// End to end, recorded by the plant: feature capture → first command computed from that
     /// feature received at the plant.
     pub const END_TO_END: usize = 4;
+    /// Latency the bridge link added to a feature ([`super::FeatureSample::link_latency_ns`]),
+    /// recorded by the daemon in the cycle that first uses the feature, only for features that
+    /// crossed a bridge (contract 9; empty with a local plant). Part of [`FEATURE_AGE`].
+    pub const LINK: usize = 5;
     /// Names used by the CLI, JSON and the tags of the HdrHistogram interval log.
     pub const NAMES: [&str; super::HISTOGRAMS] =
-        ["wakeup", "compute", "feature_age", "period", "e2e"];
+        ["wakeup", "compute", "feature_age", "period", "e2e", "link"];
 }
 
 /// End-to-end latency measured by the plant over one interval: a serialized HdrHistogram.

@@ -24,8 +24,9 @@
 //! since-start histograms and the one collecting the plant's reports; the last interval is kept
 //! as its summary and its interval-log lines, both computed from the loop's full set before it
 //! goes back as a spare. The loop's sets use 32-bit counts ([`LoopHist`], 108 KiB each): one
-//! interval cannot fill them. The daemon holds 2 loop sets of 4 and 6 full histograms (5 since
-//! start, 1 pending end-to-end), 2.1 MiB (`docs/performance.md`, Memory).
+//! interval cannot fill them. The daemon holds 2 loop sets of 5 and 7 full histograms (6 since
+//! start, 1 pending end-to-end), 2.6 MiB (`docs/performance.md`, Memory; contract 8's four loop
+//! and six full histograms were 2.1 MiB).
 
 //!
 //! Modules: [`record`] is the real-time side (the loop's histogram sets and the [`Rotor`] that
@@ -47,7 +48,26 @@ pub const HIGHEST_NS: u64 = 60_000_000_000;
 /// Significant decimal digits kept (relative error ≤ 0.1 %).
 pub const SIGFIG: u8 = 3;
 /// The histograms the servo loop records itself (all but end-to-end).
-pub const LOOP_HISTOGRAMS: usize = 4;
+pub const LOOP_HISTOGRAMS: usize = 5;
+
+/// The [`histogram`](crate::ipc::histogram) index of each of the loop's histograms, in
+/// [`LoopSet::hist`] order: the wire's first four, then the bridge link's (contract 9; the
+/// plant's end-to-end histogram, index 4 on the wire, is not the loop's).
+pub const LOOP_WIRE: [usize; LOOP_HISTOGRAMS] = {
+    use crate::ipc::histogram::*;
+    [WAKEUP, COMPUTE, FEATURE_AGE, PERIOD, LINK]
+};
+
+/// The slot in [`LoopSet::hist`] of the histogram with wire index `which` (any but
+/// [`END_TO_END`](crate::ipc::histogram::END_TO_END)).
+#[inline]
+pub const fn loop_slot(which: usize) -> usize {
+    if which == crate::ipc::histogram::LINK {
+        4
+    } else {
+        which
+    }
+}
 
 /// A latency histogram, ns.
 pub type Hist = Histogram<u64>;

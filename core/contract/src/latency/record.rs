@@ -3,14 +3,15 @@
 //! reporting thread and takes a spare back, both with `try_send`/`try_recv` only. Nothing here
 //! allocates, locks or blocks once constructed.
 
-use super::{new_loop_histogram, LoopHist, LOOP_HISTOGRAMS};
+use super::{loop_slot, new_loop_histogram, LoopHist, LOOP_HISTOGRAMS};
 use crossbeam_channel::{bounded, Receiver, Sender};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// What the servo loop records over one interval.
 pub struct LoopSet {
-    /// Indexed by [`histogram`] (`WAKEUP`, `COMPUTE`, `FEATURE_AGE`, `PERIOD`).
+    /// In [`super::LOOP_WIRE`] order (`WAKEUP`, `COMPUTE`, `FEATURE_AGE`, `PERIOD`, `LINK`);
+    /// [`LoopSet::record`] takes the wire index.
     pub hist: [LoopHist; LOOP_HISTOGRAMS],
     /// Interval start (CLOCK_MONOTONIC ns).
     pub start_ns: u64,
@@ -44,10 +45,11 @@ impl LoopSet {
         }
     }
 
-    /// Records `value_ns` in histogram `which` (clamped to the bounds). Never allocates.
+    /// Records `value_ns` in histogram `which`, a [`histogram`](crate::ipc::histogram) index
+    /// other than `END_TO_END` (clamped to the bounds). Never allocates.
     #[inline]
     pub fn record(&mut self, which: usize, value_ns: u64) {
-        self.hist[which].saturating_record(value_ns);
+        self.hist[loop_slot(which)].saturating_record(value_ns);
     }
 
     /// Empties the set (keeps its memory).

@@ -63,8 +63,8 @@ impl Accumulator {
             set.clear();
             return;
         }
-        for i in 0..LOOP_HISTOGRAMS {
-            add_loop(&mut self.since[i], &set.hist[i]);
+        for (slot, &wire) in LOOP_WIRE.iter().enumerate() {
+            add_loop(&mut self.since[wire], &set.hist[slot]);
         }
         let span = Span {
             start_ns: set.start_ns,
@@ -74,7 +74,7 @@ impl Accumulator {
             misses: set.deadline_misses,
             late: set.late_wakeups,
         };
-        // The interval's histograms: the loop's four and the plant reports since the last one.
+        // The interval's histograms: the loop's five and the plant reports since the last one.
         let loop_hist = set.hist.each_ref();
         self.last = Self::scope(loop_hist, &self.e2e_pending, &span);
         let lines = self.lines(loop_hist, &self.e2e_pending, &span);
@@ -142,10 +142,10 @@ impl Accumulator {
             deadline_misses: s.misses,
             late_wakeups: s.late,
             histograms: std::array::from_fn(|i| {
-                if i < LOOP_HISTOGRAMS {
-                    summarize(loop_hist[i])
-                } else {
+                if i == histogram::END_TO_END {
                     summarize(e2e)
+                } else {
+                    summarize(loop_hist[loop_slot(i)])
                 }
             }),
         }
@@ -171,7 +171,7 @@ impl Accumulator {
     /// take them.
     fn since_parts(&self) -> ([&Hist; LOOP_HISTOGRAMS], &Hist) {
         (
-            std::array::from_fn(|i| &self.since[i]),
+            std::array::from_fn(|slot| &self.since[LOOP_WIRE[slot]]),
             &self.since[histogram::END_TO_END],
         )
     }
@@ -196,8 +196,9 @@ impl Accumulator {
                 .expect("writing into a Vec cannot fail");
             let start = self.offset(span.start_ns);
             let length = secs(span.end_ns.saturating_sub(span.start_ns));
-            for (i, h) in loop_hist.iter().enumerate() {
-                w.write_histogram(h, start, length, Tag::new(histogram::NAMES[i]))
+            for (slot, h) in loop_hist.iter().enumerate() {
+                let tag = Tag::new(histogram::NAMES[LOOP_WIRE[slot]]);
+                w.write_histogram(h, start, length, tag)
                     .expect("writing into a Vec cannot fail");
             }
             let tag = Tag::new(histogram::NAMES[histogram::END_TO_END]);

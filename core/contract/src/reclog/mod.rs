@@ -36,7 +36,10 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, HandState, Status, Tick, C
 /// [`STATUS_V6_SIZE`]-byte `Status` payloads. Version 8 changed no layout: it named
 /// `Command`'s last (reserved, 0) `u32` `hand_seq`, so a recording of 7 reads with `hand_seq` 0
 /// ("no hand state read"), and a replay of it falls back to matching hand states by time.
-pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7, 8];
+/// Version 9 changed no recorded layout either: it named `FeatureSample`'s last (reserved, 0)
+/// `u32` `link_latency_ns`, so a recording of 8 reads with it 0 ("not bridged"), which it was;
+/// its other change, a sixth histogram in the latency reports, is not recorded.
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7, 8, 9];
 
 /// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
 pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us);
@@ -255,7 +258,7 @@ le_struct!(FeatureSample {
     capture_time_ns,
     feature,
     valid,
-    reserved
+    link_latency_ns
 });
 le_struct!(Command {
     seq,

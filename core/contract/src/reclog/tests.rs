@@ -14,7 +14,7 @@ fn items() -> Vec<Item> {
         capture_time_ns: 123_456_789,
         feature: [0.1, -0.2, 0.30000000000000004],
         valid: 1,
-        reserved: 0,
+        link_latency_ns: 0,
     };
     let c = Command {
         seq: 1,

@@ -139,7 +139,7 @@ mod tests {
             capture_time_ns: t,
             feature: s,
             valid: validity::VALID,
-            reserved: 0,
+            link_latency_ns: 0,
         }
     }
 

@@ -24,7 +24,7 @@ pub fn frame(seq: u64, capture_ns: u64) -> FeatureSample {
         capture_time_ns: capture_ns,
         feature: [0.01, -0.005, 0.1],
         valid: validity::VALID,
-        reserved: 0,
+        link_latency_ns: 0,
     }
 }
 
