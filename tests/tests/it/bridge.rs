@@ -8,6 +8,9 @@ use handeye_contract::process::Signal;
 use handeye_tests::{bin_dir, num, Instance, Pid};
 use std::time::{Duration, Instant};
 
+mod arms;
+mod tls;
+
 /// The bound of `tracking.rs`: the default network on the default plant.
 const BOUND: f64 = 1e-5;
 
@@ -88,6 +91,46 @@ impl Pair {
     }
 }
 
+/// Starts a bridge on `inst` from `[zenoh]` and `[bridge]` keys (TOML lines), with its status
+/// written to `<dir>/<file>-status.json` every 200 ms; the config is `<dir>/<file>.toml`.
+fn start_bridge(inst: &mut Instance, file: &str, zenoh: &str, bridge: &str) -> Pid {
+    let cfg = format!(
+        "[zenoh]\n{zenoh}\n[bridge]\n{bridge}\nstatus_file = \"{}\"\nstatus_interval_ms = 200\n",
+        inst.dir.join(format!("{file}-status.json")).display()
+    );
+    let p = inst.write(&format!("{file}.toml"), &cfg);
+    inst.start_program(
+        "handeye-bridge",
+        bin_dir().join("handeye-bridge"),
+        &["--config".into(), p.display().to_string()],
+    )
+}
+
+/// The status file of a bridge started by [`start_bridge`].
+fn status_of(inst: &Instance, file: &str) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(inst.dir.join(format!("{file}-status.json"))).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Waits until the bridge's clock is synced with its peer; returns its status.
+fn wait_synced(inst: &Instance, file: &str, guard: Duration) -> serde_json::Value {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = status_of(inst, file) {
+            if s["clock"]["synced"] == true {
+                return s;
+            }
+        }
+        assert!(
+            start.elapsed() < guard,
+            "hang guard: bridge {file} not synced within {guard:?}: {:?}; logs in {}",
+            status_of(inst, file),
+            inst.dir.display()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 /// Waits until the plant host's ground truth shows the arm stopped by its watchdog.
 fn wait_arm_rests(inst: &Instance) {
     let obs = inst.observer();
@@ -146,6 +189,27 @@ fn the_demo_converges_across_two_instances_and_survives_a_bridge_restart() {
         .report(&[])
         .expect("handeyectl report through the bridge");
     assert!(r["since_start"]["cycles"].as_u64().unwrap_or(0) > 0, "{r}");
+    // The link's added latency is its own histogram (contract 9): every feature used crossed
+    // the bridge, and its share is below the features' whole age.
+    let h = &r["since_start"]["histograms"];
+    let (link, age) = (&h["link"], &h["feature_age"]);
+    assert!(link["count"].as_u64().unwrap() > 100, "{r}");
+    assert!(
+        link["count"].as_u64().unwrap() <= age["count"].as_u64().unwrap(),
+        "link {link}, feature_age {age}"
+    );
+    assert!(
+        link["p50"].as_u64().unwrap() > 0
+            && link["p50"].as_u64().unwrap() < age["p50"].as_u64().unwrap(),
+        "link {link}, feature_age {age}"
+    );
+    let out = p.plant_host.ctl(&["report"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.lines().any(|l| l.trim_start().starts_with("link "))
+            && !text.contains("no feature crossed"),
+        "{text}"
+    );
 
     // Both bridges measured each other's clock: on one host the true offset is 0, and the
     // estimate's error is at most half the round trip of the exchange it comes from.
