@@ -171,6 +171,8 @@ trait Import {
 
 /// An imported message and its sender's send time in this host's clock.
 type Inbound<T> = (T, u64);
+/// The queue between an imported stream's Zenoh subscriber and the local thread.
+type InboundQueue<T> = Arc<Shedding<Inbound<T>>>;
 
 struct ImportStream<T: Wire> {
     publ: IoxPublisher<IoxService, T, ()>,
@@ -383,7 +385,7 @@ fn subscribe<T: Wire + Send>(
     stats: Arc<Stats>,
     flow: Arc<Flow>,
     local: std::thread::Thread,
-) -> Result<(Arc<Shedding<Inbound<T>>>, zenoh::pubsub::Subscriber<()>)> {
+) -> Result<(InboundQueue<T>, zenoh::pubsub::Subscriber<()>)> {
     let q = Arc::new(Shedding::new(depth));
     let qc = q.clone();
     let what = key.clone();

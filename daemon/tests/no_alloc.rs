@@ -173,7 +173,7 @@ impl Plant {
             ],
             valid: validity::VALID,
             // Every other frame as if it crossed a bridge: the link histogram (contract 9).
-            link_latency_ns: if seq % 2 == 0 { 120_000 } else { 0 },
+            link_latency_ns: if seq.is_multiple_of(2) { 120_000 } else { 0 },
         }
     }
 }

@@ -136,7 +136,7 @@ pub fn run(
             let run_dir = out.join(&name).join(k.name());
             let s = Scenario::load(f, Some(*k), &run_dir.join("sim-plant.toml"))?;
             println!("=== {} with {} ===", name, k.label());
-            let o = run::run(&s, conn, &run_dir, lockstep)?;
+            let o = run::run(&s, conn, &run_dir, lockstep, None)?;
             super::print_summary(&o);
             runs.push(o);
         }

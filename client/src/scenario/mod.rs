@@ -29,6 +29,18 @@ pub enum ScenarioCmd {
         /// arrived; deterministic and faster than real time (docs/scenarios.md).
         #[arg(long)]
         lockstep: bool,
+        /// Real time across two handeye-bridge processes: the daemon on an iceoryx2 instance
+        /// of its own (root OUT/iox-daemon-host), joined over Zenoh on loopback
+        /// (docs/operations.md §9).
+        #[arg(long, conflicts_with = "lockstep")]
+        bridge: bool,
+        /// With --bridge: the port the plant host's bridge listens on (default: a free one).
+        #[arg(long, requires = "bridge", default_value_t = 0)]
+        bridge_listen_port: u16,
+        /// With --bridge: the port the daemon host's bridge connects to (default: the listen
+        /// port; another one puts a proxy, e.g. a delay line, in between).
+        #[arg(long, requires = "bridge", default_value_t = 0)]
+        bridge_connect_port: u16,
     },
     /// Validate a scenario file and print what it would run.
     Check {
@@ -73,6 +85,9 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
             out,
             controller,
             lockstep,
+            bridge,
+            bridge_listen_port,
+            bridge_connect_port,
         } => {
             let kind = controller.as_deref().map(parse_kind).transpose()?;
             let s = file::Scenario::load(file, kind, &out.join("sim-plant.toml"))?;
@@ -81,12 +96,22 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
                 s.header.name,
                 s.header.duration_s,
                 s.controller().label(),
-                if *lockstep { ", lockstep" } else { "" }
+                if *lockstep {
+                    ", lockstep"
+                } else if *bridge {
+                    ", real time across two bridges"
+                } else {
+                    ""
+                }
             );
             for w in s.camera_warnings() {
                 eprintln!("handeyectl: {w}");
             }
-            let o = run::run(&s, conn, out, *lockstep)?;
+            let bridged = bridge.then(|| run::Bridged {
+                listen_port: *bridge_listen_port,
+                connect_port: *bridge_connect_port,
+            });
+            let o = run::run(&s, conn, out, *lockstep, bridged.as_ref())?;
             print_summary(&o);
             Ok(())
         }

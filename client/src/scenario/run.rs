@@ -255,14 +255,66 @@ fn drive_lockstep(
     Ok(())
 }
 
+/// A real-time run across two `handeye-bridge` processes (issue 16): the daemon on an iceoryx2
+/// instance of its own (root `OUT/iox-daemon-host`), the plant and this observer on the
+/// instance of `--prefix`/`--iox-root`, joined over Zenoh TCP on loopback.
+#[derive(Debug, Clone, Default)]
+pub struct Bridged {
+    /// The port the plant host's bridge listens on (0: a free one).
+    pub listen_port: u16,
+    /// The port the daemon host's bridge connects to (0: `listen_port`); another port puts a
+    /// proxy in between (a delay line, `bench/bridge_fig5.sh`).
+    pub connect_port: u16,
+}
+
+/// A TCP port free on loopback now.
+fn free_port() -> anyhow::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+/// The two bridges' configs of a [`Bridged`] run.
+fn bridge_configs(out: &Path, key_prefix: &str, listen: u16, connect: u16) -> (String, String) {
+    let conf = |name: &str, endpoint: String, exports: &str, imports: &str, services: &str| {
+        format!(
+            "[zenoh]\nkey_prefix = \"{key_prefix}\"\n{endpoint}\n[bridge]\nname = \"{name}\"\n\
+             export_streams = [{exports}]\nimport_streams = [{imports}]\n{services}\n\
+             status_file = \"{}\"\nstatus_interval_ms = 500\n",
+            out.join(format!("bridge-{name}-status.json")).display()
+        )
+    };
+    (
+        conf(
+            "plant-host",
+            format!("listen = [\"tcp/127.0.0.1:{listen}\"]"),
+            "\"features\", \"hand_state\", \"ground_truth\"",
+            "\"commands\", \"status\"",
+            "import_services = [\"control\", \"report\"]",
+        ),
+        conf(
+            "daemon-host",
+            format!("connect = [\"tcp/127.0.0.1:{connect}\"]"),
+            "\"commands\", \"status\"",
+            "\"features\", \"hand_state\", \"ground_truth\"",
+            "export_services = [\"control\", \"report\"]",
+        ),
+    )
+}
+
 /// Runs `scenario` and writes its outputs into `out`; `lockstep` drives the plant step by step
-/// (deterministic) instead of running it in real time.
+/// (deterministic) instead of running it in real time; `bridged` puts the daemon behind two
+/// bridges (real time only).
 pub fn run(
     scenario: &Scenario,
     conn_args: &ConnArgs,
     out: &Path,
     lockstep: bool,
+    bridged: Option<&Bridged>,
 ) -> anyhow::Result<Outcome> {
+    if lockstep && bridged.is_some() {
+        bail!("a bridged run is real time only (lockstep is not bridged, docs/ipc.md §9)");
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let every = if lockstep {
         Some(scenario.lockstep_every()?)
@@ -284,15 +336,52 @@ pub fn run(
     }
     let mut children = Children::default();
     let mut dargs = common.clone();
+    if let Some(b) = bridged {
+        // The daemon host: the same service prefix on an iceoryx2 root of its own.
+        let root = std::fs::canonicalize(out)?.join("iox-daemon-host");
+        std::fs::create_dir_all(&root)?;
+        dargs = vec![
+            "--prefix".into(),
+            conn_args.prefix.clone(),
+            "--iox-root".into(),
+            root.display().to_string(),
+        ];
+        let listen = if b.listen_port == 0 {
+            free_port()?
+        } else {
+            b.listen_port
+        };
+        let connect = if b.connect_port == 0 {
+            listen
+        } else {
+            b.connect_port
+        };
+        let key_prefix = format!("handeye-scn/{}-{n}", std::process::id());
+        let (plant_conf, daemon_conf) = bridge_configs(out, &key_prefix, listen, connect);
+        let (pf, df) = (
+            out.join("bridge-plant.toml"),
+            out.join("bridge-daemon.toml"),
+        );
+        std::fs::write(&pf, plant_conf)?;
+        std::fs::write(&df, daemon_conf)?;
+        let mut a = dargs.clone();
+        a.extend(["--config".into(), df.display().to_string()]);
+        children.spawn("handeye-bridge", &a, Some(&out.join("bridge-daemon.log")))?;
+        let mut a = common.clone();
+        a.extend(["--config".into(), pf.display().to_string()]);
+        children.spawn("handeye-bridge", &a, Some(&out.join("bridge-plant.log")))?;
+    }
     dargs.extend(["--config".into(), daemon_file.display().to_string()]);
     children.spawn("handeyed", &dargs, Some(&out.join("handeyed.log")))?;
     let t0 = Instant::now();
     let conn = loop {
         children.check()?;
-        match Conn::open(&conn_args) {
+        // Across the bridges the control service exists (the plant host's bridge serves it)
+        // before the daemon answers through it: wait for an answer.
+        match Conn::open(&conn_args).and_then(|c| c.request(Request::default()).map(|_| c)) {
             Ok(c) => break c,
-            Err(e) if t0.elapsed() > Duration::from_secs(20) => {
-                return Err(e.context("handeyed did not come up within 20 s"))
+            Err(e) if t0.elapsed() > Duration::from_secs(30) => {
+                return Err(e.context("handeyed did not answer within 30 s"))
             }
             Err(_) => std::thread::sleep(Duration::from_millis(50)),
         }
@@ -318,6 +407,14 @@ pub fn run(
     }
     let wall_s = wall.elapsed().as_secs_f64();
     let status = conn.request(Request::default())?.status;
+    // The daemon's latency report (its `link` histogram is the bridge's share of the features'
+    // age), and the bridges' own status.
+    let report = crate::report_cmd::summary(&conn_args).ok();
+    let bridges: Vec<serde_json::Value> = ["plant-host", "daemon-host"]
+        .iter()
+        .filter_map(|n| std::fs::read_to_string(out.join(format!("bridge-{n}-status.json"))).ok())
+        .filter_map(|t| serde_json::from_str(&t).ok())
+        .collect();
     drop(children);
     let Collected {
         truths,
@@ -410,6 +507,7 @@ pub fn run(
         "calibrated": controller.calibrated(),
         "duration_s": duration,
         "lockstep": lockstep,
+        "bridged": bridged.is_some(),
         "wall_time_s": wall_s,
         "targets": scenario.targets,
         "metric_params": {
@@ -430,6 +528,8 @@ pub fn run(
             .and_then(|l| l.lines().find(|x| x.contains("stopped after")).map(str::to_string)),
         "frames_received": features.len(),
         "commands_received": commands.len(),
+        "report": report,
+        "bridges": bridges,
     });
     std::fs::write(
         out.join("metrics.json"),
