@@ -17,12 +17,6 @@ use handeye_contract::ipc::{
 };
 use handeye_contract::vec3::{clamp_norm, is_finite, norm, scale, sub, V3};
 
-/// The feed-forward's low-pass time constant is at least this many times the filter's 1/ω
-/// (`FeatureFilter::disturbance_time_constant`; the estimate of d itself takes 2.4-2.7 times
-/// 1/ω to reach 63 % of a step). Measured on the noisy camera (docs/method.md §3a): 1× fails,
-/// 3× holds.
-const FF_SEPARATION: f64 = 3.0;
-
 /// The controller's parameters (`handeye-config` builds them from the daemon's config).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControllerParams {
@@ -44,6 +38,10 @@ pub struct ControllerParams {
     pub feedforward: f64,
     /// Time constant of the low-pass on the fed-forward disturbance, s.
     pub feedforward_time_s: f64,
+    /// The low-pass time constant is at least this many times the filter's 1/ω
+    /// (`FeatureFilter::disturbance_time_constant`; the estimate of d itself takes 2.4-2.7
+    /// times 1/ω to reach 63 % of a step): docs/method.md §3a.
+    pub feedforward_separation: f64,
     /// The feature filter.
     pub estimator: EstimatorParams,
     /// Feature units per normalised image unit (reported in the status).
@@ -480,6 +478,13 @@ impl<M: InverseMapping> Controller<M> {
         };
         self.filter
             .command(now_ns, if is_finite(u) { u } else { [0.0; 3] });
+        let moving = self.hand_vel.iter().any(|v| *v != 0.0);
+        if self.observed || self.mode == Mode::Collect || (self.mode == Mode::Rest && moving) {
+            // The hand moves (explores, collects, brakes to rest) by what the filter is not
+            // told, until the next command at the earliest: no noise sample spans it.
+            let period_ns = (self.p.period_s * 1e9) as u64;
+            self.filter.inputs_unknown(now_ns.saturating_add(period_ns));
+        }
         let mode = match self.mode {
             Mode::Rest => CommandMode::Rest,
             Mode::Track => CommandMode::Track,
@@ -590,7 +595,8 @@ impl<M: InverseMapping> Controller<M> {
     }
 
     /// The time constant of the feed-forward's low-pass: `estimator.feedforward_time_s`, or
-    /// [`FF_SEPARATION`] times the filter's own disturbance time constant when that is longer.
+    /// `feedforward_separation` times the filter's own disturbance time constant when that is
+    /// longer.
     /// The feed-forward closes a loop through the mapping's error (G − I)u, with the filter's
     /// estimate of d and this low-pass as two lags in series; it must stay well slower than the
     /// estimate it feeds on (docs/method.md §3a, "Disturbance feed-forward").
@@ -603,7 +609,9 @@ impl<M: InverseMapping> Controller<M> {
             return f64::INFINITY;
         }
         let tau_d = self.filter.disturbance_time_constant(t);
-        self.p.feedforward_time_s.max(FF_SEPARATION * tau_d)
+        self.p
+            .feedforward_time_s
+            .max(self.p.feedforward_separation * tau_d)
     }
 
     fn tracking(&mut self, a: V3, regime: u32) -> V3 {

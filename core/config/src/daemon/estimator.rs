@@ -20,6 +20,9 @@ pub struct RawEstimator {
     pub noise_window_s: f64,
     /// Smallest noise the adaptation goes down to, normalised units.
     pub noise_floor: f64,
+    /// Largest noise the adaptation goes up to (10 × the prior is always allowed), normalised
+    /// units.
+    pub noise_ceiling: f64,
     /// Spectral density of the disturbance's jerk, normalised units²/s⁵.
     pub process_noise: f64,
     /// Relative uncertainty of the commanded feature acceleration (how far a mapping may be
@@ -31,6 +34,9 @@ pub struct RawEstimator {
     /// the controller uses 3/ω when the filter's own disturbance bandwidth ω is slower (a
     /// noisy camera), and feeds nothing forward before the frame interval is measured.
     pub feedforward_time_s: f64,
+    /// The low-pass time constant in force is at least this many times the filter's own
+    /// disturbance time constant 1/ω.
+    pub feedforward_separation: f64,
     /// Missing frames are bridged on the prediction for at most this long, ms.
     pub max_dropout_ms: f64,
     /// The loop rests once the predicted feature's standard deviation exceeds this,
@@ -45,11 +51,13 @@ impl Default for RawEstimator {
             noise_z: 1e-7,
             adapt_noise: false,
             noise_window_s: 1.0,
-            noise_floor: 1e-8,
+            noise_floor: 1e-7,
+            noise_ceiling: 2.5e-3,
             process_noise: 1e-5,
             input_uncertainty: 0.3,
             feedforward: 1.0,
             feedforward_time_s: 0.1,
+            feedforward_separation: 3.0,
             max_dropout_ms: 200.0,
             max_uncertainty: 5e-3,
         }
@@ -65,6 +73,8 @@ pub struct EstimatorSettings {
     pub feedforward: f64,
     /// Feed-forward low-pass time constant, s.
     pub feedforward_time_s: f64,
+    /// Feed-forward separation from the filter's 1/ω.
+    pub feedforward_separation: f64,
     /// Dropout bridging limit, ns.
     pub max_dropout_ns: u64,
     /// Uncertainty limit, feature units.
@@ -93,6 +103,13 @@ impl RawEstimator {
                 ),
             ));
         }
+        let ceiling = c.positive("estimator.noise_ceiling", self.noise_ceiling, 1.0)?;
+        if ceiling < floor {
+            return Err(c.err(
+                "estimator.noise_ceiling",
+                format!("{ceiling} is below estimator.noise_floor ({floor})"),
+            ));
+        }
         let q = c.positive("estimator.process_noise", self.process_noise, 1e6)?;
         let input_uncertainty = c.range(
             "estimator.input_uncertainty",
@@ -104,6 +121,12 @@ impl RawEstimator {
         let ff_time = c.range(
             "estimator.feedforward_time_s",
             self.feedforward_time_s,
+            0.0,
+            100.0,
+        )?;
+        let separation = c.range(
+            "estimator.feedforward_separation",
+            self.feedforward_separation,
             0.0,
             100.0,
         )?;
@@ -133,6 +156,7 @@ impl RawEstimator {
                 adapt_noise: self.adapt_noise,
                 noise_window_s: window,
                 noise_floor: floor * scale,
+                noise_ceiling: ceiling * scale,
                 process_noise: q * scale * scale,
                 input_uncertainty,
                 initial_velocity: 1.0 * scale,
@@ -141,6 +165,7 @@ impl RawEstimator {
             },
             feedforward,
             feedforward_time_s: ff_time,
+            feedforward_separation: separation,
             max_dropout_ns: (dropout * 1e6) as u64,
             max_uncertainty: max_uncertainty * scale,
         })

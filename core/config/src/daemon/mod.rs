@@ -489,6 +489,7 @@ impl From<&DaemonConfig> for ControllerParams {
             max_uncertainty: c.estimator.max_uncertainty,
             feedforward: c.estimator.feedforward,
             feedforward_time_s: c.estimator.feedforward_time_s,
+            feedforward_separation: c.estimator.feedforward_separation,
             estimator: c.estimator.filter,
             unit_scale: c.unit_scale,
             cancel_bias: c.cancel_bias,

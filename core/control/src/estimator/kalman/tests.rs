@@ -10,6 +10,7 @@ fn params(noise: f64, adapt: bool) -> EstimatorParams {
         adapt_noise: adapt,
         noise_window_s: 1.0,
         noise_floor: 1e-7,
+        noise_ceiling: 1e-2,
         process_noise: 1e-5,
         input_uncertainty: 0.3,
         initial_velocity: 1.0,
@@ -206,4 +207,95 @@ fn the_disturbance_time_constant_follows_q_r_and_the_frame_interval() {
         0.0,
         "no noise: no time constant"
     );
+}
+
+/// Runs a noise-free camera at `interval_ms(k)` on a double integrator driven by the commanded
+/// inputs `u(t)` realised with the gain `gain` (a mapping that is off), for `secs`, and returns
+/// the noise estimate at the end.
+fn noise_after(
+    prior: f64,
+    floor: f64,
+    gain: f64,
+    secs: f64,
+    interval_ms: impl Fn(u64) -> u64,
+) -> V3 {
+    let mut p = params(prior, true);
+    p.noise_floor = floor;
+    let mut f = FeatureFilter::new(p);
+    let (mut s, mut v) = (0.05f64, 0.02f64);
+    let mut next_frame = 0u64;
+    let mut k_frame = 0u64;
+    let end = (secs * 1000.0) as u64;
+    for ms in 0..end {
+        let now = ms * MS;
+        if ms == next_frame {
+            f.update(now, [s; 3]);
+            next_frame += interval_ms(k_frame);
+            k_frame += 1;
+        }
+        // A smooth command (2 Hz), as a loop in track gives: its jerk is known to the filter.
+        let t = ms as f64 * 1e-3;
+        let u = 0.5 * (std::f64::consts::TAU * 2.0 * t).sin();
+        f.command(now, [u; 3]);
+        s += v * 1e-3 + 0.5 * gain * u * 1e-6;
+        v += gain * u * 1e-3;
+    }
+    f.noise()
+}
+
+#[test]
+fn a_mapping_error_is_not_taken_for_noise() {
+    // The realised acceleration is 1.5 or 0.3 times the commanded one: the residual is 50 % or
+    // 70 % of the inputs' own motion. From a 0.5 px prior, the estimate falls to the floor.
+    for gain in [1.5, 0.3, 1.0] {
+        let n = noise_after(6e-4, 1e-7, gain, 5.0, |_| 10);
+        assert!(n.iter().all(|&x| x < 1e-6), "gain {gain}: {n:?}");
+    }
+}
+
+#[test]
+fn unequal_intervals_are_not_taken_for_noise() {
+    // A 60 Hz camera on a 1 ms clock: 17, 17, 16 ms, on an object moving at 0.02 /s with a
+    // gentle acceleration. Plain third differences see the velocity (0.02 /s × 1 ms / √20 ≈
+    // 4e-6) as noise; divided differences do not, and the estimate falls to the floor.
+    let mut p = params(1e-7, true);
+    p.noise_floor = 1e-8;
+    let mut f = FeatureFilter::new(p);
+    let mut t_ms = 0u64;
+    for k in 0..300u64 {
+        let t = t_ms as f64 * 1e-3;
+        f.update(t_ms * MS, [0.05 + 0.02 * t + 0.001 * t * t; 3]);
+        t_ms += if k % 3 == 2 { 16 } else { 17 };
+    }
+    let n = f.noise();
+    assert!(n.iter().all(|&x| x < 2e-8), "{n:?}");
+}
+
+#[test]
+fn a_noisy_camera_is_found_from_an_ideal_prior_within_a_few_frames() {
+    // The camera's noise unconfigured (the ideal default): the first white samples replace the
+    // prior, so the estimate is right within about half a second at 50 Hz.
+    let mut f = FeatureFilter::new(params(1e-7, true));
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for k in 0..25u64 {
+        f.update(k * 20 * MS, [0.1 + 6e-4 * gauss(&mut rng); 3]);
+    }
+    let n = f.noise();
+    assert!(n.iter().all(|&x| (3e-4..1.2e-3).contains(&x)), "{n:?}");
+}
+
+#[test]
+fn no_noise_sample_spans_inputs_the_filter_was_not_told() {
+    // The hand explores by itself (inputs unknown): the feature's jerk is not noise.
+    let mut f = FeatureFilter::new(params(1e-7, true));
+    let mut s = 0.0f64;
+    for k in 0..300u64 {
+        let t = k as f64 * 0.01;
+        s = 0.01 * (std::f64::consts::TAU * 3.0 * t).sin();
+        f.inputs_unknown(k * 10 * MS + 10 * MS);
+        f.update(k * 10 * MS, [s; 3]);
+    }
+    assert!(s.is_finite());
+    let n = f.noise();
+    assert!(n.iter().all(|&x| x <= 1e-7), "{n:?}");
 }
