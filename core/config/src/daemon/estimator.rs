@@ -103,13 +103,9 @@ impl RawEstimator {
                 ),
             ));
         }
+        // No order against the floor: the ceiling in force is the larger of this and ten times
+        // the prior, which the floor may not exceed.
         let ceiling = c.positive("estimator.noise_ceiling", self.noise_ceiling, 1.0)?;
-        if ceiling < floor {
-            return Err(c.err(
-                "estimator.noise_ceiling",
-                format!("{ceiling} is below estimator.noise_floor ({floor})"),
-            ));
-        }
         let q = c.positive("estimator.process_noise", self.process_noise, 1e6)?;
         let input_uncertainty = c.range(
             "estimator.input_uncertainty",
