@@ -509,7 +509,26 @@ impl<M: InverseMapping> Controller<M> {
     fn track(&mut self, target: V3, now_ns: u64, new_frame: bool) -> V3 {
         let hand_speed = norm(self.hand_vel);
         let cancel = self.p.cancel_bias;
-        let ff_time = self.feedforward_time();
+        // The loop's speed-up, and the process noise the filter needs for it (docs/method.md
+        // §3, "The loop's bandwidth"); only for a mapping that is fixed while it tracks (the
+        // network, the calibrated one), not for those that learn online.
+        // Only on fresh frames: while a dropout is bridged on the prediction, what the loop
+        // does not model goes unobserved, and the loop keeps the configured gains.
+        let blind = self
+            .timing
+            .overdue(now_ns.saturating_sub(self.feature_capture_ns));
+        let fixed = self
+            .mapping
+            .as_ref()
+            .is_some_and(|m| m.feedforward() && !m.learns_online());
+        let (alpha, q) = self.speedup(fixed && !blind);
+        self.filter.set_process_noise(q);
+        self.gen.set_speedup(alpha);
+        // The feed-forward's low-pass keeps its ratio to the loop, and stays slower than the
+        // filter's own estimate of d.
+        let ff_time = self.disturbance_time_constant().map_or(f64::INFINITY, |t| {
+            (self.p.feedforward_time_s / alpha).max(self.p.feedforward_separation * t)
+        });
         let Some(m) = self.mapping.as_mut() else {
             return self.rest(rest_reason::FAULT);
         };
@@ -583,6 +602,7 @@ impl<M: InverseMapping> Controller<M> {
         };
         self.filter.set_input_uncertainty(kappa);
         let wanted = sub(plan.accel, scale(self.ff, gain));
+        let wanted = scale(wanted, m.plan_scale(pred.s, wanted));
         let mut a = m.map(pred.s, pred.v, wanted);
         self.extrapolating = m.outside();
         if cancel && m.has_bias() {
@@ -594,24 +614,49 @@ impl<M: InverseMapping> Controller<M> {
         self.tracking(a, plan.regime as u32)
     }
 
-    /// The time constant of the feed-forward's low-pass: `estimator.feedforward_time_s`, or
-    /// `feedforward_separation` times the filter's own disturbance time constant when that is
-    /// longer.
-    /// The feed-forward closes a loop through the mapping's error (G − I)u, with the filter's
-    /// estimate of d and this low-pass as two lags in series; it must stay well slower than the
-    /// estimate it feeds on (docs/method.md §3a, "Disturbance feed-forward").
+    /// The time constant of the filter's disturbance estimate at the measured frame interval
+    /// (0 for an ideal filter), or None until the interval is measured.
+    /// The feed-forward's low-pass is the larger of `estimator.feedforward_time_s` (divided by
+    /// the loop's speed-up) and `feedforward_separation` times this: the feed-forward closes a
+    /// loop through the mapping's error (G − I)u, with the filter's estimate of d and the
+    /// low-pass as two lags in series; it must stay well slower than the estimate it feeds on
+    /// (docs/method.md §3a, "Disturbance feed-forward").
     /// Until the camera's frame interval is measured (the first frames), nothing is fed
     /// forward: the filter's d is still settling from its prior then, and a mapping driven out of
     /// its training space by it does not come back (measured with `noisy-50hz.json`).
-    fn feedforward_time(&self) -> f64 {
+    /// The loop's speed-up α and the filter's process noise for it. The loop may run α times
+    /// faster than the configured gains (`generator.max_speedup`) only while the filter follows
+    /// what the loop does not model (the mapping's error, the object's motion) `speedup_separation`
+    /// times faster than the loop, the camera's latency included: 1/(1/ω_f + latency) ≥
+    /// separation · α · ω₀. The filter's bandwidth is raised for it by its process noise, up to
+    /// `estimator.max_process_noise`; a camera whose noise or latency does not allow α > 1
+    /// within that keeps the configured gains and process noise.
+    fn speedup(&self, feedforward: bool) -> (f64, f64) {
+        let q0 = self.p.estimator.process_noise;
         let t = self.timing.interval_ns() as f64 * 1e-9;
-        if t <= 0.0 {
-            return f64::INFINITY;
+        let g = self.gen.params();
+        let w0 = self.gen.natural_frequency();
+        if !feedforward || t <= 0.0 || g.max_speedup <= 1.0 || w0 <= 0.0 {
+            return (1.0, q0);
         }
-        let tau_d = self.filter.disturbance_time_constant(t);
-        self.p
-            .feedforward_time_s
-            .max(self.p.feedforward_separation * tau_d)
+        let latency = self.timing.latency_ns() as f64 * 1e-9;
+        let w_max = self.filter.bandwidth(self.p.estimator.max_process_noise, t);
+        let reach = 1.0 / (1.0 / w_max + latency);
+        let alpha = (reach / (g.speedup_separation * w0)).min(g.max_speedup);
+        if !(alpha > 1.0) {
+            return (1.0, q0);
+        }
+        let need = 1.0 / (1.0 / (g.speedup_separation * alpha * w0) - latency);
+        let q = self.filter.process_noise_for(need, t);
+        if !(q.is_finite() && need > 0.0) {
+            return (1.0, q0);
+        }
+        (alpha, q.clamp(q0, self.p.estimator.max_process_noise.max(q0)))
+    }
+
+    fn disturbance_time_constant(&self) -> Option<f64> {
+        let t = self.timing.interval_ns() as f64 * 1e-9;
+        (t > 0.0).then(|| self.filter.disturbance_time_constant(t))
     }
 
     fn tracking(&mut self, a: V3, regime: u32) -> V3 {

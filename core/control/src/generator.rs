@@ -41,6 +41,12 @@ pub struct GeneratorParams {
     pub low_hand_speed: f64,
     /// The maximum allowed hand speed regime 1 accelerates to, m/s.
     pub max_hand_speed: f64,
+    /// The largest speed-up of the loop over the paper's gains ([`VelocityGenerator::set_speedup`]):
+    /// 1 keeps eq. (6) as configured.
+    pub max_speedup: f64,
+    /// The loop is sped up only while the feature estimator's bandwidth is at least this many
+    /// times the loop's own natural frequency.
+    pub speedup_separation: f64,
 }
 
 impl Default for GeneratorParams {
@@ -56,6 +62,8 @@ impl Default for GeneratorParams {
             max_feature_speed: 0.5,
             low_hand_speed: 0.01,
             max_hand_speed: 0.2,
+            max_speedup: 2.0,
+            speedup_separation: 15.0,
         }
     }
 }
@@ -94,6 +102,8 @@ pub struct VelocityGenerator {
     /// The regime of the last plan, and whether there was one since the last reset.
     regime: Regime,
     started: bool,
+    /// The speed-up in force, α ≥ 1: c1 → α·c1 and T_pi → T_pi/α.
+    speedup: f64,
 }
 
 impl VelocityGenerator {
@@ -105,7 +115,49 @@ impl VelocityGenerator {
             in_pi: false,
             regime: Regime::Approach,
             started: false,
+            speedup: 1.0,
         }
+    }
+
+    /// The natural frequency of the PI law on an exact mapping, rad/s: with c1, c2 and T_pi it
+    /// plans A' = −(c1 (1 − c2)/T_pi)·e − c1 c2·V, so ω₀ = √(c1 (1 − c2)/T_pi) (10 rad/s at
+    /// the paper's gains, critically damped). 0 when c2 ≥ 1.
+    pub fn natural_frequency(&self) -> f64 {
+        let k = self.p.c1 * (1.0 - self.p.c2) / self.p.pi_step_s;
+        if k > 0.0 {
+            k.sqrt()
+        } else {
+            0.0
+        }
+    }
+
+    /// The speed-up that an estimator of bandwidth `estimator_rad_s` allows:
+    /// estimator_rad_s / (`speedup_separation` · ω₀), clamped to [1, `max_speedup`]. 1 when
+    /// either is unknown (not positive or not finite).
+    pub fn speedup_for(&self, estimator_rad_s: f64) -> f64 {
+        let w0 = self.natural_frequency();
+        let a = estimator_rad_s / (self.p.speedup_separation * w0);
+        if a.is_finite() && a > 1.0 {
+            a.min(self.p.max_speedup.max(1.0))
+        } else {
+            1.0
+        }
+    }
+
+    /// Runs the loop α times faster than the configured gains (α ≥ 1, clamped to
+    /// `max_speedup`): c1 → α·c1 and T_pi → T_pi/α, which keeps the damping of eq. (6) and
+    /// multiplies its bandwidth, and the approach regimes' velocity loop, by α.
+    pub fn set_speedup(&mut self, alpha: f64) {
+        self.speedup = if alpha.is_finite() {
+            alpha.clamp(1.0, self.p.max_speedup.max(1.0))
+        } else {
+            1.0
+        };
+    }
+
+    /// The speed-up in force.
+    pub fn speedup(&self) -> f64 {
+        self.speedup
     }
 
     /// Parameters.
@@ -126,10 +178,11 @@ impl VelocityGenerator {
     pub fn plan(&mut self, error: V3, velocity: V3, hand_speed: f64, dt: f64) -> Plan {
         let p = &self.p;
         let d = norm(error);
+        let (c1, t_pi) = (p.c1 * self.speedup, p.pi_step_s / self.speedup);
         // Eq. (6): V'(k+1) = V(k) − c1 (e(k) − c2 e(k−1)), e(k−1) = e(k) − T_pi V(k).
-        let e_prev = sub(error, scale(velocity, p.pi_step_s));
+        let e_prev = sub(error, scale(velocity, t_pi));
         let inner = sub(error, scale(e_prev, p.c2));
-        let pi_plan = sub(velocity, scale(inner, p.c1));
+        let pi_plan = sub(velocity, scale(inner, c1));
         // The PI law is linear and within its range while the velocity it plans stays under the
         // planned-speed cap that regimes 1-2 respect (docs/method.md §3, "Switching").
         let pi_within = norm(pi_plan) <= p.max_feature_speed;
@@ -187,7 +240,7 @@ impl VelocityGenerator {
         Plan {
             regime,
             velocity: planned,
-            accel: scale(dv, 1.0 / p.pi_step_s),
+            accel: scale(dv, 1.0 / t_pi),
             distance: d,
         }
     }

@@ -25,6 +25,9 @@ pub struct RawEstimator {
     pub noise_ceiling: f64,
     /// Spectral density of the disturbance's jerk, normalised units²/s⁵.
     pub process_noise: f64,
+    /// The largest process noise the controller raises the filter to for the loop's speed-up
+    /// (`generator.max_speedup`), normalised units²/s⁵; at or below `process_noise`, no raise.
+    pub max_process_noise: f64,
     /// Relative uncertainty of the commanded feature acceleration (how far a mapping may be
     /// off), 0..=10.
     pub input_uncertainty: f64,
@@ -54,6 +57,7 @@ impl Default for RawEstimator {
             noise_floor: 1e-7,
             noise_ceiling: 2.5e-3,
             process_noise: 1e-5,
+            max_process_noise: 0.1,
             input_uncertainty: 0.3,
             feedforward: 1.0,
             feedforward_time_s: 0.1,
@@ -107,6 +111,7 @@ impl RawEstimator {
         // the prior, which the floor may not exceed.
         let ceiling = c.positive("estimator.noise_ceiling", self.noise_ceiling, 1.0)?;
         let q = c.positive("estimator.process_noise", self.process_noise, 1e6)?;
+        let q_max = c.positive("estimator.max_process_noise", self.max_process_noise, 1e6)?;
         let input_uncertainty = c.range(
             "estimator.input_uncertainty",
             self.input_uncertainty,
@@ -154,6 +159,7 @@ impl RawEstimator {
                 noise_floor: floor * scale,
                 noise_ceiling: ceiling * scale,
                 process_noise: q * scale * scale,
+                max_process_noise: q_max * scale * scale,
                 input_uncertainty,
                 initial_velocity: 1.0 * scale,
                 initial_disturbance: 10.0 * scale,

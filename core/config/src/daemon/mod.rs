@@ -229,6 +229,13 @@ impl RawDaemonConfig {
             )?,
             low_hand_speed: c.positive("generator.low_hand_speed", g.low_hand_speed, 100.0)?,
             max_hand_speed: 0.0,
+            max_speedup: c.range("generator.max_speedup", g.max_speedup, 1.0, 10.0)?,
+            speedup_separation: c.range(
+                "generator.speedup_separation",
+                g.speedup_separation,
+                1.0,
+                1e3,
+            )?,
         };
         let max_accel = c.positive("limits.max_accel", self.limits.max_accel, 1000.0)?;
         let max_speed = c.positive("limits.max_speed", self.limits.max_speed, 100.0)?;

@@ -243,6 +243,13 @@ pub struct RawGenerator {
     pub max_feature_speed: f64,
     /// Regime 2: the "relatively low" hand speed the slow-down aims for, m/s.
     pub low_hand_speed: f64,
+    /// The loop may run up to this many times faster than c1, c2 and pi_step_s make it
+    /// (c1 → α·c1, pi_step_s → pi_step_s/α: the same damping, α times the bandwidth), for the
+    /// mappings that get the disturbance feed-forward; 1 keeps the gains as configured.
+    pub max_speedup: f64,
+    /// The speed-up α is the feature estimator's bandwidth over this many times the loop's
+    /// natural frequency, within [1, max_speedup].
+    pub speedup_separation: f64,
 }
 
 impl Default for RawGenerator {
@@ -258,6 +265,8 @@ impl Default for RawGenerator {
             speed_ramp: p.speed_ramp,
             max_feature_speed: p.max_feature_speed,
             low_hand_speed: p.low_hand_speed,
+            max_speedup: p.max_speedup,
+            speedup_separation: p.speedup_separation,
         }
     }
 }

@@ -56,6 +56,9 @@ pub struct EstimatorParams {
     pub noise_ceiling: f64,
     /// Spectral density q of the disturbance's jerk, feature²/s⁵.
     pub process_noise: f64,
+    /// The largest process noise the controller may raise q to for the loop's speed-up
+    /// (`generator.max_speedup`), feature²/s⁵.
+    pub max_process_noise: f64,
     /// Relative uncertainty κ of the commanded input: the realised feature acceleration is
     /// taken to differ from u by up to κ·|u| (a mapping is never exact), as a random
     /// acceleration over each propagation. Opens the filter while the loop accelerates, and
@@ -281,6 +284,30 @@ impl FeatureFilter {
             }
         }
         0.0
+    }
+
+    /// The bandwidth of the filter's steady state, rad/s, at process noise `q` and frames every
+    /// `interval_s`: (q / (r T))^(1/6) with the largest measurement variance in use (the inverse
+    /// of [`Self::disturbance_time_constant`]); 0 when any is not positive.
+    pub fn bandwidth(&self, q: f64, interval_s: f64) -> f64 {
+        let r = self.r[0].max(self.r[1]).max(self.r[2]);
+        let w = (q / (r * interval_s)).powf(1.0 / 6.0);
+        if w.is_finite() && q > 0.0 && r > 0.0 && interval_s > 0.0 {
+            w
+        } else {
+            0.0
+        }
+    }
+
+    /// The process noise at which the filter's bandwidth is `rad_s` ([`Self::bandwidth`]).
+    pub fn process_noise_for(&self, rad_s: f64, interval_s: f64) -> f64 {
+        let r = self.r[0].max(self.r[1]).max(self.r[2]);
+        r * interval_s * rad_s.powi(6)
+    }
+
+    /// Sets the process noise in force (the controller raises it for the loop's speed-up).
+    pub fn set_process_noise(&mut self, q: f64) {
+        self.p.process_noise = q;
     }
 
     /// Until `until_ns`, the hand moves by inputs that the filter is not told (at rest the

@@ -33,6 +33,19 @@ pub trait InverseMapping {
         true
     }
 
+    /// True for a mapping that changes while it tracks (Broyden, the adaptive network): the
+    /// loop then keeps its configured gains (no speed-up), since what it learns may be wrong.
+    fn learns_online(&self) -> bool {
+        false
+    }
+
+    /// The factor in (0, 1] that brings a planned feature acceleration `dv` at `s` into the
+    /// range the mapping was trained on (a trained network's box of ΔV); 1 for a mapping valid
+    /// everywhere.
+    fn plan_scale(&self, _s: V3, _dv: V3) -> f64 {
+        1.0
+    }
+
     /// Which inputs of the last [`Self::map`] lay outside the range the mapping knows
     /// (`Status::extrapolating`); 0 for a mapping valid everywhere.
     fn outside(&self) -> u32 {

@@ -273,6 +273,23 @@ impl InverseMapping for Mapping {
     fn feedforward(&self) -> bool {
         !matches!(self, Self::Broyden(_) | Self::DynamicBroyden(_))
     }
+
+    #[inline]
+    fn learns_online(&self) -> bool {
+        matches!(
+            self,
+            Self::Broyden(_) | Self::DynamicBroyden(_) | Self::NetworkAdaptive(_)
+        )
+    }
+
+    #[inline]
+    fn plan_scale(&self, s: V3, dv: V3) -> f64 {
+        match self {
+            Self::Network(n) => n.accel_scale(s, dv),
+            Self::NetworkAdaptive(a) => a.network().accel_scale(s, dv),
+            _ => 1.0,
+        }
+    }
 }
 
 #[cfg(test)]

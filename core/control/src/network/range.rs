@@ -139,6 +139,40 @@ impl Mlp {
     }
 }
 
+impl Mlp {
+    /// The largest factor β in (0, 1] that brings the planned feature acceleration `dv` into the
+    /// box of ΔV the network was trained on, as [`Mlp::evaluate`] would see it at `s` (after the
+    /// depth scaling of `mapping.extrapolation`). 1 without a range, inside the box, and on an
+    /// axis whose trained interval does not contain 0. Allocation-free.
+    #[inline]
+    pub fn accel_scale(&self, s: [f64; 3], dv: [f64; 3]) -> f64 {
+        let Some(r) = self.range else {
+            return 1.0;
+        };
+        let mut d = [1.0; 3];
+        if self.extrapolation == Extrapolation::ScaleDepth {
+            let sc = r.clamp_s(s);
+            if s[2] > 0.0 && sc[2] > 0.0 && sc != s {
+                let k = s[2] / sc[2];
+                d = [1.0 / k, 1.0 / k, 1.0 / (k * k)];
+            }
+        }
+        let mut beta: f64 = 1.0;
+        for i in 0..3 {
+            let (lo, hi) = (r.min[6 + i], r.max[6 + i]);
+            let x = dv[i] * d[i];
+            if lo < 0.0 && hi > 0.0 && x.is_finite() {
+                if x > hi {
+                    beta = beta.min(hi / x);
+                } else if x < lo {
+                    beta = beta.min(lo / x);
+                }
+            }
+        }
+        beta
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

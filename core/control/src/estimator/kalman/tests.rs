@@ -12,6 +12,7 @@ fn params(noise: f64, adapt: bool) -> EstimatorParams {
         noise_floor: 1e-7,
         noise_ceiling: 1e-2,
         process_noise: 1e-5,
+        max_process_noise: 0.1,
         input_uncertainty: 0.3,
         initial_velocity: 1.0,
         initial_disturbance: 10.0,
