@@ -1,6 +1,6 @@
 //! The IPC plumbing of the contract: where the processes meet ([`IpcSettings`]), the QoS every
 //! opener uses ([`qos`]), the service openers, and latest-value reading ([`take_newest`]). The
-//! payload types and service names are in the parent module.
+//! payload types and service names are in the sibling modules, re-exported by the parent.
 
 use super::*;
 
