@@ -86,6 +86,17 @@ impl ReportConn {
         }
     }
 
+    /// The answer to a request of `kind` that takes no other field ([`report_kind::SUMMARY`],
+    /// [`report_kind::RESET`]), refused unless the daemon did it.
+    fn ask(&self, kind: u32) -> Result<ReportResponse> {
+        let r = self.request(ReportRequest {
+            kind,
+            ..Default::default()
+        })?;
+        check(&r)?;
+        Ok(r)
+    }
+
     /// The whole log `which`, paged through one snapshot (restarted if it goes stale).
     fn log(&self, which: u32) -> Result<Vec<u8>> {
         'again: for _ in 0..5 {
@@ -173,23 +184,14 @@ pub fn scope_text(title: &str, s: &ReportScope) -> String {
 /// The daemon's summary report as `handeyectl report --json` prints it (without the iceoryx2
 /// file counts): for `scenario run`'s metrics.
 pub fn summary(conn: &ConnArgs) -> Result<serde_json::Value> {
-    let c = ReportConn::open(conn)?;
-    let r = c.request(ReportRequest {
-        kind: report_kind::SUMMARY,
-        ..Default::default()
-    })?;
-    check(&r)?;
+    let r = ReportConn::open(conn)?.ask(report_kind::SUMMARY)?;
     Ok(report_json(&r.since_start, &r.last_interval))
 }
 
 /// Runs `handeyectl report`.
 pub fn run(conn: &ConnArgs, a: &ReportArgs) -> Result<()> {
     let c = ReportConn::open(conn)?;
-    let r = c.request(ReportRequest {
-        kind: report_kind::SUMMARY,
-        ..Default::default()
-    })?;
-    check(&r)?;
+    let r = c.ask(report_kind::SUMMARY)?;
     // The instance's iceoryx2 files, from a status snapshot (an operator sees growth here).
     let status = crate::conn::Conn::open(conn)
         .and_then(|c| c.request(ipc::Request::default()))
@@ -226,11 +228,7 @@ pub fn run(conn: &ConnArgs, a: &ReportArgs) -> Result<()> {
         }
     }
     if a.reset {
-        let r = c.request(ReportRequest {
-            kind: report_kind::RESET,
-            ..Default::default()
-        })?;
-        check(&r)?;
+        c.ask(report_kind::RESET)?;
         if !a.json {
             println!("histograms reset");
         }

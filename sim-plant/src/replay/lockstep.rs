@@ -2,7 +2,7 @@
 //! recorded session, one tick per recorded command, and compares every answer.
 
 use super::control::{request, set_target};
-use super::{diff_commands, lockstep_session, LockstepOutcome, ANSWER_TIMEOUT};
+use super::{diff_commands, lockstep_session, publisher, LockstepOutcome, ANSWER_TIMEOUT};
 use anyhow::{bail, Context, Result};
 use handeye_contract::clock::monotonic_ns;
 use handeye_contract::ipc::{
@@ -32,25 +32,12 @@ pub fn run_lockstep(
         );
     }
     let node = settings.node("sim-plant_replay")?;
-    let features_svc =
-        ipc::open_stream::<FeatureSample>(&node, settings, service::FEATURES, qos::LATEST_BUFFER)?;
-    let feature_pub = features_svc
-        .publisher_builder()
-        .create()
-        .context("cannot create the features publisher")?;
-    let hand_svc =
-        ipc::open_stream::<HandState>(&node, settings, service::HAND_STATE, qos::LATEST_BUFFER)?;
-    let hand_pub = hand_svc
-        .publisher_builder()
-        .create()
-        .context("cannot create the hand-state publisher")?;
+    let (features_svc, feature_pub) =
+        publisher::<FeatureSample>(&node, settings, service::FEATURES, "features")?;
+    let (hand_svc, hand_pub) =
+        publisher::<HandState>(&node, settings, service::HAND_STATE, "hand-state")?;
     let with_hand = session.hand_states.iter().any(Option::is_some);
-    let tick_svc =
-        ipc::open_stream::<Tick>(&node, settings, service::LOCKSTEP_TICK, qos::LATEST_BUFFER)?;
-    let tick_pub = tick_svc
-        .publisher_builder()
-        .create()
-        .context("cannot create the tick publisher")?;
+    let (tick_svc, tick_pub) = publisher::<Tick>(&node, settings, service::LOCKSTEP_TICK, "tick")?;
     let command_sub =
         ipc::open_stream::<Command>(&node, settings, service::COMMANDS, qos::OBSERVER_BUFFER)?
             .subscriber_builder()

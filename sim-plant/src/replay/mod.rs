@@ -24,6 +24,9 @@
 //! lockstep replay found), `lockstep` (driving the daemon, tick by tick), `control` (its
 //! control-service requests) and `realtime`.
 
+use anyhow::{Context, Result};
+use handeye_contract::ipc::{self, qos, IpcSettings};
+use iceoryx2::prelude::*;
 use std::time::Duration;
 
 mod compare;
@@ -39,6 +42,28 @@ pub use session::{lockstep_session, Session, HAND_SEQ_CONTRACT};
 
 /// How long to wait for the daemon's answer to one tick, or for the daemon to appear.
 pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// A stream the replay publishes on.
+type Stream<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::IoxService, T, ()>;
+/// A publisher on a [`Stream`].
+type Publisher<T> = iceoryx2::port::publisher::Publisher<ipc::IoxService, T, ()>;
+
+/// Opens the latest-value stream `suffix` and a publisher on it; `what` names the stream in the
+/// error. The stream is returned too, for its subscriber count.
+fn publisher<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::IoxService>,
+    settings: &IpcSettings,
+    suffix: &str,
+    what: &str,
+) -> Result<(Stream<T>, Publisher<T>)> {
+    let stream = ipc::open_stream::<T>(node, settings, suffix, qos::LATEST_BUFFER)?;
+    let publisher = stream
+        .publisher_builder()
+        .create()
+        .with_context(|| format!("cannot create the {what} publisher"))?;
+    Ok((stream, publisher))
+}
 
 #[cfg(test)]
 mod tests;

@@ -1,9 +1,10 @@
 //! The real-time replay: the recorded features and ground truth at their original pace, their
 //! time stamps shifted to now, with a `frame_event` notification after each feature; open loop.
 
+use super::publisher;
 use anyhow::{bail, Context, Result};
 use handeye_contract::clock::monotonic_ns;
-use handeye_contract::ipc::{self, qos, service, FeatureSample, GroundTruth, IpcSettings};
+use handeye_contract::ipc::{self, service, FeatureSample, GroundTruth, IpcSettings};
 use handeye_contract::reclog::{self, Item};
 use iceoryx2::prelude::*;
 use std::path::Path;
@@ -44,21 +45,10 @@ pub fn run_realtime(
     }
     items.sort_by_key(|(t, _)| *t);
     let node = settings.node("sim-plant_replay")?;
-    let features_svc =
-        ipc::open_stream::<FeatureSample>(&node, settings, service::FEATURES, qos::LATEST_BUFFER)?;
-    let feature_pub = features_svc
-        .publisher_builder()
-        .create()
-        .context("cannot create the features publisher")?;
-    let truth_pub = ipc::open_stream::<GroundTruth>(
-        &node,
-        settings,
-        service::GROUND_TRUTH,
-        qos::LATEST_BUFFER,
-    )?
-    .publisher_builder()
-    .create()
-    .context("cannot create the ground-truth publisher")?;
+    let (features_svc, feature_pub) =
+        publisher::<FeatureSample>(&node, settings, service::FEATURES, "features")?;
+    let (_, truth_pub) =
+        publisher::<GroundTruth>(&node, settings, service::GROUND_TRUTH, "ground-truth")?;
     let notifier = ipc::open_frame_event(&node, settings)?
         .notifier_builder()
         .create()
