@@ -85,7 +85,8 @@ impl LatencyQueue {
         self.len == 0
     }
 
-    /// Frames discarded because the queue was full (zero when it is sized by [`Camera::new`]).
+    /// Frames discarded because the queue was full (zero when it is sized by
+    /// [`Camera::new`](super::Camera::new)).
     pub fn dropped(&self) -> u64 {
         self.dropped
     }
