@@ -4,7 +4,7 @@
 //! the estimator settings they suggest (docs/operations.md, "Measuring a camera").
 //!
 //! The noise is estimated from second differences of consecutive frames,
-//! σ = std(s[k+1] − 2 s[k] + s[k−1]) / √6, which is blind to a constant drift of the scene; the
+//! σ = std(`s[k+1] − 2 s[k] + s[k−1]`) / √6, which is blind to a constant drift of the scene; the
 //! plain standard deviation about a straight-line fit is printed beside it, and a scene that
 //! moved shows up as the second being much larger than the first.
 
