@@ -37,6 +37,7 @@ pub fn to_json(s: &Status) -> serde_json::Value {
             "bridging": s.bridging == 1,
             "unit_scale": s.unit_scale,
         },
+        "loop_speedup": if s.loop_speedup_milli == 0 { serde_json::Value::Null } else { json!(f64::from(s.loop_speedup_milli) / 1000.0) },
         "dropped_samples": s.dropped,
         "faults": s.faults,
         "last_accel": s.last_accel,
@@ -205,6 +206,12 @@ pub fn to_text(s: &Status) -> String {
     );
     out += &format!("error            {:.3e}\n", s.error);
     out += &format!("regime           {}\n", s.regime);
+    if s.loop_speedup_milli != 0 {
+        out += &format!(
+            "loop bandwidth   {:.2} x the configured PI gains'\n",
+            f64::from(s.loop_speedup_milli) / 1000.0
+        );
+    }
     if s.extrapolating != 0 {
         out += &format!(
             "extrapolating    {} (outside the network's training range)\n",

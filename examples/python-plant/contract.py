@@ -35,8 +35,9 @@ ICEORYX2_VERSION = "0.10"
 #: ignores, with no layout change; version 9 named FeatureSample's reserved last field
 #: link_latency_ns, which a plant writes 0 (only handeye-bridge sets it), with no layout change,
 #: and added a sixth histogram to the daemon's latency reports, a service this plant does not
-#: use.)
-CONTRACT_VERSION = 9
+#: use; version 10 named Status's reserved7 loop_speedup_milli, which a plant does not read,
+#: with no layout change.)
+CONTRACT_VERSION = 10
 
 
 # --- payloads (docs/ipc.md section 3) ---------------------------------------------------------

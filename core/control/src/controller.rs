@@ -867,7 +867,11 @@ impl<M: InverseMapping> Controller<M> {
             adapt_refused: 0,
             weights_fingerprint: 0,
             adapt_state: 0,
-            reserved7: 0,
+            loop_speedup_milli: if self.mode == Mode::Track {
+                (self.gen.speedup() * 1000.0).round() as u32
+            } else {
+                0
+            },
             // Filled in by the daemon's control thread (its iceoryx2 housekeeping).
             iox_files: 0,
             iox_bytes: 0,

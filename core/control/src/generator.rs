@@ -340,6 +340,47 @@ mod tests {
     }
 
     #[test]
+    fn a_speedup_multiplies_the_bandwidth_and_keeps_the_damping() {
+        let mut g = gen();
+        assert!((g.natural_frequency() - 10.0).abs() < 1e-12);
+        g.set_speedup(2.0);
+        assert_eq!(g.speedup(), 2.0);
+        let e = [5e-4, -2e-4, 1e-4];
+        let v = [1e-3, 0.0, -2e-3];
+        let p = g.plan(e, v, 0.0, 0.01);
+        assert_eq!(p.regime, Regime::Pi);
+        for i in 0..3 {
+            // ω = 20 rad/s, still critically damped: A' = −ω² e − 2ω V.
+            let pd = -400.0 * e[i] - 40.0 * v[i];
+            assert!((p.accel[i] - pd).abs() < 1e-12, "{} against {pd}", p.accel[i]);
+        }
+        // Clamped to [1, max_speedup]; a non-finite request keeps the configured gains.
+        g.set_speedup(5.0);
+        assert_eq!(g.speedup(), 2.0);
+        g.set_speedup(0.3);
+        assert_eq!(g.speedup(), 1.0);
+        g.set_speedup(f64::NAN);
+        assert_eq!(g.speedup(), 1.0);
+    }
+
+    #[test]
+    fn the_speedup_follows_the_estimators_bandwidth() {
+        let g = gen();
+        // separation 15 × ω₀ 10 rad/s: 150 rad/s for no speed-up, 300 for twice.
+        assert_eq!(g.speedup_for(100.0), 1.0);
+        assert!((g.speedup_for(225.0) - 1.5).abs() < 1e-12);
+        assert_eq!(g.speedup_for(3000.0), 2.0);
+        for w in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(g.speedup_for(w), 1.0, "{w}");
+        }
+        let none = VelocityGenerator::new(GeneratorParams {
+            max_speedup: 1.0,
+            ..GeneratorParams::default()
+        });
+        assert_eq!(none.speedup_for(3000.0), 1.0);
+    }
+
+    #[test]
     fn literal_per_cycle_reading_is_barely_damped() {
         // Eq. (6) with k = one 1 ms servo cycle: z^2 - (2 - a) z + (1 - a c2), a = T c1.
         let (t, c1, c2) = (1e-3, 40.0, 0.5);

@@ -323,6 +323,40 @@ fn shipped_config_file_is_the_defaults() {
 /// where it must be positive, or beyond its documented range is refused at start, naming the
 /// file, the dotted key and the reason.
 #[test]
+fn a_speedup_below_one_or_absurd_names_its_key() {
+    for (text, key, why) in [
+        ("[generator]\nmax_speedup = 0.5\n", "generator.max_speedup", "outside [1, 10]"),
+        ("[generator]\nmax_speedup = nan\n", "generator.max_speedup", "not finite"),
+        ("[generator]\nmax_speedup = 11.0\n", "generator.max_speedup", "outside [1, 10]"),
+        (
+            "[generator]\nspeedup_separation = 0.0\n",
+            "generator.speedup_separation",
+            "outside [1, 1000]",
+        ),
+        (
+            "[generator]\nspeedup_separation = inf\n",
+            "generator.speedup_separation",
+            "not finite",
+        ),
+    ] {
+        match load(text).unwrap_err() {
+            ConfigError::Invalid {
+                file,
+                key: k,
+                reason,
+            } => {
+                assert_eq!((file.as_str(), k.as_str()), ("d.toml", key), "{reason}");
+                assert!(reason.contains(why), "{text}: {reason}");
+            }
+            other => panic!("{text}: {other}"),
+        }
+    }
+    let ok = load("[generator]\nmax_speedup = 1.0\nspeedup_separation = 20.0\n").unwrap();
+    assert_eq!(ok.generator.max_speedup, 1.0);
+    assert_eq!(ok.generator.speedup_separation, 20.0);
+}
+
+#[test]
 fn non_finite_and_absurd_estimator_settings_name_file_key_and_reason() {
     // (key, values refused, the reason's words). TOML writes non-finite floats as nan / inf.
     let cases: &[(&str, &[&str], &str)] = &[
@@ -342,6 +376,12 @@ fn non_finite_and_absurd_estimator_settings_name_file_key_and_reason() {
         (
             "process_noise",
             &["0.0", "-1e-5", "1e7"],
+            "must be > 0 and <= 1000000",
+        ),
+        ("max_process_noise", &["nan", "inf"], "not finite"),
+        (
+            "max_process_noise",
+            &["0.0", "-0.1", "1e7"],
             "must be > 0 and <= 1000000",
         ),
         ("input_uncertainty", &["nan", "inf"], "not finite"),

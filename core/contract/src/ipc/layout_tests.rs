@@ -91,7 +91,7 @@ pub(super) fn layouts() -> Vec<Layout> {
             rejected_by_reason, bridging, hand_source, unit_scale, hand_state_age_us, hand_states,
             hand_rejected_by_reason, dr_drift, feature_drift, drift_flags, extrapolating,
             adapt_correction, adapt_gain, adapt_updates, adapt_refused, weights_fingerprint,
-            adapt_state, reserved7, iox_files, iox_bytes, iox_segments, iox_segment_bytes,
+            adapt_state, loop_speedup_milli, iox_files, iox_bytes, iox_segments, iox_segment_bytes,
             iox_leftovers_removed, iox_dead_nodes_removed),
         layout!(HandState, true; seq, vel_time_ns, pos_time_ns, vel, pos, valid, reserved),
         layout!(Response, true; result, reserved, status),

@@ -123,8 +123,11 @@ pub struct Status {
     pub weights_fingerprint: u64,
     /// `network-adaptive`: an [`adapt_state`](crate::ipc::adapt_state) value (0 for another controller).
     pub adapt_state: u32,
-    /// Zero; reserved.
-    pub reserved7: u32,
+    /// The loop's speed-up in force over the configured PI gains, × 1000 (`generator.max_speedup`,
+    /// docs/method.md §3, "The loop's bandwidth"): 1000 = the configured gains, 2000 = twice
+    /// their bandwidth; 0 when not tracking, or from a daemon of contract 9 or older (a
+    /// reserved 0 there).
+    pub loop_speedup_milli: u32,
     // --- contract 7: the iceoryx2 housekeeping ---
     /// iceoryx2 files of this instance (under its root with its prefix, plus its shared-memory
     /// files), as the daemon's housekeeping last counted them (about once a second).

@@ -38,8 +38,10 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, HandState, Status, Tick, C
 /// ("no hand state read"), and a replay of it falls back to matching hand states by time.
 /// Version 9 changed no recorded layout either: it named `FeatureSample`'s last (reserved, 0)
 /// `u32` `link_latency_ns`, so a recording of 8 reads with it 0 ("not bridged"), which it was;
-/// its other change, a sixth histogram in the latency reports, is not recorded.
-pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7, 8, 9];
+/// its other change, a sixth histogram in the latency reports, is not recorded. Version 10
+/// changed no layout: it named `Status`'s `reserved7` (0) `loop_speedup_milli`, so a recording
+/// of 9 reads with it 0 ("not reported").
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7, 8, 9, 10];
 
 /// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
 pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us);
@@ -320,7 +322,7 @@ le_struct!(Status {
     adapt_refused,
     weights_fingerprint,
     adapt_state,
-    reserved7,
+    loop_speedup_milli,
     iox_files,
     iox_bytes,
     iox_segments,

@@ -76,7 +76,7 @@ fn items() -> Vec<Item> {
         adapt_refused: 1,
         weights_fingerprint: 0xdead_beef,
         adapt_state: 1,
-        reserved7: 0,
+        loop_speedup_milli: 0,
         iox_files: 50,
         iox_bytes: 51,
         iox_segments: 52,

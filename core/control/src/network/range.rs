@@ -288,6 +288,25 @@ mod tests {
     }
 
     #[test]
+    fn a_plan_beyond_the_trained_accelerations_is_scaled_into_them() {
+        let mut m = linear();
+        assert_eq!(m.accel_scale([0.0, 0.0, 0.15], [5.0; 3]), 1.0, "no range");
+        m.range = Some(unit_box());
+        let s = [0.0, 0.0, 0.15];
+        assert_eq!(m.accel_scale(s, [0.5, -0.9, 0.2]), 1.0, "inside");
+        // Δu = 4 is 4× beyond its bound 1; Δv = −2 twice: the whole vector is scaled by 1/4.
+        assert_eq!(m.accel_scale(s, [4.0, -2.0, 0.0]), 0.25);
+        // At twice the box's depth the network sees ΔV · (2, 2, 4) after the depth scaling.
+        assert_eq!(m.accel_scale([0.0, 0.0, 0.05], [0.0, 0.0, 0.2]), 1.0);
+        assert_eq!(m.accel_scale([0.0, 0.0, 0.05], [0.0, 0.0, 0.5]), 0.5);
+        // An axis whose trained interval does not contain 0 cannot be reached by scaling.
+        let mut r = unit_box();
+        r.min[6] = 0.5;
+        m.range = Some(r);
+        assert_eq!(m.accel_scale(s, [0.1, 0.0, 0.0]), 1.0);
+    }
+
+    #[test]
     fn extrapolation_names() {
         for e in [
             Extrapolation::Off,

@@ -300,3 +300,16 @@ fn no_noise_sample_spans_inputs_the_filter_was_not_told() {
     let n = f.noise();
     assert!(n.iter().all(|&x| x <= 1e-7), "{n:?}");
 }
+
+#[test]
+fn the_bandwidth_and_the_process_noise_for_it_are_inverse() {
+    let f = FeatureFilter::new(params(1e-7, false));
+    let w = f.bandwidth(1e-5, 0.01);
+    // (1e-5 / (1e-14 · 0.01))^(1/6) = 10^(11/6).
+    assert!((w - 10f64.powf(11.0 / 6.0)).abs() < 1e-9 * w, "{w}");
+    let q = f.process_noise_for(w, 0.01);
+    assert!((q - 1e-5).abs() < 1e-12 * 1e-5 * 1e3, "{q}");
+    assert_eq!(f.bandwidth(0.0, 0.01), 0.0);
+    assert_eq!(f.bandwidth(1e-5, 0.0), 0.0);
+    assert!((f.disturbance_time_constant(0.01) * w - 1.0).abs() < 1e-9);
+}
