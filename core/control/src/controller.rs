@@ -643,7 +643,7 @@ impl<M: InverseMapping> Controller<M> {
         let w_max = self.filter.bandwidth(self.p.estimator.max_process_noise, t);
         let reach = 1.0 / (1.0 / w_max + latency);
         let alpha = (reach / (g.speedup_separation * w0)).min(g.max_speedup);
-        if !(alpha > 1.0) {
+        if alpha.is_nan() || alpha <= 1.0 {
             return (1.0, q0);
         }
         let need = 1.0 / (1.0 / (g.speedup_separation * alpha * w0) - latency);
@@ -651,7 +651,10 @@ impl<M: InverseMapping> Controller<M> {
         if !(q.is_finite() && need > 0.0) {
             return (1.0, q0);
         }
-        (alpha, q.clamp(q0, self.p.estimator.max_process_noise.max(q0)))
+        (
+            alpha,
+            q.clamp(q0, self.p.estimator.max_process_noise.max(q0)),
+        )
     }
 
     fn disturbance_time_constant(&self) -> Option<f64> {

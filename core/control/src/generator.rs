@@ -352,7 +352,11 @@ mod tests {
         for i in 0..3 {
             // ω = 20 rad/s, still critically damped: A' = −ω² e − 2ω V.
             let pd = -400.0 * e[i] - 40.0 * v[i];
-            assert!((p.accel[i] - pd).abs() < 1e-12, "{} against {pd}", p.accel[i]);
+            assert!(
+                (p.accel[i] - pd).abs() < 1e-12,
+                "{} against {pd}",
+                p.accel[i]
+            );
         }
         // Clamped to [1, max_speedup]; a non-finite request keeps the configured gains.
         g.set_speedup(5.0);

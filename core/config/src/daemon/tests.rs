@@ -325,9 +325,21 @@ fn shipped_config_file_is_the_defaults() {
 #[test]
 fn a_speedup_below_one_or_absurd_names_its_key() {
     for (text, key, why) in [
-        ("[generator]\nmax_speedup = 0.5\n", "generator.max_speedup", "outside [1, 10]"),
-        ("[generator]\nmax_speedup = nan\n", "generator.max_speedup", "not finite"),
-        ("[generator]\nmax_speedup = 11.0\n", "generator.max_speedup", "outside [1, 10]"),
+        (
+            "[generator]\nmax_speedup = 0.5\n",
+            "generator.max_speedup",
+            "outside [1, 10]",
+        ),
+        (
+            "[generator]\nmax_speedup = nan\n",
+            "generator.max_speedup",
+            "not finite",
+        ),
+        (
+            "[generator]\nmax_speedup = 11.0\n",
+            "generator.max_speedup",
+            "outside [1, 10]",
+        ),
         (
             "[generator]\nspeedup_separation = 0.0\n",
             "generator.speedup_separation",
