@@ -16,15 +16,26 @@ fn rms(m: &serde_json::Value) -> f64 {
 }
 
 /// Mount roll −20°, pitch 40° and a 0.15 m stick (trained: roll 30°, pitch 20°, 0.1 m), Fig.
-/// 5(b)'s motion. Measured (lockstep, deterministic): RMS network 1.8e-2 (it never settles),
-/// network-adaptive 5.61e-5, calibrated 4.57e-5.
+/// 5(b)'s motion. Measured (lockstep, deterministic): RMS network 1.57e-3 (1.8e-2 before the
+/// acceleration box of session 10), network-adaptive 5.61e-5, calibrated 4.57e-5 at the
+/// configured gains. The adaptive network keeps the configured gains (it learns online, so the
+/// loop is not sped up for it, docs/method.md §3 "The loop's bandwidth"); the calibrated
+/// yardstick is run at the same gains (`max_speedup = 1`). Sped up, it reaches 3.24e-5
+/// (docs/results.md, "Generalisation").
 #[test]
 fn lockstep_unseen_mount_and_stick_adaptive_beats_the_network() {
     let inst = Instance::new("adapt-ls");
     let file = "scenarios/generalisation/both-roll-20-pitch40-stick0.15.toml";
     let net = lockstep(&inst, file, "network");
     let ad = lockstep(&inst, file, "network-adaptive");
-    let cal = lockstep(&inst, file, "jacobian-oracle");
+    let same_gains = inst.dir.join("same-gains.toml");
+    let text = std::fs::read_to_string(handeye_tests::repo_root().join(file)).unwrap();
+    std::fs::write(
+        &same_gains,
+        format!("{text}\n[daemon.generator]\nmax_speedup = 1.0\n"),
+    )
+    .unwrap();
+    let cal = lockstep(&inst, &same_gains.display().to_string(), "jacobian-oracle");
     let (n, a, c) = (rms(&net), rms(&ad), rms(&cal));
     assert!(a < 0.1 * n, "adaptive {a:e} against network {n:e}");
     assert!(a <= 1.5 * c, "adaptive {a:e} against calibrated {c:e}");
