@@ -23,16 +23,20 @@ pub enum Stream {
     GroundTruth,
     /// `status` (`Status`), daemon → observers.
     Status,
+    /// `plant_latency` (`PlantLatency`), plant → daemon: the plant's end-to-end histograms, so
+    /// that the daemon's report has `e2e` across hosts too.
+    PlantLatency,
 }
 
 impl Stream {
     /// Every stream.
-    pub const ALL: [Stream; 5] = [
+    pub const ALL: [Stream; 6] = [
         Stream::Features,
         Stream::Commands,
         Stream::HandState,
         Stream::GroundTruth,
         Stream::Status,
+        Stream::PlantLatency,
     ];
     /// The iceoryx2 service suffix (and the Zenoh key's last segment).
     pub fn suffix(self) -> &'static str {
@@ -42,6 +46,7 @@ impl Stream {
             Stream::HandState => service::HAND_STATE,
             Stream::GroundTruth => service::GROUND_TRUTH,
             Stream::Status => service::STATUS,
+            Stream::PlantLatency => service::PLANT_LATENCY,
         }
     }
 }
@@ -485,7 +490,7 @@ impl BridgeConfig {
              [bridge]\n\
              # Name in the status key and the logs.\n\
              name = {}\n\
-             # Streams: features, commands, hand_state, ground_truth, status.\n\
+             # Streams: features, commands, hand_state, ground_truth, status, plant_latency.\n\
              # Local streams published on Zenoh.\n\
              export_streams = {}\n\
              # Zenoh streams published locally.\n\

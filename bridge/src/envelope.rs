@@ -28,8 +28,8 @@
 //! | 32 + n | payload: the wire struct's bytes | `u8[size]` |
 
 use handeye_contract::ipc::{
-    Command, FeatureSample, GroundTruth, HandState, ReportRequest, ReportResponse, ReportScope,
-    Request, Response, Status, CONTRACT_VERSION,
+    Command, FeatureSample, GroundTruth, HandState, PlantLatency, ReportRequest, ReportResponse,
+    ReportScope, Request, Response, Status, CONTRACT_VERSION,
 };
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -230,6 +230,19 @@ unsafe impl Wire for ReportResponse {
             map(&mut s.start_time_ns, f);
             map(&mut s.end_time_ns, f);
         }
+    }
+}
+
+unsafe impl Wire for PlantLatency {
+    fn finite(&self) -> bool {
+        // No floats. The histogram's bytes are durations in the plant's clock (capture to
+        // command receipt, both plant time), so they cross unchanged; a `len` beyond the blob
+        // is the daemon's to refuse, as from a local plant.
+        true
+    }
+    fn map_times(&mut self, f: &dyn Fn(u64) -> u64) {
+        map(&mut self.start_time_ns, f);
+        map(&mut self.end_time_ns, f);
     }
 }
 
@@ -533,6 +546,19 @@ mod tests {
         };
         h.map_times(&|t| t - 3);
         assert_eq!((h.vel_time_ns, h.pos_time_ns), (7, 17));
+        // The plant's end-to-end report: its interval is mapped, its histogram (durations) is
+        // not touched.
+        let mut p = PlantLatency {
+            start_time_ns: 100,
+            end_time_ns: 200,
+            len: 3,
+            ..Default::default()
+        };
+        p.data[..3].copy_from_slice(&[1, 2, 3]);
+        let before = p;
+        p.map_times(&|t| t + 7);
+        assert_eq!((p.start_time_ns, p.end_time_ns), (107, 207));
+        assert_eq!((p.len, p.data), (before.len, before.data));
     }
 
     #[test]
@@ -542,6 +568,16 @@ mod tests {
             encode(&v, 1, 2, &mut buf);
             assert_eq!(decode::<T>(&buf).unwrap().0, v, "{}", type_name::<T>());
         }
+        let mut p = PlantLatency {
+            seq: 4,
+            start_time_ns: 10,
+            end_time_ns: 20,
+            count: 5,
+            len: 2,
+            ..Default::default()
+        };
+        p.data[..2].copy_from_slice(&[0x1c, 0x84]);
+        rt(p);
         rt(Command {
             seq: 9,
             accel: [0.5, -0.5, 0.25],

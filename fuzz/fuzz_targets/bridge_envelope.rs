@@ -10,8 +10,8 @@
 
 use handeye_bridge::envelope::{decode, encode, DropReason, Wire};
 use handeye_contract::ipc::{
-    Command, FeatureSample, GroundTruth, HandState, ReportRequest, ReportResponse, Request,
-    Response, Status,
+    Command, FeatureSample, GroundTruth, HandState, PlantLatency, ReportRequest, ReportResponse,
+    Request, Response, Status,
 };
 use libfuzzer_sys::fuzz_target;
 
@@ -61,7 +61,7 @@ fuzz_target!(|data: &[u8]| {
     let Some((&pick, rest)) = data.split_first() else {
         return;
     };
-    match pick % 9 {
+    match pick % 10 {
         0 => check::<FeatureSample>(rest),
         1 => check::<Command>(rest),
         2 => check::<HandState>(rest),
@@ -70,6 +70,7 @@ fuzz_target!(|data: &[u8]| {
         5 => check::<Request>(rest),
         6 => check::<Response>(rest),
         7 => check::<ReportRequest>(rest),
-        _ => check::<ReportResponse>(rest),
+        8 => check::<ReportResponse>(rest),
+        _ => check::<PlantLatency>(rest),
     }
 });

@@ -16,11 +16,14 @@ use crate::stats::{Flow, Stats};
 use anyhow::{Context, Result};
 use handeye_contract::clock::monotonic_ns;
 use handeye_contract::ipc::{
-    self, qos, Command, FeatureSample, GroundTruth, HandState, IoxService, Status,
+    self, qos, Command, FeatureSample, GroundTruth, HandState, IoxService, IpcError, IpcSettings,
+    PlantLatency, Status,
 };
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
@@ -53,6 +56,10 @@ macro_rules! with_type {
                 type $t = Status;
                 $body
             }
+            Stream::PlantLatency => {
+                type $t = PlantLatency;
+                $body
+            }
         }
     };
 }
@@ -60,7 +67,42 @@ macro_rules! with_type {
 fn priority(s: Stream) -> Priority {
     match s {
         Stream::Features | Stream::Commands | Stream::HandState => Priority::RealTime,
-        Stream::GroundTruth | Stream::Status => Priority::Data,
+        Stream::GroundTruth | Stream::Status | Stream::PlantLatency => Priority::Data,
+    }
+}
+
+/// A stream's type as the bridge carries it: how its service is opened with the contract's QoS
+/// (the latest-value streams by [`ipc::open_stream`]; `plant_latency`, whose samples are 16 KiB,
+/// by [`ipc::open_latency_stream`]) and the buffer of the exporting bridge's subscriber.
+trait Carried: Wire + Send {
+    /// The exporting bridge's subscriber buffer (the service must offer it).
+    const EXPORT_BUFFER: usize = qos::OBSERVER_BUFFER;
+    /// Opens (or creates) the service; `buffer` is the largest subscriber buffer needed.
+    fn open(
+        node: &Node<IoxService>,
+        st: &IpcSettings,
+        suffix: &str,
+        buffer: usize,
+    ) -> Result<PortFactory<IoxService, Self, ()>, IpcError> {
+        ipc::open_stream::<Self>(node, st, suffix, buffer)
+    }
+}
+
+impl Carried for FeatureSample {}
+impl Carried for Command {}
+impl Carried for HandState {}
+impl Carried for GroundTruth {}
+impl Carried for Status {}
+
+impl Carried for PlantLatency {
+    const EXPORT_BUFFER: usize = qos::LATENCY_BUFFER;
+    fn open(
+        node: &Node<IoxService>,
+        st: &IpcSettings,
+        _suffix: &str,
+        _buffer: usize,
+    ) -> Result<PortFactory<IoxService, Self, ()>, IpcError> {
+        ipc::open_latency_stream(node, st)
     }
 }
 
@@ -119,13 +161,18 @@ impl<T: Wire> Import for ImportStream<T> {
     }
 }
 
-/// The local side of an exported stream: a subscriber with the observer buffer.
-fn export<T: Wire>(suffix: &'static str, out: Outbound, flow: Arc<Flow>) -> Build<Box<dyn Export>> {
+/// The local side of an exported stream: a subscriber with the observer buffer (the latency
+/// stream's for `plant_latency`).
+fn export<T: Carried>(
+    suffix: &'static str,
+    out: Outbound,
+    flow: Arc<Flow>,
+) -> Build<Box<dyn Export>> {
     Box::new(move |node, st| {
-        let svc = ipc::open_stream::<T>(node, st, suffix, qos::OBSERVER_BUFFER)?;
+        let svc = T::open(node, st, suffix, T::EXPORT_BUFFER)?;
         let sub = svc
             .subscriber_builder()
-            .buffer_size(qos::OBSERVER_BUFFER)
+            .buffer_size(T::EXPORT_BUFFER)
             .create()
             .with_context(|| format!("subscribing to {}", st.service_name(suffix)))?;
         Ok(Box::new(ExportStream {
@@ -139,7 +186,7 @@ fn export<T: Wire>(suffix: &'static str, out: Outbound, flow: Arc<Flow>) -> Buil
 
 /// An imported stream: the Zenoh subscriber (returned, to be kept) and the local side, a
 /// publisher (and the `frame_event` notifier when `notify`).
-fn import<T: Wire + Send>(
+fn import<T: Carried>(
     w: &Wiring,
     suffix: &'static str,
     key: String,
@@ -150,7 +197,7 @@ fn import<T: Wire + Send>(
     let sub = subscribe::<T>(w, key, inq.clone(), flow.clone())?;
     let stats = w.stats.clone();
     let build: Build<Box<dyn Import>> = Box::new(move |node, st| {
-        let svc = ipc::open_stream::<T>(node, st, suffix, qos::LATEST_BUFFER)?;
+        let svc = T::open(node, st, suffix, qos::LATEST_BUFFER)?;
         let publ = svc
             .publisher_builder()
             .create()

@@ -288,7 +288,7 @@ fn bridge_configs(out: &Path, key_prefix: &str, listen: u16, connect: u16) -> (S
         conf(
             "plant-host",
             format!("listen = [\"tcp/127.0.0.1:{listen}\"]"),
-            "\"features\", \"hand_state\", \"ground_truth\"",
+            "\"features\", \"hand_state\", \"ground_truth\", \"plant_latency\"",
             "\"commands\", \"status\"",
             "import_services = [\"control\", \"report\"]",
         ),
@@ -296,7 +296,7 @@ fn bridge_configs(out: &Path, key_prefix: &str, listen: u16, connect: u16) -> (S
             "daemon-host",
             format!("connect = [\"tcp/127.0.0.1:{connect}\"]"),
             "\"commands\", \"status\"",
-            "\"features\", \"hand_state\", \"ground_truth\"",
+            "\"features\", \"hand_state\", \"ground_truth\", \"plant_latency\"",
             "export_services = [\"control\", \"report\"]",
         ),
     )

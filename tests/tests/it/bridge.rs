@@ -48,7 +48,7 @@ impl Pair {
         let cfg = format!(
             "[zenoh]\nkey_prefix = \"{}\"\nlisten = [\"tcp/127.0.0.1:{}\"]\n\
              [bridge]\nname = \"plant-host\"\n\
-             export_streams = [\"features\", \"hand_state\", \"ground_truth\"]\n\
+             export_streams = [\"features\", \"hand_state\", \"ground_truth\", \"plant_latency\"]\n\
              import_streams = [\"commands\", \"status\"]\n\
              import_services = [\"control\", \"report\"]\n\
              status_file = \"{}\"\nstatus_interval_ms = 200\n",
@@ -70,7 +70,7 @@ impl Pair {
             "[zenoh]\nkey_prefix = \"{}\"\nconnect = [\"tcp/127.0.0.1:{}\"]\n\
              [bridge]\nname = \"daemon-host\"\n\
              export_streams = [\"commands\", \"status\"]\n\
-             import_streams = [\"features\", \"hand_state\", \"ground_truth\"]\n\
+             import_streams = [\"features\", \"hand_state\", \"ground_truth\", \"plant_latency\"]\n\
              export_services = [\"control\", \"report\"]\n\
              status_file = \"{}\"\nstatus_interval_ms = 200\n",
             self.key_prefix,
@@ -202,6 +202,15 @@ fn the_demo_converges_across_two_instances_and_survives_a_bridge_restart() {
         link["p50"].as_u64().unwrap() > 0
             && link["p50"].as_u64().unwrap() < age["p50"].as_u64().unwrap(),
         "link {link}, feature_age {age}"
+    );
+    // The plant's end-to-end histogram crosses too (`plant_latency`): the daemon's report has
+    // `e2e` from the plant on the other instance, in the plant's clock (capture to command
+    // receipt; the command's capture stamp mapped there and back).
+    let e2e = &h["e2e"];
+    assert!(e2e["count"].as_u64().unwrap() > 100, "{r}");
+    assert!(
+        e2e["p50"].as_u64().unwrap() > link["p50"].as_u64().unwrap(),
+        "e2e {e2e}, link {link}"
     );
     let out = p.plant_host.ctl(&["report"]);
     let text = String::from_utf8_lossy(&out.stdout);
