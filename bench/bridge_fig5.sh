@@ -6,8 +6,10 @@
 #   local    - plant and daemon on one iceoryx2 instance (no bridge);
 #   bridged  - `--bridge`: the daemon on an instance of its own, joined to the plant's by two
 #              handeye-bridge processes over Zenoh TCP on loopback;
-#   delayed  - as bridged, with a DELAY_MS (10) ms delay line each way between the bridges
-#              (bench/delay_proxy.py; this kernel has no netem for `tc qdisc ... delay`).
+#   delayed  - as bridged, with a delay line each way between the bridges, once per delay of
+#              DELAYS_MS (default DELAY_MS, 10 ms; bench/delay_proxy.py; this kernel has no
+#              netem for `tc qdisc ... delay`). DELAYS_MS="0 5 20" sweeps the delay; 0 runs the
+#              proxy without a delay (its own cost).
 # Per run: the tracking RMS from the motion onset (scenario metrics), the daemon's feature age
 # and the link's share of it (`handeyectl report`'s feature_age and link histograms, p50/p99),
 # the plant's end-to-end latency (e2e), deadline misses, the bridges' one-way clock estimate and
@@ -15,7 +17,7 @@
 #
 #   bench/bridge_fig5.sh            # REPS=2 CASES="5a 5b" MODES="local bridged delayed"
 #
-# Environment: REPS, CASES, MODES, DELAY_MS, CONTROLLER (network); TARGET_DIR, NO_BUILD
+# Environment: REPS, CASES, MODES, DELAY_MS, DELAYS_MS, CONTROLLER (network); TARGET_DIR, NO_BUILD
 # (bench/lib.sh). Prints a Markdown table; the runs' outputs stay in OUT (default a temporary
 # directory, removed at exit).
 set -euo pipefail
@@ -25,6 +27,7 @@ REPS=${REPS:-2}
 CASES=${CASES:-5a 5b}
 MODES=${MODES:-local bridged delayed}
 DELAY_MS=${DELAY_MS:-10}
+DELAYS_MS=${DELAYS_MS:-$DELAY_MS}
 CONTROLLER=${CONTROLLER:-network}
 OUT=${OUT:-$bench_work/runs}
 bench_machine
@@ -38,8 +41,17 @@ rows="$OUT/rows.tsv"
 : >"$rows"
 for rep in $(seq 1 "$REPS"); do
     for case in $CASES; do
+        runs=()
         for mode in $MODES; do
-            dir="$OUT/$case-$mode-$rep"
+            if [ "$mode" = delayed ]; then
+                for d in $DELAYS_MS; do runs+=("delayed:$d"); done
+            else
+                runs+=("$mode:0")
+            fi
+        done
+        for run in "${runs[@]}"; do
+            mode=${run%%:*}; delay=${run#*:}
+            dir="$OUT/$case-$mode-$delay-$rep"
             args=()
             proxy=""
             case $mode in
@@ -47,7 +59,7 @@ for rep in $(seq 1 "$REPS"); do
                 bridged) args=(--bridge) ;;
                 delayed)
                     listen=$(free_port); front=$(free_port)
-                    python3 bench/delay_proxy.py "$front" "$listen" "$DELAY_MS" >"$OUT/proxy.out" 2>&1 &
+                    python3 bench/delay_proxy.py "$front" "$listen" "$delay" >"$OUT/proxy.out" 2>&1 &
                     proxy=$!; bench_pids+=("$proxy")
                     for _ in $(seq 1 50); do grep -q ready "$OUT/proxy.out" 2>/dev/null && break; sleep 0.1; done
                     args=(--bridge --bridge-listen-port "$listen" --bridge-connect-port "$front") ;;
@@ -58,20 +70,20 @@ for rep in $(seq 1 "$REPS"); do
                 --out "$dir" "${args[@]}" >"$dir.log" 2>&1 || { echo "run $case $mode $rep failed:" >&2; tail -5 "$dir.log" >&2; }
             l1=$(load1)
             if [ -n "$proxy" ]; then kill -TERM "$proxy" 2>/dev/null || true; wait "$proxy" 2>/dev/null || true; fi
-            printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$case" "$mode" "$rep" "$l0" "$l1" "$dir" >>"$rows"
+            printf '%s\t%s\t%s\t%s\t%s\t%s\t%s\n' "$case" "$mode" "$rep" "$l0" "$l1" "$dir" "$delay" >>"$rows"
         done
     done
 done
-python3 - "$rows" "$DELAY_MS" <<'PY'
+python3 - "$rows" <<'PY'
 import json, sys
-rows, delay = sys.argv[1], sys.argv[2]
+rows = sys.argv[1]
 def us(h, k):
     v = h.get(k)
     return "–" if v in (None, 0) and h.get("count", 0) == 0 else f"{v / 1000:.0f}"
 print(f"| Case | Set-up | Rep | Load (before → after) | RMS | Deadline misses | feature_age p50 / p99 [µs] | link p50 / p99 [µs] | e2e p50 / p99 [µs] | Bridge one-way (clock) [µs] |")
 print("|---|---|---|---|---|---|---|---|---|---|")
 for line in open(rows):
-    case, mode, rep, l0, l1, d = line.rstrip("\n").split("\t")
+    case, mode, rep, l0, l1, d, delay = line.rstrip("\n").split("\t")
     label = {"local": "local (no bridge)", "bridged": "bridged, loopback",
              "delayed": f"bridged, +{delay} ms each way"}[mode]
     try:

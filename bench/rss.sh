@@ -8,7 +8,8 @@
 #
 # --unlocked runs with rt.lock_memory = false: the RSS of each thread stack is then the part
 # that was actually touched (the stack high-water mark), which is how the stack sizes in
-# daemon/src/rt.rs were chosen. Binaries come from $TARGET_DIR/release (default: target;
+# daemon/src/rt.rs were chosen. RSS_CONFIG (TOML lines) is added to the daemon's config, e.g.
+# RSS_CONFIG=$'[rt]\nretain_heap = false' (with --unlocked, give [rt] keys as lines only). Binaries come from $TARGET_DIR/release (default: target;
 # built with cargo unless NO_BUILD=1). Needs root or CAP_IPC_LOCK for the locked figure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,6 +33,7 @@ prefix="rss-$$/"
 root="$work/iox"
 mkdir -p "$root"
 if [ "$unlocked" = 1 ]; then printf '[rt]\nlock_memory = false\n' >"$work/handeyed.toml"; else : >"$work/handeyed.toml"; fi
+[ -z "${RSS_CONFIG:-}" ] || printf '%s\n' "$RSS_CONFIG" >>"$work/handeyed.toml"
 pids=()
 cleanup() {
     for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
