@@ -206,10 +206,22 @@ fn events(a: IpcSettings, b: IpcSettings, n: usize) {
     use iceoryx2::prelude::EventId;
     let na = a.node("bench-ev-ping").unwrap();
     let nb = b.node("bench-ev-pong").unwrap();
-    let ping = event_service(&na, &a, "ping_event").notifier_builder().create().unwrap();
-    let pong_l = event_service(&na, &a, "pong_event").listener_builder().create().unwrap();
-    let ping_l = event_service(&nb, &b, "ping_event").listener_builder().create().unwrap();
-    let pong = event_service(&nb, &b, "pong_event").notifier_builder().create().unwrap();
+    let ping = event_service(&na, &a, "ping_event")
+        .notifier_builder()
+        .create()
+        .unwrap();
+    let pong_l = event_service(&na, &a, "pong_event")
+        .listener_builder()
+        .create()
+        .unwrap();
+    let ping_l = event_service(&nb, &b, "ping_event")
+        .listener_builder()
+        .create()
+        .unwrap();
+    let pong = event_service(&nb, &b, "pong_event")
+        .notifier_builder()
+        .create()
+        .unwrap();
     std::thread::sleep(Duration::from_secs(2));
     let (mut rtt, mut lost) = (Vec::with_capacity(n), 0);
     for i in 1..=n {
@@ -274,11 +286,9 @@ fn request_response(a: IpcSettings, b: IpcSettings) {
     let mut services = Vec::new();
     let cfg = b.iceoryx2_config().unwrap();
     let _ = ipc::IoxService::list(&cfg, |s| {
-        services.push(format!(
-            "{} ({:?})",
-            s.static_details.name(),
-            s.static_details.messaging_pattern()
-        ));
+        let pattern = format!("{:?}", s.static_details.messaging_pattern());
+        let pattern = pattern.split('(').next().unwrap_or_default().to_string();
+        services.push(format!("{} ({pattern})", s.static_details.name()));
         iceoryx2::prelude::CallbackProgression::Continue
     });
     services.sort();
