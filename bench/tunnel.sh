@@ -71,7 +71,13 @@ for wake in "${wakes[@]}"; do
     sleep 1
     for p in "${pids[@]}"; do kill -0 "$p" 2>/dev/null || { echo "tunnel $p exited:"; cat "$bench_work"/tun$k-*/tunnel.log; }; done
     PINGPONG_NOTIFY=$notify "$PP" bridged "$prefix" "$bench_work/tun$k-a/iox" "$prefix" "$bench_work/tun$k-b/iox" "$N" || echo "pub-sub ping-pong failed"
-    "$PP" events "$prefix" "$bench_work/tun$k-a/iox" "$bench_work/tun$k-b/iox" "$N" || echo "event ping-pong failed"
+    if [ $notify = 1 ] && [[ "$opts" != *--poll* ]]; then
+        # Woken only by the listener and the peer: a local event on another service wakes
+        # nothing, so every event would wait for the 1 s time-out.
+        echo '{"what":"events","skipped":"no poll: a local ping_event does not wake the tunnel"}'
+    else
+        "$PP" events "$prefix" "$bench_work/tun$k-a/iox" "$bench_work/tun$k-b/iox" "$N" || echo "event ping-pong failed"
+    fi
     "$PP" rr "$prefix" "$bench_work/tun$k-a/iox" "$bench_work/tun$k-b/iox" || echo "request-response check failed"
     for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; wait "$p" 2>/dev/null || true; done
     echo "## tunnel logs (last lines)"

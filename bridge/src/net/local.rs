@@ -35,14 +35,20 @@ pub(super) trait Offer {
 
 /// Builds one port on the local thread's node (closures: the ports are made where they live).
 pub(super) type Build<P> = Box<dyn FnOnce(&Node<IoxService>, &IpcSettings) -> Result<P> + Send>;
+/// The builder of an exported stream's local side.
+pub(super) type BuildExport = Build<Box<dyn Export>>;
+/// The builder of an imported stream's local side.
+pub(super) type BuildImport = Build<Box<dyn Import>>;
+/// The builder of a bridged service's local side.
+pub(super) type BuildOffer = Build<Box<dyn Offer>>;
 
 /// What the local thread builds, in this order (the order of the poll, too).
 #[derive(Default)]
 pub(super) struct Plan {
-    pub exports: Vec<Build<Box<dyn Export>>>,
-    pub imports: Vec<Build<Box<dyn Import>>>,
+    pub exports: Vec<BuildExport>,
+    pub imports: Vec<BuildImport>,
     /// The imported services' servers first, then the exported services' clients.
-    pub offers: Vec<Build<Box<dyn Offer>>>,
+    pub offers: Vec<BuildOffer>,
 }
 
 /// What the local thread runs, built on that thread.

@@ -7,7 +7,7 @@
 //!   key, whose callbacks queue the query for the local thread; it forwards each through an
 //!   iceoryx2 client to the local daemon, one at a time, and replies to Zenoh.
 
-use super::local::{Build, Offer, Plan};
+use super::local::{BuildOffer, Offer, Plan};
 use super::{receive, Shedding, Wiring};
 use crate::config::{BridgeConfig, Rpc};
 use crate::envelope::{self, DropReason, Wire};
@@ -56,6 +56,9 @@ impl ReadOnly for ReportRequest {
     }
 }
 
+/// A request-response service's port factory.
+type RpcFactory<Req, Resp> = PortFactory<IoxService, Req, (), Resp, ()>;
+
 /// A bridged request-response service: its request and response types and how it is opened
 /// with the contract's QoS.
 trait RpcTypes {
@@ -65,7 +68,7 @@ trait RpcTypes {
     fn open(
         node: &Node<IoxService>,
         st: &IpcSettings,
-    ) -> Result<PortFactory<IoxService, Self::Req, (), Self::Resp, ()>, IpcError>;
+    ) -> Result<RpcFactory<Self::Req, Self::Resp>, IpcError>;
 }
 
 /// `control`.
@@ -79,7 +82,7 @@ impl RpcTypes for Control {
     fn open(
         node: &Node<IoxService>,
         st: &IpcSettings,
-    ) -> Result<PortFactory<IoxService, Request, (), Response, ()>, IpcError> {
+    ) -> Result<RpcFactory<Request, Response>, IpcError> {
         ipc::open_control(node, st)
     }
 }
@@ -90,7 +93,7 @@ impl RpcTypes for Report {
     fn open(
         node: &Node<IoxService>,
         st: &IpcSettings,
-    ) -> Result<PortFactory<IoxService, ReportRequest, (), ReportResponse, ()>, IpcError> {
+    ) -> Result<RpcFactory<ReportRequest, ReportResponse>, IpcError> {
         ipc::open_report(node, st, true)
     }
 }
@@ -278,7 +281,7 @@ fn offer<R: RpcTypes + 'static>(
     key: String,
     flow: Arc<Flow>,
     timeout: Duration,
-) -> Result<(Build<Box<dyn Offer>>, JoinHandle<()>)> {
+) -> Result<(BuildOffer, JoinHandle<()>)> {
     let to_worker = Arc::new(Shedding::new(w.depth));
     let from_worker = Arc::new(ArrayQueue::<(u64, R::Resp)>::new(w.depth));
     let (tw, fw, st, f, l, h, sess) = (
@@ -297,7 +300,7 @@ fn offer<R: RpcTypes + 'static>(
     let worker = handle.thread().clone();
     let read_only_key = Some(Arc::<str>::from(read_only_key(&key)));
     let timeout_ns = timeout.as_nanos() as u64;
-    let build: Build<Box<dyn Offer>> = Box::new(move |node, st| {
+    let build: BuildOffer = Box::new(move |node, st| {
         let server = R::open(node, st)?
             .server_builder()
             .create()
@@ -326,7 +329,7 @@ fn serve<R: RpcTypes + 'static>(
     flow: Arc<Flow>,
     suffix: &'static str,
     timeout_ns: u64,
-) -> Result<(Build<Box<dyn Offer>>, Vec<zenoh::query::Queryable<()>>)> {
+) -> Result<(BuildOffer, Vec<zenoh::query::Queryable<()>>)> {
     let q = Arc::new(Shedding::<(Query, R::Req)>::new(w.depth));
     let mut queryables = Vec::new();
     for (key, read_only) in [(key.clone(), false), (read_only_key(&key), true)] {
@@ -368,7 +371,7 @@ fn serve<R: RpcTypes + 'static>(
             .map_err(|e| anyhow::anyhow!("declaring the queryable on {key}: {e}"))?;
         queryables.push(qa);
     }
-    let build: Build<Box<dyn Offer>> = Box::new(move |node, st| {
+    let build: BuildOffer = Box::new(move |node, st| {
         let client = R::open(node, st)?
             .client_builder()
             .create()

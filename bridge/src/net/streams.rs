@@ -8,7 +8,7 @@
 //!   ([`super::receive`]) into an inbound queue; the local thread publishes it on iceoryx2 with
 //!   the link's latency recorded, and notifies `frame_event` after a feature sample when asked.
 
-use super::local::{Build, Export, Import, Plan};
+use super::local::{BuildExport, BuildImport, Export, Import, Plan};
 use super::{receive, Shedding, Wiring};
 use crate::config::{BridgeConfig, Stream};
 use crate::envelope::{self, Wire};
@@ -163,11 +163,7 @@ impl<T: Wire> Import for ImportStream<T> {
 
 /// The local side of an exported stream: a subscriber with the observer buffer (the latency
 /// stream's for `plant_latency`).
-fn export<T: Carried>(
-    suffix: &'static str,
-    out: Outbound,
-    flow: Arc<Flow>,
-) -> Build<Box<dyn Export>> {
+fn export<T: Carried>(suffix: &'static str, out: Outbound, flow: Arc<Flow>) -> BuildExport {
     Box::new(move |node, st| {
         let svc = T::open(node, st, suffix, T::EXPORT_BUFFER)?;
         let sub = svc
@@ -192,11 +188,11 @@ fn import<T: Carried>(
     key: String,
     flow: Arc<Flow>,
     notify: bool,
-) -> Result<(Build<Box<dyn Import>>, zenoh::pubsub::Subscriber<()>)> {
+) -> Result<(BuildImport, zenoh::pubsub::Subscriber<()>)> {
     let inq: InboundQueue<T> = Arc::new(Shedding::new(w.depth));
     let sub = subscribe::<T>(w, key, inq.clone(), flow.clone())?;
     let stats = w.stats.clone();
-    let build: Build<Box<dyn Import>> = Box::new(move |node, st| {
+    let build: BuildImport = Box::new(move |node, st| {
         let svc = T::open(node, st, suffix, qos::LATEST_BUFFER)?;
         let publ = svc
             .publisher_builder()
