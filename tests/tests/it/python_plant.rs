@@ -398,7 +398,8 @@ const PIXEL_MEAN_BOUND: f64 = 1e-3;
 
 /// Samples the true feature error for `hold` from the plant's ground truth (one per frame);
 /// requires the daemon to track (not rest) throughout. Returns (mean, RMS, max), normalised,
-/// and the hand's mean velocity over the hold, m/s.
+/// and the hand's mean velocity over the hold less the object's over the same ground-truth
+/// samples, m/s (both from the plant's own stamps, so that a late plant step moves neither).
 fn true_error(
     inst: &Instance,
     obs: &handeye_tests::Observer,
@@ -427,7 +428,9 @@ fn true_error(
     let mean = errs.iter().sum::<f64>() / n;
     let rms = (errs.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
     let dt = (last.time_ns - first.time_ns) as f64 * 1e-9;
-    let vel = vec3::scale(vec3::sub(last.hand_pos, first.hand_pos), 1.0 / dt);
+    let hand = vec3::sub(last.hand_pos, first.hand_pos);
+    let object = vec3::sub(last.object_pos, first.object_pos);
+    let vel = vec3::scale(vec3::sub(hand, object), 1.0 / dt);
     (mean, rms, errs.iter().fold(0.0, |a: f64, &b| a.max(b)), vel)
 }
 
@@ -545,7 +548,7 @@ fn python_plant_in_pixels_collects_trains_and_tracks() {
         s["mode"] == "track" && s["regime"] == 3
     });
     std::thread::sleep(Duration::from_secs(2));
-    let (mean, rms, max, vel) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
+    let (mean, rms, max, rel) = true_error(&inst, &obs, &plant_cfg, target, Duration::from_secs(5));
     eprintln!(
         "python plant (pixels, 50 Hz, 0.5 px), constant velocity: true feature error over 5 s: \
          mean {mean:.2e} ({:.3} px), RMS {rms:.2e}, max {max:.2e}",
@@ -556,9 +559,13 @@ fn python_plant_in_pixels_collects_trains_and_tracks() {
         "constant velocity: mean true error {mean:e}"
     );
     // Over the hold the hand moves with the object (its velocity from frame to frame carries
-    // the noise-driven corrections).
-    let dv = vec3::norm(vec3::sub(vel, [0.01, -0.008, 0.005]));
-    assert!(dv < 1e-3, "the hand follows the object's velocity: {vel:?}");
+    // the noise-driven corrections): their mean velocities over the hold, from the same
+    // ground-truth samples, agree.
+    let dv = vec3::norm(rel);
+    assert!(
+        dv < 1e-3,
+        "the hand follows the object's velocity: hand − object {rel:?} m/s"
+    );
     stop(&mut inst, daemon, "handeyed");
     stop(&mut inst, plant, "the Python plant");
 
