@@ -142,11 +142,15 @@ impl Mlp {
 impl Mlp {
     /// The largest factor β in (0, 1] that brings the planned feature acceleration `dv` into the
     /// box of ΔV the network was trained on, as [`Mlp::evaluate`] would see it at `s` (after the
-    /// depth scaling of `mapping.extrapolation`). 1 without a range, inside the box, and on an
-    /// axis whose trained interval does not contain 0. Allocation-free.
+    /// depth scaling of `mapping.extrapolation`). 1 without a range, with `extrapolation = "off"`
+    /// (the paper's plain network), inside the box, and on an axis whose trained interval does
+    /// not contain 0. Allocation-free.
     #[inline]
     pub fn accel_scale(&self, s: [f64; 3], dv: [f64; 3]) -> f64 {
-        let Some(r) = self.range else {
+        let Some(r) = self
+            .range
+            .filter(|_| self.extrapolation != Extrapolation::Off)
+        else {
             return 1.0;
         };
         let mut d = [1.0; 3];
@@ -304,6 +308,13 @@ mod tests {
         r.min[6] = 0.5;
         m.range = Some(r);
         assert_eq!(m.accel_scale(s, [0.1, 0.0, 0.0]), 1.0);
+        m.range = Some(unit_box());
+        m.set_extrapolation(Extrapolation::Off);
+        assert_eq!(
+            m.accel_scale(s, [4.0, -2.0, 0.0]),
+            1.0,
+            "the paper's plain network"
+        );
     }
 
     #[test]
