@@ -378,7 +378,7 @@ fn python_plant_collects_trains_and_tracks() {
 /// on a short collect, whose box of trained accelerations is narrow, has its noise-driven plans
 /// scaled into that box (docs/method.md §3, "The loop's bandwidth"), and the hand then followed
 /// the object's velocity in depth less well: hand − object up to 1.2 mm/s against this test's
-/// 1 mm/s bound in 4 of 7 runs (session 10; 0 of 5 with "off"). Left open in wip/README.md.
+/// 1 mm/s bound in 3 of 5 runs (session 10; 0 of 5 without the box). Left open in wip/README.md.
 const PIXEL_DAEMON: &str = "[features]\nunit_scale = 800.0\ncamera_rate_hz = 50.0\n\
                             [mapping]\nextrapolation = \"off\"\n[estimator]\nnoise_xy = 6.25e-4\nnoise_z = 6.25e-4\n";
 
