@@ -322,6 +322,21 @@ fn shipped_config_file_is_the_defaults() {
 /// Issue 11, "Bad input": every estimator setting that is not finite, of the wrong sign, zero
 /// where it must be positive, or beyond its documented range is refused at start, naming the
 /// file, the dotted key and the reason.
+/// `text` is refused naming `d.toml`, `key` and a reason containing `why`.
+fn refused(text: &str, key: &str, why: &str) {
+    match load(text).unwrap_err() {
+        ConfigError::Invalid {
+            file,
+            key: k,
+            reason,
+        } => {
+            assert_eq!((file.as_str(), k.as_str()), ("d.toml", key), "{reason}");
+            assert!(reason.contains(why), "{text}: {reason}");
+        }
+        other => panic!("{text}: {other}"),
+    }
+}
+
 #[test]
 fn a_speedup_below_one_or_absurd_names_its_key() {
     for (text, key, why) in [
@@ -351,17 +366,7 @@ fn a_speedup_below_one_or_absurd_names_its_key() {
             "not finite",
         ),
     ] {
-        match load(text).unwrap_err() {
-            ConfigError::Invalid {
-                file,
-                key: k,
-                reason,
-            } => {
-                assert_eq!((file.as_str(), k.as_str()), ("d.toml", key), "{reason}");
-                assert!(reason.contains(why), "{text}: {reason}");
-            }
-            other => panic!("{text}: {other}"),
-        }
+        refused(text, key, why);
     }
     let ok = load("[generator]\nmax_speedup = 1.0\nspeedup_separation = 20.0\n").unwrap();
     assert_eq!(ok.generator.max_speedup, 1.0);
@@ -441,17 +446,7 @@ fn non_finite_and_absurd_estimator_settings_name_file_key_and_reason() {
             "not above the prior noise",
         ),
     ] {
-        match load(text).unwrap_err() {
-            ConfigError::Invalid {
-                file,
-                key: k,
-                reason,
-            } => {
-                assert_eq!((file.as_str(), k.as_str()), ("d.toml", key), "{reason}");
-                assert!(reason.contains(why), "{text}: {reason}");
-            }
-            other => panic!("{text}: {other}"),
-        }
+        refused(text, key, why);
     }
     // A value of the wrong type is refused while parsing, with the key.
     let e = load("[estimator]\nnoise_xy = \"0.5 px\"\n")
@@ -606,17 +601,7 @@ fn a_stated_camera_the_daemon_cannot_serve_is_refused() {
             "without features.camera_rate_hz",
         ),
     ] {
-        match load(text).unwrap_err() {
-            ConfigError::Invalid {
-                file,
-                key: k,
-                reason,
-            } => {
-                assert_eq!((file.as_str(), k.as_str()), ("d.toml", key), "{reason}");
-                assert!(reason.contains(why), "{text}: {reason}");
-            }
-            other => panic!("{text}: {other}"),
-        }
+        refused(text, key, why);
     }
 }
 
