@@ -17,6 +17,10 @@ use handeye_contract::ipc::{
 };
 use handeye_contract::vec3::{clamp_norm, is_finite, norm, scale, sub, V3};
 
+mod bandwidth;
+mod collect;
+mod status;
+
 /// The controller's parameters (`handeye-config` builds them from the daemon's config).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControllerParams {
@@ -614,54 +618,6 @@ impl<M: InverseMapping> Controller<M> {
         self.tracking(a, plan.regime as u32)
     }
 
-    /// The time constant of the filter's disturbance estimate at the measured frame interval
-    /// (0 for an ideal filter), or None until the interval is measured.
-    /// The feed-forward's low-pass is the larger of `estimator.feedforward_time_s` (divided by
-    /// the loop's speed-up) and `feedforward_separation` times this: the feed-forward closes a
-    /// loop through the mapping's error (G − I)u, with the filter's estimate of d and the
-    /// low-pass as two lags in series; it must stay well slower than the estimate it feeds on
-    /// (docs/method.md §3a, "Disturbance feed-forward").
-    /// Until the camera's frame interval is measured (the first frames), nothing is fed
-    /// forward: the filter's d is still settling from its prior then, and a mapping driven out of
-    /// its training space by it does not come back (measured with `noisy-50hz.json`).
-    /// The loop's speed-up α and the filter's process noise for it. The loop may run α times
-    /// faster than the configured gains (`generator.max_speedup`) only while the filter follows
-    /// what the loop does not model (the mapping's error, the object's motion) `speedup_separation`
-    /// times faster than the loop, the camera's latency included: 1/(1/ω_f + latency) ≥
-    /// separation · α · ω₀. The filter's bandwidth is raised for it by its process noise, up to
-    /// `estimator.max_process_noise`; a camera whose noise or latency does not allow α > 1
-    /// within that keeps the configured gains and process noise.
-    fn speedup(&self, feedforward: bool) -> (f64, f64) {
-        let q0 = self.p.estimator.process_noise;
-        let t = self.timing.interval_ns() as f64 * 1e-9;
-        let g = self.gen.params();
-        let w0 = self.gen.natural_frequency();
-        if !feedforward || t <= 0.0 || g.max_speedup <= 1.0 || w0 <= 0.0 {
-            return (1.0, q0);
-        }
-        let latency = self.timing.latency_ns() as f64 * 1e-9;
-        let w_max = self.filter.bandwidth(self.p.estimator.max_process_noise, t);
-        let reach = 1.0 / (1.0 / w_max + latency);
-        let alpha = (reach / (g.speedup_separation * w0)).min(g.max_speedup);
-        if alpha.is_nan() || alpha <= 1.0 {
-            return (1.0, q0);
-        }
-        let need = 1.0 / (1.0 / (g.speedup_separation * alpha * w0) - latency);
-        let q = self.filter.process_noise_for(need, t);
-        if !(q.is_finite() && need > 0.0) {
-            return (1.0, q0);
-        }
-        (
-            alpha,
-            q.clamp(q0, self.p.estimator.max_process_noise.max(q0)),
-        )
-    }
-
-    fn disturbance_time_constant(&self) -> Option<f64> {
-        let t = self.timing.interval_ns() as f64 * 1e-9;
-        (t > 0.0).then(|| self.filter.disturbance_time_constant(t))
-    }
-
     fn tracking(&mut self, a: V3, regime: u32) -> V3 {
         if !is_finite(a) {
             self.faults += 1;
@@ -672,75 +628,6 @@ impl<M: InverseMapping> Controller<M> {
         self.reason = rest_reason::NONE;
         self.regime = regime;
         self.held_accel = a;
-        a
-    }
-
-    fn collect_step(
-        &mut self,
-        now_ns: u64,
-        frame: Option<(V3, f64)>,
-        sample: &mut Option<TrainingSample>,
-    ) -> V3 {
-        let dt = self.p.period_s;
-        let interval_ns = (self.p.collect.sample_interval_s * 1e9) as u64;
-        let capture = self.feature_capture_ns;
-        if let Some((s, _)) = frame {
-            // Without hand state, the features reveal whether dead reckoning drifts
-            // (docs/method.md, "Drift without hand state").
-            let q = self.history.at(capture);
-            let noise = self.filter.noise();
-            let noise = noise[0].max(noise[1]).max(noise[2]);
-            if self.collect.is_some() && self.hand.collect_frame(capture, s, q, noise) {
-                self.collect = None;
-                return self.rest(rest_reason::DRIFT);
-            }
-        }
-        let Some(c) = self.collect.as_mut() else {
-            return [0.0; 3];
-        };
-        let a = c.explore.next(dt);
-        if let Some((s, _)) = frame {
-            c.ring = [
-                c.ring[1],
-                c.ring[2],
-                Frame {
-                    t: capture,
-                    s,
-                    accel: a,
-                },
-            ];
-            c.filled = (c.filled + 1).min(3);
-            if c.filled == 3 && c.ring[1].t >= c.next_sample_ns {
-                let [f0, f1, f2] = c.ring;
-                let dt1 = (f1.t - f0.t) as f64 * 1e-9;
-                let dt2 = (f2.t - f1.t) as f64 * 1e-9;
-                if dt1 > 0.0 && dt2 > 0.0 && (dt1 - dt2).abs() < 0.25 * dt1 {
-                    let v1 = handeye_contract::vec3::scale(sub(f1.s, f0.s), 1.0 / dt1);
-                    let v2 = handeye_contract::vec3::scale(sub(f2.s, f1.s), 1.0 / dt2);
-                    let dv = handeye_contract::vec3::scale(sub(v2, v1), 2.0 / (dt1 + dt2));
-                    c.produced += 1;
-                    *sample = Some(TrainingSample {
-                        index: c.produced,
-                        time_ns: f1.t,
-                        s: f1.s,
-                        v: v1,
-                        dv,
-                        accel: f1.accel,
-                    });
-                    c.next_sample_ns = f1.t + interval_ns;
-                }
-            }
-        }
-        let _ = now_ns;
-        self.collect_produced = c.produced;
-        if c.produced >= c.target {
-            self.collect = None;
-            self.collect_done = true;
-            return self.rest(rest_reason::COLLECT_DONE);
-        }
-        self.mode = Mode::Collect;
-        self.reason = rest_reason::NONE;
-        self.regime = 0;
         a
     }
 
@@ -797,102 +684,6 @@ impl<M: InverseMapping> Controller<M> {
                 }
             }
         }
-    }
-
-    /// The controller's part of the status snapshot (the loop fills cycles and misses).
-    pub fn status(&self) -> Status {
-        let target = self.target.unwrap_or([0.0; 3]);
-        let error = match (self.target, self.feature_ok) {
-            (Some(t), true) => norm(sub(self.feature, t)),
-            _ => 0.0,
-        };
-        let age_us = match self.last_frame_ns {
-            Some(t) => self.last_now.saturating_sub(t) / 1000,
-            None => u64::MAX,
-        };
-        let mut st = Status {
-            contract_version: handeye_contract::ipc::CONTRACT_VERSION,
-            mode: self.mode as u32,
-            rest_reason: if self.mode == Mode::Rest {
-                self.reason
-            } else {
-                rest_reason::NONE
-            },
-            target_set: self.target.is_some() as u32,
-            target,
-            feature: self.feature,
-            error,
-            regime: self.regime,
-            plant_connected: !self.is_stale(self.last_now) as u32,
-            feature_age_us: age_us,
-            cycles: 0,
-            deadline_misses: 0,
-            rejected_features: self.rejected,
-            faults: self.faults,
-            last_accel: self.last_accel,
-            hand_vel_estimate: self.hand_vel,
-            collected: self.collect_produced,
-            collect_target: self.collect_target,
-            time_ns: self.last_now,
-            // Filled by the servo loop (real-time measures and trigger are not the controller's).
-            rt_flags: 0,
-            rt_priority: 0,
-            rt_cpu: -1,
-            trigger: 0,
-            dropped: 0,
-            frame_interval_us: self.timing.interval_ns() / 1000,
-            camera_latency_us: self.timing.latency_ns() / 1000,
-            freshness_limit_us: self.timing.limit_ns() / 1000,
-            prediction_sigma: if self.mode == Mode::Track {
-                self.sigma
-            } else {
-                0.0
-            },
-            feature_noise: self.filter.noise(),
-            rejected_by_reason: self.rejections,
-            bridging: (self.mode == Mode::Track && self.bridging) as u32,
-            hand_source: 0,
-            unit_scale: self.p.unit_scale,
-            hand_state_age_us: u64::MAX,
-            hand_states: 0,
-            hand_rejected_by_reason: [0; 5],
-            dr_drift: 0.0,
-            feature_drift: 0.0,
-            drift_flags: 0,
-            extrapolating: if self.mode == Mode::Track {
-                self.extrapolating
-            } else {
-                0
-            },
-            adapt_correction: 0.0,
-            adapt_gain: [0.0; 9],
-            adapt_updates: 0,
-            adapt_refused: 0,
-            weights_fingerprint: 0,
-            adapt_state: 0,
-            loop_speedup_milli: if self.mode == Mode::Track {
-                (self.gen.speedup() * 1000.0).round() as u32
-            } else {
-                0
-            },
-            // Filled in by the daemon's control thread (its iceoryx2 housekeeping).
-            iox_files: 0,
-            iox_bytes: 0,
-            iox_segments: 0,
-            iox_segment_bytes: 0,
-            iox_leftovers_removed: 0,
-            iox_dead_nodes_removed: 0,
-        };
-        if let Some(a) = self.adaptation() {
-            st.adapt_correction = a.correction;
-            st.adapt_gain = a.gain;
-            st.adapt_updates = a.updates;
-            st.adapt_refused = a.refused;
-            st.weights_fingerprint = a.fingerprint;
-            st.adapt_state = a.state;
-        }
-        self.hand.status_into(&mut st);
-        st
     }
 
     /// The regime in force (0 when not tracking).
