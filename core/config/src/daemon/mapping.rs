@@ -109,6 +109,14 @@ pub fn validate_mapping(
             0.0,
             1.0,
         )?,
+        object_accel: c.range(
+            "mapping.adapt_object_accel",
+            m.adapt_object_accel,
+            0.0,
+            100.0,
+        )?,
+        min_snr: c.range("mapping.adapt_min_snr", m.adapt_min_snr, 0.0, 1e6)?,
+        max_nis: c.positive("mapping.adapt_max_nis", m.adapt_max_nis, 1e9)?,
     };
     if adaptive.deadband >= adaptive.max_correction {
         return Err(c.err(

@@ -355,6 +355,15 @@ pub struct RawMapping {
     pub adapt_deadband: f64,
     /// network-adaptive: relative image motion (as a hand displacement) a baseline needs, m.
     pub adapt_min_relative_m: f64,
+    /// network-adaptive: bound on the object's own feature acceleration, normalised units per
+    /// s²; above 0 the second-difference identification, 0 the first-difference model.
+    pub adapt_object_accel: f64,
+    /// network-adaptive: excitation threshold of the second-difference identification (χ², 3
+    /// degrees of freedom).
+    pub adapt_min_snr: f64,
+    /// network-adaptive: innovation gate of the second-difference identification (χ², 3
+    /// degrees of freedom).
+    pub adapt_max_nis: f64,
 }
 
 impl Default for RawMapping {
@@ -391,6 +400,9 @@ impl Default for RawMapping {
             adapt_target_accel: a.target_accel,
             adapt_deadband: a.deadband,
             adapt_min_relative_m: a.min_relative_m,
+            adapt_object_accel: a.object_accel,
+            adapt_min_snr: a.min_snr,
+            adapt_max_nis: a.max_nis,
         }
     }
 }

@@ -93,6 +93,23 @@ pub struct AdaptiveParams {
     /// Dead band on the applied correction: G_applied = I + (Ĝ − I)·max(0, 1 − δ/‖Ĝ − I‖_F),
     /// so that an estimate within δ of the trained network leaves the network alone.
     pub deadband: f64,
+    /// Bound on the object's own feature acceleration, feature units per s². Above 0 the
+    /// correction is identified from the change of velocity between two consecutive baselines
+    /// (a second difference, which cancels a slowly varying object motion b), with the
+    /// object's change of velocity over the pair, at most this times the pair's duration,
+    /// taken as measurement noise; a pair updates G only when the feature motion the hand's
+    /// change of velocity induces stands [`MIN_SNR`] out of it and the camera noise. 0: the
+    /// first-difference model with b as a state (sessions 7–10).
+    pub object_accel: f64,
+    /// The second-difference identification's excitation threshold: Σ (N⁻¹HΔV_q)ᵢ²/varᵢ, the
+    /// hand-induced change of feature velocity against the object's and the camera's (a χ²
+    /// with 3 degrees of freedom; 25 is 5 σ).
+    pub min_snr: f64,
+    /// The second-difference identification's innovation gate: a pair whose normalised
+    /// innovation squared (χ², 3 degrees of freedom) exceeds this is refused; the object's
+    /// velocity changed faster than `object_accel` allows (the onset of a motion), not a
+    /// mount.
+    pub max_nis: f64,
 }
 
 impl Default for AdaptiveParams {
@@ -110,6 +127,9 @@ impl Default for AdaptiveParams {
             target_accel: 0.01,
             deadband: 0.0,
             min_relative_m: 0.0005,
+            object_accel: 0.02,
+            min_snr: 25.0,
+            max_nis: 16.0,
         }
     }
 }
@@ -155,6 +175,16 @@ struct Anchor {
     q: V3,
 }
 
+/// A closed baseline of the second-difference identification: its duration, feature change
+/// and hand displacement, and the time it ended.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    end: u64,
+    dt: f64,
+    ds: V3,
+    dq: V3,
+}
+
 /// The trained network and its online output correction.
 #[derive(Debug, Clone)]
 pub struct AdaptiveNetwork {
@@ -166,7 +196,12 @@ pub struct AdaptiveNetwork {
     g: Mat3,
     /// The correction applied: Ĝ through the dead band.
     applied: Mat3,
+    /// How far beyond the network's box of ΔV a plan may reach (≥ 1): 1/σ_max of the applied
+    /// G, so that the hand's acceleration stays within what the box gives on the trained plant.
+    reach: f64,
     anchor: Option<Anchor>,
+    /// The previous baseline (second-difference identification).
+    prev: Option<Segment>,
     last_update_ns: u64,
     updates: u64,
     refused: u64,
@@ -193,7 +228,9 @@ impl AdaptiveNetwork {
             cov: [[0.0; N]; N],
             g: IDENTITY,
             applied: IDENTITY,
+            reach: 1.0,
             anchor: None,
+            prev: None,
             last_update_ns: 0,
             updates: 0,
             refused: 0,
@@ -221,7 +258,9 @@ impl AdaptiveNetwork {
         }
         self.g = IDENTITY;
         self.applied = IDENTITY;
+        self.reach = 1.0;
         self.anchor = None;
+        self.prev = None;
         self.last_update_ns = 0;
         self.updates = 0;
         self.refused = 0;
@@ -265,9 +304,40 @@ impl AdaptiveNetwork {
     }
 
     /// a = G f(s, V, ΔV), with the network's training range in force (`mapping.extrapolation`).
+    /// A plan beyond the network's box of ΔV (one [`Self::plan_scale`] let through, on a plant
+    /// where G shrinks the output) is extrapolated along its ray: f(0) + (f(βΔV) − f(0))/β, β
+    /// the factor that brings it into the box.
     #[inline]
     pub fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
-        mat3::mul_vec(&self.applied, self.net.evaluate(s, v, dv))
+        let beta = self.net.accel_scale(s, dv);
+        let f = if beta < 1.0 && beta > 0.0 {
+            let f0 = self.net.evaluate(s, v, [0.0; 3]);
+            let fc = self.net.evaluate(s, v, [dv[0] * beta, dv[1] * beta, dv[2] * beta]);
+            [0, 1, 2].map(|i| f0[i] + (fc[i] - f0[i]) / beta)
+        } else {
+            self.net.evaluate(s, v, dv)
+        };
+        mat3::mul_vec(&self.applied, f)
+    }
+
+    /// The factor that keeps a planned feature acceleration within what the network covers: the
+    /// network's box of ΔV ([`Mlp::accel_scale`]) stretched by 1/σ_max(G) where G shrinks the
+    /// output (a shorter stick: the same hand acceleration moves the image further), so that the
+    /// hand may accelerate as far as the box allows on the trained plant; the box itself where
+    /// G does not shrink (the trained mount: the plain network's scaling, exactly).
+    pub fn plan_scale(&self, s: V3, dv: V3) -> f64 {
+        let beta = self.net.accel_scale(s, dv);
+        if beta >= 1.0 {
+            return 1.0;
+        }
+        (beta * self.reach).min(1.0)
+    }
+
+    /// True while what it learns may still be wrong on a moving object: the first-difference
+    /// model (`object_accel` = 0), whose G drifts with the object's motion; the loop then keeps
+    /// its configured gains (`InverseMapping::learns_online`).
+    pub fn learns_online(&self) -> bool {
+        self.p.object_accel <= 0.0
     }
 
     /// The network's inputs outside its training range at the last [`Self::map`].
@@ -285,12 +355,14 @@ impl AdaptiveNetwork {
         };
         if o.first || o.gap || !is_finite(o.s) || !is_finite(o.v) || !is_finite(o.hand_pos) {
             self.state = state::FROZEN_GAP;
+            self.prev = None;
             self.anchor = (!o.first && is_finite(o.s) && is_finite(o.hand_pos)).then_some(here);
             return;
         }
         if o.sigma.is_nan() || o.sigma > self.p.max_sigma {
             self.state = state::FROZEN_UNCERTAIN;
             self.anchor = None;
+            self.prev = None;
             return;
         }
         let Some(a) = self.anchor else {
@@ -298,6 +370,10 @@ impl AdaptiveNetwork {
             self.state = state::WAITING;
             return;
         };
+        if self.p.object_accel > 0.0 {
+            self.observe_second(&a, &here, o.noise);
+            return;
+        }
         let dq = sub(o.hand_pos, a.q);
         let dt = o.time_ns.saturating_sub(a.t) as f64 * 1e-9;
         let ds = sub(o.s, a.s);
@@ -354,6 +430,71 @@ impl AdaptiveNetwork {
         }
     }
 
+    /// The second-difference identification (`object_accel` > 0). A baseline closes once the
+    /// hand has moved `min_motion_m`, or after `max_baseline_s`, and never before the camera
+    /// noise on its velocity, √2σ/Δt, is below the object's possible change of velocity over
+    /// it (Δt ≥ (√2σ/a_obj)^½). Two consecutive baselines give the change of feature velocity
+    /// ΔV_s = N⁻¹ H ΔV_q + (b̄₂ − b̄₁): the object's mean velocity b̄ cancels but for its
+    /// change, bounded by a_obj·T (T the pair's mean duration) and taken as noise.
+    fn observe_second(&mut self, a: &Anchor, here: &Anchor, noise: V3) {
+        let dt = here.t.saturating_sub(a.t) as f64 * 1e-9;
+        let dq = sub(here.q, a.q);
+        let sig = noise[0].max(noise[1]).max(noise[2]);
+        let min_dt = (std::f64::consts::SQRT_2 * sig / self.p.object_accel).sqrt();
+        self.state = state::WAITING;
+        if dt <= 0.0 || dt < min_dt {
+            return;
+        }
+        let seg = Segment {
+            end: here.t,
+            dt,
+            ds: sub(here.s, a.s),
+            dq,
+        };
+        self.anchor = Some(*here);
+        let prev = self.prev.replace(seg);
+        let Some(p) = prev else {
+            return;
+        };
+        if p.end != a.t {
+            return;
+        }
+        let dvs = [0, 1, 2].map(|i| seg.ds[i] / seg.dt - p.ds[i] / p.dt);
+        let dvq = [0, 1, 2].map(|i| seg.dq[i] / seg.dt - p.dq[i] / p.dt);
+        let nj = self.net.dv_jacobian(a.s, a.v);
+        let Some(m) = mat3::inverse(&nj) else {
+            self.refused += 1;
+            self.state = state::REFUSED;
+            return;
+        };
+        let t = 0.5 * (seg.dt + p.dt);
+        let obj = self.p.object_accel * t;
+        let w = 1.0 / (seg.dt * seg.dt) + 1.0 / (p.dt * p.dt) + (1.0 / seg.dt + 1.0 / p.dt).powi(2);
+        let var = [0, 1, 2].map(|i| noise[i] * noise[i] * w + obj * obj);
+        // Excitation: the feature motion the hand's change of velocity induces (the current
+        // model's N⁻¹ H ΔV_q) must stand out of the object's and the camera's.
+        let h = self.h();
+        let pred = mat3::mul_vec(&m, mat3::mul_vec(&h, dvq));
+        let snr: f64 = (0..3).map(|i| pred[i] * pred[i] / var[i]).sum();
+        if snr < self.p.min_snr {
+            return;
+        }
+        self.relax(here.t);
+        let ok = self.update_with(&m, dvq, 0.0, dvs, var, self.p.max_nis, &[1.0, 4.0, 16.0, 64.0]);
+        if ok {
+            self.updates += 1;
+            self.state = state::LEARNED;
+        } else {
+            self.refused += 1;
+            self.state = state::REFUSED;
+        }
+    }
+
+    fn h(&self) -> Mat3 {
+        let t = &self.theta;
+        [[t[0], t[1], t[2]], [t[3], t[4], t[5]], [t[6], t[7], t[8]]]
+    }
+
     /// The time update: H relaxes toward I and its covariance toward the prior (time constant
     /// `recall_time_s`); b is a random walk.
     fn relax(&mut self, now_ns: u64) {
@@ -399,6 +540,25 @@ impl AdaptiveNetwork {
 
     /// The measurement update with Δs = C θ; false (and nothing changed) when refused.
     fn update(&mut self, m: &Mat3, dq: V3, dt: f64, ds: V3, noise: V3) -> bool {
+        let var = [0, 1, 2].map(|i| 2.0 * noise[i] * noise[i]);
+        self.update_with(m, dq, dt, ds, var, NIS_GATE, &[1.0])
+    }
+
+    /// The measurement update with Δs = C θ and the measurement variance `var` (plus the
+    /// model error); false (and nothing changed) when refused.
+    /// `inflate`: the factors on the measurement variance tried in turn until the updated G
+    /// lies within the bounds (a full step toward a large rotation can pass through a singular
+    /// H; a smaller one does not); the innovation gate is judged at the first.
+    fn update_with(
+        &mut self,
+        m: &Mat3,
+        dq: V3,
+        dt: f64,
+        ds: V3,
+        var: V3,
+        nis_gate: f64,
+        inflate: &[f64],
+    ) -> bool {
         // C[i][3j + k] = M[i][j] Δq[k]; C[i][9 + i] = Δt.
         let mut c = [[0.0; N]; 3];
         for i in 0..3 {
@@ -426,47 +586,64 @@ impl AdaptiveNetwork {
             for q in 0..3 {
                 s[r][q] = (0..N).map(|i| c[r][i] * pct[i][q]).sum();
             }
+        }
+        let mut rv = [0.0; 3];
+        for r in 0..3 {
             let e = self.p.model_error * ds[r];
-            s[r][r] += 2.0 * noise[r] * noise[r] + e * e + 1e-24;
+            rv[r] = var[r] + e * e + 1e-24;
         }
-        let Some(si) = mat3::inverse(&s) else {
-            return false;
-        };
-        let nis: f64 = (0..3)
-            .map(|r| nu[r] * (0..3).map(|q| si[r][q] * nu[q]).sum::<f64>())
-            .sum();
-        if nis.is_nan() || nis > NIS_GATE {
-            return false;
-        }
-        // K = P Cᵀ S⁻¹ (N×3).
-        let mut k = [[0.0; 3]; N];
-        for i in 0..N {
+        let mut accepted = None;
+        for (n, f) in inflate.iter().enumerate() {
+            let mut sf = s;
             for r in 0..3 {
-                k[i][r] = (0..3).map(|q| pct[i][q] * si[q][r]).sum();
+                sf[r][r] += f * rv[r];
             }
+            let Some(si) = mat3::inverse(&sf) else {
+                return false;
+            };
+            if n == 0 {
+                let nis: f64 = (0..3)
+                    .map(|r| nu[r] * (0..3).map(|q| si[r][q] * nu[q]).sum::<f64>())
+                    .sum();
+                if nis.is_nan() || nis > nis_gate {
+                    return false;
+                }
+            }
+            // K = P Cᵀ S⁻¹ (N×3).
+            let mut k = [[0.0; 3]; N];
+            for i in 0..N {
+                for r in 0..3 {
+                    k[i][r] = (0..3).map(|q| pct[i][q] * si[q][r]).sum();
+                }
+            }
+            let mut theta = self.theta;
+            for i in 0..N {
+                theta[i] += (0..3).map(|r| k[i][r] * nu[r]).sum::<f64>();
+            }
+            let h = [
+                [theta[0], theta[1], theta[2]],
+                [theta[3], theta[4], theta[5]],
+                [theta[6], theta[7], theta[8]],
+            ];
+            if !theta.iter().all(|x| x.is_finite()) || mat3::det(&h) <= 0.0 {
+                continue;
+            }
+            let Some(g) = mat3::inverse(&h) else {
+                continue;
+            };
+            let dist = mat3::frobenius(&mat3::add_scaled(&g, &IDENTITY, -1.0));
+            if dist.is_nan()
+                || dist > self.p.max_correction
+                || mat3::conditioning(&g) < self.p.min_conditioning
+            {
+                continue;
+            }
+            accepted = Some((k, theta, g, dist));
+            break;
         }
-        let mut theta = self.theta;
-        for i in 0..N {
-            theta[i] += (0..3).map(|r| k[i][r] * nu[r]).sum::<f64>();
-        }
-        let h = [
-            [theta[0], theta[1], theta[2]],
-            [theta[3], theta[4], theta[5]],
-            [theta[6], theta[7], theta[8]],
-        ];
-        if !theta.iter().all(|x| x.is_finite()) || mat3::det(&h) <= 0.0 {
-            return false;
-        }
-        let Some(g) = mat3::inverse(&h) else {
+        let Some((k, theta, g, dist)) = accepted else {
             return false;
         };
-        let dist = mat3::frobenius(&mat3::add_scaled(&g, &IDENTITY, -1.0));
-        if dist.is_nan()
-            || dist > self.p.max_correction
-            || mat3::conditioning(&g) < self.p.min_conditioning
-        {
-            return false;
-        }
         // P ← P − K (P Cᵀ)ᵀ, symmetrised.
         for i in 0..N {
             for j in 0..N {
@@ -491,8 +668,28 @@ impl AdaptiveNetwork {
             0.0
         };
         self.applied = mat3::add_scaled(&IDENTITY, &mat3::add_scaled(&g, &IDENTITY, -1.0), k);
+        self.reach = 1.0 / largest_singular_value(&self.applied).max(1e-3);
+        self.reach = self.reach.clamp(1.0, 1e3);
         true
     }
+}
+
+/// σ_max of a 3×3 matrix: the square root of the largest eigenvalue of AᵀA, by power
+/// iteration (a few steps: the bound on the plan needs no more).
+fn largest_singular_value(a: &Mat3) -> f64 {
+    let ata = mat3::mat_mul(&mat3::transpose(a), a);
+    let mut x = [1.0, 0.7, 0.4];
+    let mut lam = 0.0;
+    for _ in 0..30 {
+        let y = mat3::mul_vec(&ata, x);
+        let n = norm(y);
+        if !(n > 0.0 && n.is_finite()) {
+            return 0.0;
+        }
+        lam = n / norm(x);
+        x = [y[0] / n, y[1] / n, y[2] / n];
+    }
+    lam.sqrt()
 }
 
 #[cfg(test)]

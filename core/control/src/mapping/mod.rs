@@ -276,17 +276,18 @@ impl InverseMapping for Mapping {
 
     #[inline]
     fn learns_online(&self) -> bool {
-        matches!(
-            self,
-            Self::Broyden(_) | Self::DynamicBroyden(_) | Self::NetworkAdaptive(_)
-        )
+        match self {
+            Self::Broyden(_) | Self::DynamicBroyden(_) => true,
+            Self::NetworkAdaptive(a) => a.learns_online(),
+            _ => false,
+        }
     }
 
     #[inline]
     fn plan_scale(&self, s: V3, dv: V3) -> f64 {
         match self {
             Self::Network(n) => n.accel_scale(s, dv),
-            Self::NetworkAdaptive(a) => a.network().accel_scale(s, dv),
+            Self::NetworkAdaptive(a) => a.plan_scale(s, dv),
             _ => 1.0,
         }
     }
