@@ -103,7 +103,7 @@ pub struct AdaptiveParams {
     pub object_accel: f64,
     /// The second-difference identification's excitation threshold: Σ (N⁻¹HΔV_q)ᵢ²/varᵢ, the
     /// hand-induced change of feature velocity against the object's and the camera's (a χ²
-    /// with 3 degrees of freedom; 25 is 5 σ).
+    /// with 3 degrees of freedom; 100 is 10 σ).
     pub min_snr: f64,
     /// The second-difference identification's innovation gate: a pair whose normalised
     /// innovation squared (χ², 3 degrees of freedom) exceeds this is refused; the object's
@@ -128,7 +128,7 @@ impl Default for AdaptiveParams {
             deadband: 0.0,
             min_relative_m: 0.0005,
             object_accel: 0.02,
-            min_snr: 25.0,
+            min_snr: 100.0,
             max_nis: 16.0,
         }
     }
@@ -142,6 +142,11 @@ pub const MIN_SNR: f64 = 100.0;
 /// Refuse an update whose normalised innovation squared (χ² with 3 degrees of freedom) exceeds
 /// this: a glitch, not a mount.
 pub const NIS_GATE: f64 = 200.0;
+
+/// The second-difference identification admits a pair over its innovation gate (inflated)
+/// only after this many refused in a row: an object's onset is one or two, a plant the prior
+/// did not expect every one.
+pub const GATE_PERSISTENCE: u32 = 10;
 
 /// What the correction did at the last frame ([`AdaptiveStatus::state`]): the contract's
 /// `Status::adapt_state` values.
@@ -202,6 +207,8 @@ pub struct AdaptiveNetwork {
     anchor: Option<Anchor>,
     /// The previous baseline (second-difference identification).
     prev: Option<Segment>,
+    /// Pairs refused in a row by the innovation gate (second-difference identification).
+    gated: u32,
     last_update_ns: u64,
     updates: u64,
     refused: u64,
@@ -231,6 +238,7 @@ impl AdaptiveNetwork {
             reach: 1.0,
             anchor: None,
             prev: None,
+            gated: 0,
             last_update_ns: 0,
             updates: 0,
             refused: 0,
@@ -261,6 +269,7 @@ impl AdaptiveNetwork {
         self.reach = 1.0;
         self.anchor = None;
         self.prev = None;
+        self.gated = 0;
         self.last_update_ns = 0;
         self.updates = 0;
         self.refused = 0;
@@ -592,8 +601,35 @@ impl AdaptiveNetwork {
             let e = self.p.model_error * ds[r];
             rv[r] = var[r] + e * e + 1e-24;
         }
+        let mut s0 = s;
+        for r in 0..3 {
+            s0[r][r] += rv[r];
+        }
+        let Some(si) = mat3::inverse(&s0) else {
+            return false;
+        };
+        let nis: f64 = (0..3)
+            .map(|r| nu[r] * (0..3).map(|q| si[r][q] * nu[q]).sum::<f64>())
+            .sum();
+        if nis.is_nan() {
+            return false;
+        }
+        if nis > nis_gate {
+            // One implausible pair is the object (the onset of its motion); the model wrong
+            // pair after pair is the plant (a change larger than the prior expects): after
+            // GATE_PERSISTENCE refusals in a row, the next is admitted with its variance
+            // inflated by NIS/gate (the first-difference model refuses every one).
+            if inflate.len() == 1 || self.gated < GATE_PERSISTENCE {
+                self.gated = self.gated.saturating_add(1);
+                return false;
+            }
+            let f = nis / nis_gate;
+            for v in rv.iter_mut() {
+                *v *= f;
+            }
+        }
         let mut accepted = None;
-        for (n, f) in inflate.iter().enumerate() {
+        for f in inflate {
             let mut sf = s;
             for r in 0..3 {
                 sf[r][r] += f * rv[r];
@@ -601,14 +637,6 @@ impl AdaptiveNetwork {
             let Some(si) = mat3::inverse(&sf) else {
                 return false;
             };
-            if n == 0 {
-                let nis: f64 = (0..3)
-                    .map(|r| nu[r] * (0..3).map(|q| si[r][q] * nu[q]).sum::<f64>())
-                    .sum();
-                if nis.is_nan() || nis > nis_gate {
-                    return false;
-                }
-            }
             // K = P Cᵀ S⁻¹ (N×3).
             let mut k = [[0.0; 3]; N];
             for i in 0..N {
@@ -644,6 +672,7 @@ impl AdaptiveNetwork {
         let Some((k, theta, g, dist)) = accepted else {
             return false;
         };
+        self.gated = 0;
         // P ← P − K (P Cᵀ)ᵀ, symmetrised.
         for i in 0..N {
             for j in 0..N {
