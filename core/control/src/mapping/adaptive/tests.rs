@@ -88,6 +88,24 @@ fn run(g: Mat3, w: V3, noise: f64, frames: u64, params: AdaptiveParams) -> Adapt
     a
 }
 
+/// The first-difference model (sessions 7–10): the object's motion b as a state.
+fn fd() -> AdaptiveParams {
+    AdaptiveParams {
+        object_accel: 0.0,
+        ..Default::default()
+    }
+}
+
+/// The second-difference identification (the default), with a 5 σ excitation gate: the
+/// synthetic hand of [`run`] accelerates at 0.2–0.35 m/s², and at the default 10 σ only about
+/// 150 of its 3000 frames pass (not yet converged on the 0.2 m stick: 0.43 from the truth).
+fn sd() -> AdaptiveParams {
+    AdaptiveParams {
+        min_snr: 25.0,
+        ..Default::default()
+    }
+}
+
 fn err(a: &Mat3, b: &Mat3) -> f64 {
     mat3::frobenius(&mat3::add_scaled(a, b, -1.0))
 }
@@ -108,11 +126,11 @@ fn identifies_mount_and_stick_changes() {
         (mount(-20.0, 40.0, 0.0, 1.5), "both"),
     ] {
         // The applied correction is the estimate shrunk by the dead band.
-        let dead = AdaptiveParams::default().deadband;
-        let b = run(g, [0.0; 3], 0.0, 3000, AdaptiveParams::default());
+        let dead = fd().deadband;
+        let b = run(g, [0.0; 3], 0.0, 3000, fd());
         let (de, da) = (err(&b.estimate(), &IDENTITY), err(&b.gain(), &IDENTITY));
         assert!((de - da - dead).abs() < 1e-9, "{what}: {de} {da}");
-        let a = run(g, [0.0; 3], 0.0, 3000, AdaptiveParams::default());
+        let a = run(g, [0.0; 3], 0.0, 3000, fd());
         let e = err(&a.estimate(), &g);
         assert!(
             e < 0.03 * mat3::frobenius(&g),
@@ -127,7 +145,7 @@ fn identifies_mount_and_stick_changes() {
 
 #[test]
 fn trained_plant_leaves_the_network_alone() {
-    let a = run(IDENTITY, [0.0; 3], 0.0, 1500, AdaptiveParams::default());
+    let a = run(IDENTITY, [0.0; 3], 0.0, 1500, fd());
     assert!(err(&a.estimate(), &IDENTITY) < 1e-3, "{:?}", a.estimate());
     assert!(a.status().correction < 1e-3, "{:?}", a.status());
 }
@@ -136,19 +154,19 @@ fn trained_plant_leaves_the_network_alone() {
 fn camera_noise_does_not_bias_the_correction() {
     // 0.5 px at an 800 px lens.
     let g = mount(0.0, 0.0, 90.0, 1.0);
-    let a = run(g, [0.0; 3], 6.25e-4, 6000, AdaptiveParams::default());
+    let a = run(g, [0.0; 3], 6.25e-4, 6000, fd());
     let e = err(&a.estimate(), &g);
     // Measured 0.16 (the z row is the least excited: a depth change moves the stick length only).
     assert!(e < 0.2, "|G − G_true| = {e}: {:?}", a.estimate());
     // And on the trained plant, noise does not move it far from the network.
-    let b = run(IDENTITY, [0.0; 3], 6.25e-4, 6000, AdaptiveParams::default());
+    let b = run(IDENTITY, [0.0; 3], 6.25e-4, 6000, fd());
     assert!(err(&b.estimate(), &IDENTITY) < 0.15, "{:?}", b.estimate());
 }
 
 #[test]
 fn a_hand_following_the_object_does_not_collapse_the_correction() {
     // Hand and object moving together: Δs = 0 while Δq ≠ 0; b takes it, not H.
-    let mut a = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
+    let mut a = AdaptiveNetwork::new(builtin(), fd());
     let mut p = Plant {
         net: builtin(),
         g: IDENTITY,
@@ -172,7 +190,7 @@ fn a_hand_tracking_an_accelerating_object_does_not_move_the_correction() {
     // Fig. 5(b)'s case: the object swings (its velocity changes all the time) and the hand
     // tracks it with a small lag; the image barely moves. The correction must stay near I
     // (before the relative-motion gate it went to ‖G − I‖_F ≈ 3 in closed loop).
-    let mut a = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
+    let mut a = AdaptiveNetwork::new(builtin(), fd());
     let mut p = Plant {
         net: builtin(),
         g: IDENTITY,
@@ -209,7 +227,7 @@ fn the_correction_is_bounded() {
     // A truth beyond the bound: G never leaves it, and refusals are counted.
     let p = AdaptiveParams {
         max_correction: 1.0,
-        ..Default::default()
+        ..fd()
     };
     let a = run(mount(0.0, 0.0, 180.0, 1.0), [0.0; 3], 0.0, 1500, p);
     let st = a.status();
@@ -223,7 +241,7 @@ fn frozen_across_gaps_and_uncertainty_and_forgets_toward_the_network() {
     let g = mount(0.0, 0.0, 90.0, 1.0);
     let params = AdaptiveParams {
         recall_time_s: 5.0,
-        ..Default::default()
+        ..fd()
     };
     let mut a = run(g, [0.0; 3], 0.0, 1500, params);
     let learned = a.gain();
@@ -263,7 +281,7 @@ fn frozen_across_gaps_and_uncertainty_and_forgets_toward_the_network() {
     a.observe(&obs(t0 + 1, &p, 0.0, &mut rng));
     assert!(err(&a.gain(), &IDENTITY) < 0.05, "{:?}", a.gain());
     // And reset goes back to the network exactly.
-    let mut b = run(g, [0.0; 3], 0.0, 500, AdaptiveParams::default());
+    let mut b = run(g, [0.0; 3], 0.0, 500, fd());
     b.reset();
     assert_eq!(b.gain(), IDENTITY);
     assert_eq!(b.status().updates, 0);
@@ -271,7 +289,7 @@ fn frozen_across_gaps_and_uncertainty_and_forgets_toward_the_network() {
 
 #[test]
 fn small_motions_do_not_update() {
-    let mut a = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
+    let mut a = AdaptiveNetwork::new(builtin(), fd());
     let mut p = Plant {
         net: builtin(),
         g: mount(0.0, 0.0, 90.0, 1.0),
@@ -293,9 +311,159 @@ fn small_motions_do_not_update() {
 #[test]
 fn the_correction_maps_through_the_network_and_saves_exactly() {
     let g = mount(-20.0, 40.0, 0.0, 1.5);
-    let mut a = run(g, [0.0; 3], 0.0, 1500, AdaptiveParams::default());
+    let mut a = run(g, [0.0; 3], 0.0, 1500, fd());
     let mut saved = a.network().with_output_correction(&a.gain());
     let (s, v, dv) = ([0.01, 0.0, 0.1], [0.001, 0.0, 0.0], [0.2, -0.1, 0.05]);
     let (x, y) = (a.map(s, v, dv), saved.forward(s, v, dv));
     assert!((0..3).all(|i| (x[i] - y[i]).abs() < 1e-12), "{x:?} {y:?}");
+}
+
+
+// The second-difference identification (the default, `object_accel` > 0).
+
+#[test]
+fn second_difference_identifies_mount_and_stick_changes() {
+    for (g, what) in [
+        (mount(0.0, 0.0, 90.0, 1.0), "90° about the optical axis"),
+        (mount(-20.0, 40.0, 0.0, 1.0), "roll -20°, pitch 40°"),
+        (mount(0.0, 0.0, 0.0, 2.0), "stick 0.2 m"),
+        (mount(0.0, 0.0, 0.0, 0.5), "stick 0.05 m"),
+        (mount(-20.0, 40.0, 0.0, 1.5), "both"),
+        (mount(0.0, 0.0, 90.0, 0.5), "90° and stick 0.05 m"),
+    ] {
+        let a = run(g, [0.0; 3], 0.0, 3000, sd());
+        let e = err(&a.estimate(), &g);
+        assert!(
+            e < 0.03 * mat3::frobenius(&g),
+            "{what}: |G − G_true| = {e}: {:?} {:?}",
+            a.gain(),
+            a.status()
+        );
+        assert!(!a.learns_online());
+    }
+}
+
+#[test]
+fn second_difference_leaves_the_trained_plant_nearly_alone() {
+    // Not exactly: the plant's Jacobian changes along the path, and the change of velocity
+    // sees that second-order term (measured 0.013 here, 0.09 in closed loop on Fig. 5(b)).
+    for p in [sd(), AdaptiveParams::default()] {
+        let a = run(IDENTITY, [0.0; 3], 0.0, 3000, p);
+        assert!(err(&a.estimate(), &IDENTITY) < 0.02, "{:?}", a.estimate());
+    }
+}
+
+#[test]
+fn second_difference_is_not_moved_by_a_tracked_accelerating_object() {
+    // Fig. 5(b)'s case with the default gates: the object swings, the hand follows it with a
+    // small lag and its own small manoeuvres; then the object starts moving abruptly (the
+    // velocity step at a scenario's motion onset) and the hand catches up.
+    let mut a = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
+    let mut p = Plant {
+        net: builtin(),
+        g: IDENTITY,
+        s: [0.0, 0.0, 0.1],
+        q: [0.0; 3],
+        w: [0.0; 3],
+    };
+    let mut rng = 7u64;
+    let mut hand = [0.0; 3];
+    for k in 0..3000u64 {
+        let t = k as f64 * 0.01;
+        let w = if t < 10.0 {
+            [
+                0.05 * (0.628 * t).cos(),
+                0.038 * (0.628 * t).cos(),
+                0.025 * (0.628 * t).cos(),
+            ]
+        } else {
+            // A step of the object's velocity at 10 s.
+            [0.05, -0.04, 0.03]
+        };
+        p.w = w;
+        // The hand closes 10 % of its velocity error per frame (it lags the step by ~0.1 s).
+        for i in 0..3 {
+            hand[i] += 0.1 * (w[i] - hand[i]);
+        }
+        p.step([hand[0] * 0.01, hand[1] * 0.01, hand[2] * 0.01], 0.01);
+        a.observe(&obs(k, &p, 0.0, &mut rng));
+    }
+    assert!(
+        err(&a.estimate(), &IDENTITY) < 0.05,
+        "{:?} {:?}",
+        a.estimate(),
+        a.status()
+    );
+}
+
+#[test]
+fn second_difference_under_camera_noise() {
+    // 0.5 px at an 800 px lens: the baselines lengthen until the noise on their velocity is
+    // below the object's possible change ((√2σ/a_obj)^½ = 0.21 s).
+    let g = mount(0.0, 0.0, 90.0, 1.0);
+    let a = run(g, [0.0; 3], 6.25e-4, 6000, sd());
+    let e = err(&a.estimate(), &g);
+    // Measured 0.35, nearly all in the least excited z row (G_zz 1.30 for 1); the first-
+    // difference model reaches 0.16 on the same frames (`camera_noise_does_not_bias_the_correction`).
+    assert!(e < 0.4, "|G − G_true| = {e}: {:?} {:?}", a.estimate(), a.status());
+    // On the trained plant, measured 0.19 (0.11 of it G_zz again).
+    let b = run(IDENTITY, [0.0; 3], 6.25e-4, 6000, sd());
+    assert!(err(&b.estimate(), &IDENTITY) < 0.25, "{:?}", b.estimate());
+}
+
+#[test]
+fn second_difference_is_frozen_across_gaps() {
+    let g = mount(0.0, 0.0, 90.0, 1.0);
+    let mut a = run(g, [0.0; 3], 0.0, 1500, sd());
+    let learned = a.gain();
+    let before = a.status().updates;
+    for (k, (sigma, gap)) in [(1.0, false), (0.0, true), (1.0, true)].iter().enumerate() {
+        let o = Observation {
+            time_ns: (2000 + k as u64) * 10_000_000,
+            s: [0.3, -0.3, 0.2],
+            hand_pos: [1.0, 1.0, 1.0],
+            sigma: *sigma,
+            gap: *gap,
+            noise: [1e-7; 3],
+            ..Default::default()
+        };
+        a.observe(&o);
+        assert_eq!(a.gain(), learned);
+        assert_eq!(a.status().updates, before);
+    }
+}
+
+#[test]
+fn only_the_first_difference_model_keeps_the_configured_gains() {
+    assert!(AdaptiveNetwork::new(builtin(), fd()).learns_online());
+    assert!(!AdaptiveNetwork::new(builtin(), AdaptiveParams::default()).learns_online());
+}
+
+#[test]
+fn a_shrinking_correction_lets_the_plan_reach_beyond_the_box_along_its_ray() {
+    let mut a = run(mount(0.0, 0.0, 0.0, 0.5), [0.0; 3], 0.0, 3000, sd());
+    let (s, v) = ([0.0, 0.0, 0.1], [0.0; 3]);
+    let mut net = builtin();
+    // A plan well beyond the trained box of ΔV.
+    let dv = [50.0, -40.0, 30.0];
+    let beta = net.accel_scale(s, dv);
+    assert!(beta < 0.5, "{beta}");
+    let sigma = super::largest_singular_value(&a.gain());
+    let reach = (1.0 / sigma).max(1.0);
+    assert!(reach > 1.8, "{sigma}");
+    let scale = a.plan_scale(s, dv);
+    assert!((scale - beta * reach).abs() < 1e-12, "{scale} {beta}");
+    // The plan as scaled is mapped along its ray: f(0) + (f(βΔV) − f(0))/β, β' its own box
+    // factor.
+    let u = [dv[0] * scale, dv[1] * scale, dv[2] * scale];
+    let b2 = net.accel_scale(s, u);
+    let f0 = net.evaluate(s, v, [0.0; 3]);
+    let fc = net.evaluate(s, v, [u[0] * b2, u[1] * b2, u[2] * b2]);
+    let f = [0, 1, 2].map(|i| f0[i] + (fc[i] - f0[i]) / b2);
+    let want = mat3::mul_vec(&a.gain(), f);
+    let got = a.map(s, v, u);
+    assert!((0..3).all(|i| (got[i] - want[i]).abs() < 1e-9), "{got:?} {want:?}");
+    // The trained plant (G ≈ I, σ_max ≥ 1 here or within the box): the network's own scaling.
+    let b = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
+    assert_eq!(b.plan_scale(s, dv), beta);
 }
