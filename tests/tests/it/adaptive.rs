@@ -16,26 +16,18 @@ fn rms(m: &serde_json::Value) -> f64 {
 }
 
 /// Mount roll −20°, pitch 40° and a 0.15 m stick (trained: roll 30°, pitch 20°, 0.1 m), Fig.
-/// 5(b)'s motion. Measured (lockstep, deterministic): RMS network 1.57e-3 (1.8e-2 before the
-/// acceleration box of session 10), network-adaptive 5.61e-5, calibrated 4.57e-5 at the
-/// configured gains. The adaptive network keeps the configured gains (it learns online, so the
-/// loop is not sped up for it, docs/method.md §3 "The loop's bandwidth"); the calibrated
-/// yardstick is run at the same gains (`max_speedup = 1`). Sped up, it reaches 3.24e-5
-/// (docs/results.md, "Generalisation").
+/// 5(b)'s motion. Measured (lockstep, deterministic, session 11): RMS network 1.57e-3,
+/// network-adaptive 3.35e-5, calibrated 3.24e-5, all three with the loop's speed-up (the
+/// adaptive network's second-difference identification does not drift with the object's
+/// motion, so the loop is sped up for it too, docs/method.md §11; with the first-difference
+/// model of sessions 7–10 it kept the configured gains, 5.61e-5).
 #[test]
 fn lockstep_unseen_mount_and_stick_adaptive_beats_the_network() {
     let inst = Instance::new("adapt-ls");
     let file = "scenarios/generalisation/both-roll-20-pitch40-stick0.15.toml";
     let net = lockstep(&inst, file, "network");
     let ad = lockstep(&inst, file, "network-adaptive");
-    let same_gains = inst.dir.join("same-gains.toml");
-    let text = std::fs::read_to_string(handeye_tests::repo_root().join(file)).unwrap();
-    std::fs::write(
-        &same_gains,
-        format!("{text}\n[daemon.generator]\nmax_speedup = 1.0\n"),
-    )
-    .unwrap();
-    let cal = lockstep(&inst, &same_gains.display().to_string(), "jacobian-oracle");
+    let cal = lockstep(&inst, file, "jacobian-oracle");
     let (n, a, c) = (rms(&net), rms(&ad), rms(&cal));
     assert!(a < 0.1 * n, "adaptive {a:e} against network {n:e}");
     assert!(a <= 1.5 * c, "adaptive {a:e} against calibrated {c:e}");
@@ -49,7 +41,9 @@ const PLANT: &str = "[camera]\nroll_deg = -20.0\npitch_deg = 40.0\n\
     initial_offset = [0.03, -0.02, 0.02]\n";
 
 /// In real time: the correction learns (status), is saved as weights a plain network tracks
-/// with, and is reset on request.
+/// with, and is reset on request. The second-difference identification learns from the
+/// approach's changes of velocity only: 5 updates in one run at load 7.8 (G learned,
+/// ‖G − I‖_F = 1.83), hence at least 3 here.
 #[test]
 fn correction_shows_in_status_saves_and_resets() {
     let mut inst = Instance::new("adapt-rt");
@@ -70,7 +64,7 @@ fn correction_shows_in_status_saves_and_resets() {
         |s| {
             s["mode"] == "track"
                 && num(s, "error") < 1e-5
-                && s["adaptation"]["updates"].as_u64().unwrap_or(0) > 10
+                && s["adaptation"]["updates"].as_u64().unwrap_or(0) >= 3
         },
     );
     let moved = s["adaptation"]["correction"].as_f64().unwrap();
