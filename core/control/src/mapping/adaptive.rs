@@ -49,6 +49,21 @@
 //! 4, admits a 90° turn about the optical axis (‖R₉₀ − I‖_F = 2) with a stick twice as long
 //! (‖2R₉₀ − I‖_F = √11 ≈ 3.3).
 //!
+//! **The second-difference identification** (the default, `object_accel` > 0; session 11).
+//! In closed loop the hand follows the object, so its displacement is nearly collinear with
+//! b Δt, and H takes up whatever b's random walk does not: ‖G − I‖_F reached 1.4–3.8 on the
+//! trained mount. Two consecutive baselines give instead the change of feature velocity,
+//! ΔV_s = N⁻¹ H ΔV_q + (b̄₂ − b̄₁), in which the object's mean velocity cancels and only its
+//! change, at most `object_accel`·T, remains, taken as noise. Baselines are as short as the
+//! camera noise allows; a pair updates G only when the hand-induced N⁻¹HΔV_q stands `min_snr`
+//! out of the object's and the camera's (a hand tracking an accelerating object does not), and
+//! its innovation is gated at `max_nis` (the onset of the object's motion, a velocity step, is
+//! refused; after [`GATE_PERSISTENCE`] refusals in a row the next pair is admitted with its
+//! variance inflated, a plant the prior did not expect). It does not drift with the object, so
+//! the loop may be sped up for it ([`AdaptiveNetwork::learns_online`] false). Where G shrinks
+//! the output, the plan may reach beyond the network's box of ΔV by 1/σ_max(G)
+//! ([`AdaptiveNetwork::plan_scale`], [`AdaptiveNetwork::map`]). `docs/method.md` §11.
+//!
 //! **Dead band.** The trained network is not exactly the plant's Jacobian even where it was
 //! trained, and on Fig. 5(b)'s motion its small errors happen to track better than the exact
 //! Jacobian (`docs/results.md`). The correction applied is the estimate shrunk toward I by
@@ -178,6 +193,16 @@ struct Anchor {
     s: V3,
     v: V3,
     q: V3,
+}
+
+/// How an update is gated: the innovation gate, and the factors on the measurement variance
+/// tried in turn until the updated G lies within the bounds (a full step toward a large
+/// rotation can pass through a singular H; a smaller one does not). One factor: refused
+/// outright over the gate (the first-difference model).
+#[derive(Debug, Clone, Copy)]
+struct Gate {
+    nis: f64,
+    inflate: &'static [f64],
 }
 
 /// A closed baseline of the second-difference identification: its duration, feature change
@@ -321,7 +346,9 @@ impl AdaptiveNetwork {
         let beta = self.net.accel_scale(s, dv);
         let f = if beta < 1.0 && beta > 0.0 {
             let f0 = self.net.evaluate(s, v, [0.0; 3]);
-            let fc = self.net.evaluate(s, v, [dv[0] * beta, dv[1] * beta, dv[2] * beta]);
+            let fc = self
+                .net
+                .evaluate(s, v, [dv[0] * beta, dv[1] * beta, dv[2] * beta]);
             [0, 1, 2].map(|i| f0[i] + (fc[i] - f0[i]) / beta)
         } else {
             self.net.evaluate(s, v, dv)
@@ -489,7 +516,11 @@ impl AdaptiveNetwork {
             return;
         }
         self.relax(here.t);
-        let ok = self.update_with(&m, dvq, 0.0, dvs, var, self.p.max_nis, &[1.0, 4.0, 16.0, 64.0]);
+        let gate = Gate {
+            nis: self.p.max_nis,
+            inflate: &[1.0, 4.0, 16.0, 64.0],
+        };
+        let ok = self.update_with(&m, dvq, 0.0, dvs, var, gate);
         if ok {
             self.updates += 1;
             self.state = state::LEARNED;
@@ -550,24 +581,20 @@ impl AdaptiveNetwork {
     /// The measurement update with Δs = C θ; false (and nothing changed) when refused.
     fn update(&mut self, m: &Mat3, dq: V3, dt: f64, ds: V3, noise: V3) -> bool {
         let var = [0, 1, 2].map(|i| 2.0 * noise[i] * noise[i]);
-        self.update_with(m, dq, dt, ds, var, NIS_GATE, &[1.0])
+        let gate = Gate {
+            nis: NIS_GATE,
+            inflate: &[1.0],
+        };
+        self.update_with(m, dq, dt, ds, var, gate)
     }
 
     /// The measurement update with Δs = C θ and the measurement variance `var` (plus the
-    /// model error); false (and nothing changed) when refused.
-    /// `inflate`: the factors on the measurement variance tried in turn until the updated G
-    /// lies within the bounds (a full step toward a large rotation can pass through a singular
-    /// H; a smaller one does not); the innovation gate is judged at the first.
-    fn update_with(
-        &mut self,
-        m: &Mat3,
-        dq: V3,
-        dt: f64,
-        ds: V3,
-        var: V3,
-        nis_gate: f64,
-        inflate: &[f64],
-    ) -> bool {
+    /// model error), gated by `gate`; false (and nothing changed) when refused.
+    fn update_with(&mut self, m: &Mat3, dq: V3, dt: f64, ds: V3, var: V3, gate: Gate) -> bool {
+        let Gate {
+            nis: nis_gate,
+            inflate,
+        } = gate;
         // C[i][3j + k] = M[i][j] Δq[k]; C[i][9 + i] = Δt.
         let mut c = [[0.0; N]; 3];
         for i in 0..3 {

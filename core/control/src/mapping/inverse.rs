@@ -33,8 +33,10 @@ pub trait InverseMapping {
         true
     }
 
-    /// True for a mapping that changes while it tracks (Broyden, the adaptive network): the
-    /// loop then keeps its configured gains (no speed-up), since what it learns may be wrong.
+    /// True for a mapping that changes while it tracks and may learn the object's motion as
+    /// its own (Broyden, the adaptive network's first-difference model): the loop then keeps
+    /// its configured gains (no speed-up), since what it learns may be wrong. The adaptive
+    /// network's second-difference identification (the default) says false.
     fn learns_online(&self) -> bool {
         false
     }

@@ -318,7 +318,6 @@ fn the_correction_maps_through_the_network_and_saves_exactly() {
     assert!((0..3).all(|i| (x[i] - y[i]).abs() < 1e-12), "{x:?} {y:?}");
 }
 
-
 // The second-difference identification (the default, `object_accel` > 0).
 
 #[test]
@@ -405,7 +404,12 @@ fn second_difference_under_camera_noise() {
     let e = err(&a.estimate(), &g);
     // Measured 0.35, nearly all in the least excited z row (G_zz 1.30 for 1); the first-
     // difference model reaches 0.16 on the same frames (`camera_noise_does_not_bias_the_correction`).
-    assert!(e < 0.4, "|G − G_true| = {e}: {:?} {:?}", a.estimate(), a.status());
+    assert!(
+        e < 0.4,
+        "|G − G_true| = {e}: {:?} {:?}",
+        a.estimate(),
+        a.status()
+    );
     // On the trained plant, measured 0.19 (0.11 of it G_zz again).
     let b = run(IDENTITY, [0.0; 3], 6.25e-4, 6000, sd());
     assert!(err(&b.estimate(), &IDENTITY) < 0.25, "{:?}", b.estimate());
@@ -462,7 +466,10 @@ fn a_shrinking_correction_lets_the_plan_reach_beyond_the_box_along_its_ray() {
     let f = [0, 1, 2].map(|i| f0[i] + (fc[i] - f0[i]) / b2);
     let want = mat3::mul_vec(&a.gain(), f);
     let got = a.map(s, v, u);
-    assert!((0..3).all(|i| (got[i] - want[i]).abs() < 1e-9), "{got:?} {want:?}");
+    assert!(
+        (0..3).all(|i| (got[i] - want[i]).abs() < 1e-9),
+        "{got:?} {want:?}"
+    );
     // The trained plant (G ≈ I, σ_max ≥ 1 here or within the box): the network's own scaling.
     let b = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
     assert_eq!(b.plan_scale(s, dv), beta);
