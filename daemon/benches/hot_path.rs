@@ -116,11 +116,17 @@ fn cycle(c: &mut Criterion) {
 
 /// The adaptive network (issue 13): its mapping (G times the network), one observation that
 /// closes a baseline and runs the full Kalman update (the worst frame: the network's Jacobian,
-/// a 12-state update and G's inverse), and a whole controller cycle with a new frame.
+/// a 12-state update and G's inverse), with the first-difference model (`adaptive/update`) and
+/// with the default second-difference identification (`adaptive/update-second-difference`: a
+/// pair of baselines, the hand accelerating), and a whole controller cycle with a new frame.
 fn adaptive(c: &mut Criterion) {
     use handeye_control::mapping::adaptive::{AdaptiveNetwork, AdaptiveParams};
     use handeye_control::mapping::{Mapping, Observation};
-    let mut a = AdaptiveNetwork::new(weights("default.json"), AdaptiveParams::default());
+    let first = AdaptiveParams {
+        object_accel: 0.0,
+        ..AdaptiveParams::default()
+    };
+    let mut a = AdaptiveNetwork::new(weights("default.json"), first);
     c.bench_function("adaptive/map", |b| {
         b.iter(|| {
             a.map(
@@ -141,6 +147,25 @@ fn adaptive(c: &mut Criterion) {
                 s: [0.01 * ph.sin(), 0.01 * ph.cos(), 0.1 + 0.001 * ph.sin()],
                 hand_pos: [0.003 * k as f64, 0.0, 0.0],
                 noise: [1e-4; 3],
+                ..Default::default()
+            };
+            a.observe(black_box(&o));
+        })
+    });
+    let mut a = AdaptiveNetwork::new(weights("default.json"), AdaptiveParams::default());
+    let mut k = 0u64;
+    c.bench_function("adaptive/update-second-difference", |b| {
+        b.iter(|| {
+            k += 1;
+            let ph = k as f64 * 0.1;
+            // Frames every 10 ms, the hand accelerating back and forth at about 2 m/s²: every
+            // frame closes a baseline and forms a pair that passes the excitation gate.
+            let x = 0.05 * (k % 40) as f64 * ((k % 40) as f64) * 1e-3;
+            let o = Observation {
+                time_ns: k * 10_000_000,
+                s: [0.01 * ph.sin(), 0.01 * ph.cos(), 0.1 + 0.001 * ph.sin()],
+                hand_pos: [x, 0.0, 0.0],
+                noise: [1e-7; 3],
                 ..Default::default()
             };
             a.observe(black_box(&o));
