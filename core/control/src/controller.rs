@@ -526,13 +526,17 @@ impl<M: InverseMapping> Controller<M> {
             .as_ref()
             .is_some_and(|m| m.feedforward() && !m.learns_online());
         let (alpha, q) = self.speedup(fixed && !blind);
-        self.filter.set_process_noise(q);
+        self.filter.set_least_process_noise(q);
         self.gen.set_speedup(alpha);
         // The feed-forward's low-pass keeps its ratio to the loop, and stays slower than the
         // filter's own estimate of d.
-        let ff_time = self.disturbance_time_constant().map_or(f64::INFINITY, |t| {
-            (self.p.feedforward_time_s / alpha).max(self.p.feedforward_separation * t)
-        });
+        let ff_time = self
+            .disturbance_time_constant()
+            .map_or([f64::INFINITY; 3], |t| {
+                t.map(|t| {
+                    (self.p.feedforward_time_s / alpha).max(self.p.feedforward_separation * t)
+                })
+            });
         let Some(m) = self.mapping.as_mut() else {
             return self.rest(rest_reason::FAULT);
         };
@@ -592,19 +596,26 @@ impl<M: InverseMapping> Controller<M> {
         // Feed-forward of the disturbance (the object's own feature acceleration and what the
         // mapping did not realise), low-passed so that this disturbance-observer loop stays
         // slower than the servo loop whatever the mapping's error: docs/method.md §3.
-        let w = self.cycle_dt / (ff_time + self.cycle_dt);
         for i in 0..3 {
+            let w = self.cycle_dt / (ff_time[i] + self.cycle_dt);
             self.ff[i] += w * (pred.d[i] - self.ff[i]);
         }
         // A trained or calibrated mapping's error is absorbed by the disturbance state and fed
         // forward; an online estimate (Broyden) gets no feed-forward, and the filter is told
         // its input is uncertain instead (docs/method.md §3).
-        let (gain, kappa) = if m.feedforward() {
-            (self.p.feedforward, 0.0)
+        // The fast part of a fixed mapping's error counts while the filter smooths over many
+        // frames (the loop at its configured gains); a sped-up loop's filter follows it.
+        let (gain, kappa, kappa_d) = if m.feedforward() {
+            let k_d = if alpha > 1.0 {
+                0.0
+            } else {
+                self.p.estimator.feedforward_input_uncertainty
+            };
+            (self.p.feedforward, 0.0, k_d)
         } else {
-            (0.0, self.p.estimator.input_uncertainty)
+            (0.0, self.p.estimator.input_uncertainty, 0.0)
         };
-        self.filter.set_input_uncertainty(kappa);
+        self.filter.set_input_uncertainty(kappa, kappa_d);
         let wanted = sub(plan.accel, scale(self.ff, gain));
         let wanted = scale(wanted, m.plan_scale(pred.s, wanted));
         let mut a = m.map(pred.s, pred.v, wanted);

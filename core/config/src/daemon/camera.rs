@@ -150,10 +150,18 @@ fn ms(x: f64) -> String {
 
 /// The predicted feature's standard deviation (feature units) `age_s` after the newest frame,
 /// once the filter has settled on frames `interval_s` apart: the daemon's own filter, run on
-/// the frame times alone (the covariance does not depend on what the frames measured).
+/// the frame times alone (the covariance does not depend on what the frames measured), at the
+/// largest process noise it may adapt to.
 pub fn predicted_sigma(cfg: &DaemonConfig, interval_s: f64, age_s: f64) -> f64 {
     let mut p = cfg.estimator.filter;
     p.input_capacity = 64;
+    // The worst case the filter may be in: its largest process noise (the adaptation's
+    // ceiling when it adapts), and the noise as configured (a still scene would measure less).
+    if p.adapt_process_noise {
+        p.process_noise = p.process_noise.max(p.max_process_noise);
+        p.adapt_process_noise = false;
+    }
+    p.adapt_noise = false;
     let mut f = FeatureFilter::new(p);
     let step = (interval_s * 1e9).round().max(1.0) as u64;
     // Ten seconds of frames, at least 50, at most 20000: the covariance has settled by then.
@@ -269,8 +277,8 @@ impl DaemonConfig {
                 ),
             );
         }
-        // 6. Noise.
-        if let Some(noise) = cam.noise {
+        // 6. Noise (not when the estimator measures it itself).
+        if let Some(noise) = cam.noise.filter(|_| !self.estimator.filter.adapt_noise) {
             let s = self.unit_scale;
             let (xy, z) = (
                 self.estimator.filter.noise[0] / s,
@@ -410,7 +418,7 @@ mod tests {
     #[test]
     fn an_uncertain_prediction_between_slow_frames_cannot_track() {
         // A large process noise lets the prediction spread fast: at 15 Hz it passes the limit
-        // before the next frame. The default process noise does not.
+        // before the next frame. The default process noise (and its ceiling) does not.
         let noisy = cfg("[estimator]\nprocess_noise = 1e5\n");
         let w = noisy.camera_warnings(&cam(15.0, 100.0));
         assert!(
@@ -420,8 +428,10 @@ mod tests {
             texts(&w)
         );
         let d = cfg("");
+        // At the adaptation's ceiling (max_process_noise), 200 ms after a frame: within half
+        // the limit.
         let sigma = predicted_sigma(&d, 1.0 / 15.0, 0.2);
-        assert!(sigma < d.estimator.max_uncertainty / 10.0, "{sigma}");
+        assert!(sigma < d.estimator.max_uncertainty / 2.0, "{sigma}");
         // The spread grows with the age of the newest frame.
         assert!(predicted_sigma(&d, 1.0 / 15.0, 0.4) > sigma);
     }
@@ -451,7 +461,9 @@ mod tests {
     fn a_noise_setting_far_below_the_cameras_is_advice() {
         let c = plant("[camera]\nrate_hz = 50.0\nlatency_ms = 15.0\nnoise_std = 6.25e-4\n");
         assert_eq!(c.keys.rate, "plant.camera.rate_hz");
-        let w = cfg("").camera_warnings(&c);
+        // The default measures the noise itself: nothing to advise.
+        assert!(cfg("").camera_warnings(&c).is_empty());
+        let w = cfg("[estimator]\nadapt_noise = false\n").camera_warnings(&c);
         assert_eq!(w.len(), 1, "{}", texts(&w));
         assert!(
             w[0].text.contains("daemon.estimator.noise_xy")
@@ -462,7 +474,7 @@ mod tests {
             "{}",
             w[0]
         );
-        let ok = cfg("[estimator]\nnoise_xy = 6.25e-4\nnoise_z = 6.25e-4\n");
+        let ok = cfg("[estimator]\nadapt_noise = false\nnoise_xy = 6.25e-4\nnoise_z = 6.25e-4\n");
         assert!(ok.camera_warnings(&c).is_empty());
         // Far above an ideal camera's noise: also advice.
         let w = ok.camera_warnings(&plant(""));

@@ -23,14 +23,24 @@ pub struct RawEstimator {
     /// Largest noise the adaptation goes up to (10 × the prior is always allowed), normalised
     /// units.
     pub noise_ceiling: f64,
-    /// Spectral density of the disturbance's jerk, normalised units²/s⁵.
+    /// Spectral density of the disturbance's jerk, normalised units²/s⁵ (with
+    /// `adapt_process_noise`, where the adaptation starts).
     pub process_noise: f64,
+    /// Follow the object's motion with the process noise: down while the filter's model holds,
+    /// up while its innovations show it lagging.
+    pub adapt_process_noise: bool,
+    /// Smallest process noise the adaptation goes down to, normalised units²/s⁵.
+    pub process_noise_floor: f64,
+    /// Time constant of the adaptation's decay of the process noise, s per e-fold.
+    pub process_noise_time_s: f64,
     /// The largest process noise the controller raises the filter to for the loop's speed-up
     /// (`generator.max_speedup`), normalised units²/s⁵; at or below `process_noise`, no raise.
     pub max_process_noise: f64,
     /// Relative uncertainty of the commanded feature acceleration (how far a mapping may be
     /// off), 0..=10.
     pub input_uncertainty: f64,
+    /// The same for the mappings fed the disturbance forward (network, calibrated), 0..=10.
+    pub feedforward_input_uncertainty: f64,
     /// Gain of the feed-forward of the estimated disturbance acceleration, 0..=1.
     pub feedforward: f64,
     /// Time constant of the low-pass on the fed-forward disturbance, s: the smallest in force;
@@ -52,13 +62,17 @@ impl Default for RawEstimator {
         Self {
             noise_xy: 1e-7,
             noise_z: 1e-7,
-            adapt_noise: false,
+            adapt_noise: true,
             noise_window_s: 1.0,
             noise_floor: 1e-7,
             noise_ceiling: 2.5e-3,
             process_noise: 1e-5,
+            adapt_process_noise: true,
+            process_noise_floor: 1e-7,
+            process_noise_time_s: 0.5,
             max_process_noise: 0.1,
             input_uncertainty: 0.3,
+            feedforward_input_uncertainty: 0.0,
             feedforward: 1.0,
             feedforward_time_s: 0.1,
             feedforward_separation: 3.0,
@@ -112,9 +126,35 @@ impl RawEstimator {
         let ceiling = c.positive("estimator.noise_ceiling", self.noise_ceiling, 1.0)?;
         let q = c.positive("estimator.process_noise", self.process_noise, 1e6)?;
         let q_max = c.positive("estimator.max_process_noise", self.max_process_noise, 1e6)?;
+        let q_floor = c.positive(
+            "estimator.process_noise_floor",
+            self.process_noise_floor,
+            1e6,
+        )?;
+        if q_floor > q.max(q_max) {
+            return Err(c.err(
+                "estimator.process_noise_floor",
+                format!(
+                    "{q_floor} is above both process_noise ({q}) and max_process_noise \
+                     ({q_max}): the adaptation would have no room"
+                ),
+            ));
+        }
+        let q_time = c.range(
+            "estimator.process_noise_time_s",
+            self.process_noise_time_s,
+            0.01,
+            600.0,
+        )?;
         let input_uncertainty = c.range(
             "estimator.input_uncertainty",
             self.input_uncertainty,
+            0.0,
+            10.0,
+        )?;
+        let ff_input_uncertainty = c.range(
+            "estimator.feedforward_input_uncertainty",
+            self.feedforward_input_uncertainty,
             0.0,
             10.0,
         )?;
@@ -159,8 +199,12 @@ impl RawEstimator {
                 noise_floor: floor * scale,
                 noise_ceiling: ceiling * scale,
                 process_noise: q * scale * scale,
+                adapt_process_noise: self.adapt_process_noise,
+                process_noise_floor: q_floor * scale * scale,
+                process_noise_time_s: q_time,
                 max_process_noise: q_max * scale * scale,
                 input_uncertainty,
+                feedforward_input_uncertainty: ff_input_uncertainty,
                 initial_velocity: 1.0 * scale,
                 initial_disturbance: 10.0 * scale,
                 input_capacity,

@@ -4,6 +4,7 @@
 
 use super::Controller;
 use crate::mapping::InverseMapping;
+use handeye_contract::vec3::V3;
 
 impl<M: InverseMapping> Controller<M> {
     /// The loop's speed-up α and the filter's process noise for it. The loop may run α times
@@ -13,34 +14,31 @@ impl<M: InverseMapping> Controller<M> {
     /// separation · α · ω₀. The filter's bandwidth is raised for it by its process noise, up to
     /// `estimator.max_process_noise`; a camera whose noise or latency does not allow α > 1
     /// within that keeps the configured gains and process noise.
+    /// Returns α and the least process noise for it (0 at α = 1).
     pub(super) fn speedup(&self, feedforward: bool) -> (f64, f64) {
-        let q0 = self.p.estimator.process_noise;
         let t = self.timing.interval_ns() as f64 * 1e-9;
         let g = self.gen.params();
         let w0 = self.gen.natural_frequency();
         if !feedforward || t <= 0.0 || g.max_speedup <= 1.0 || w0 <= 0.0 {
-            return (1.0, q0);
+            return (1.0, 0.0);
         }
         let latency = self.timing.latency_ns() as f64 * 1e-9;
         let w_max = self.filter.bandwidth(self.p.estimator.max_process_noise, t);
         let reach = 1.0 / (1.0 / w_max + latency);
         let alpha = (reach / (g.speedup_separation * w0)).min(g.max_speedup);
         if alpha.is_nan() || alpha <= 1.0 {
-            return (1.0, q0);
+            return (1.0, 0.0);
         }
         let need = 1.0 / (1.0 / (g.speedup_separation * alpha * w0) - latency);
         let q = self.filter.process_noise_for(need, t);
         if !(q.is_finite() && need > 0.0) {
-            return (1.0, q0);
+            return (1.0, 0.0);
         }
-        (
-            alpha,
-            q.clamp(q0, self.p.estimator.max_process_noise.max(q0)),
-        )
+        (alpha, q.min(self.p.estimator.max_process_noise))
     }
 
-    /// The time constant of the filter's disturbance estimate at the measured frame interval
-    /// (0 for an ideal filter), or None until the interval is measured.
+    /// The time constant of the filter's disturbance estimate per axis at the measured frame
+    /// interval (0 for an ideal filter), or None until the interval is measured.
     /// The feed-forward's low-pass is the larger of `estimator.feedforward_time_s` (divided by
     /// the loop's speed-up) and `feedforward_separation` times this: the feed-forward closes a
     /// loop through the mapping's error (G − I)u, with the filter's estimate of d and the
@@ -49,7 +47,7 @@ impl<M: InverseMapping> Controller<M> {
     /// Until the camera's frame interval is measured (the first frames), nothing is fed
     /// forward: the filter's d is still settling from its prior then, and a mapping driven out of
     /// its training space by it does not come back (measured with `noisy-50hz.json`).
-    pub(super) fn disturbance_time_constant(&self) -> Option<f64> {
+    pub(super) fn disturbance_time_constant(&self) -> Option<V3> {
         let t = self.timing.interval_ns() as f64 * 1e-9;
         (t > 0.0).then(|| self.filter.disturbance_time_constant(t))
     }

@@ -16,6 +16,7 @@
 //! [`FeatureFilter::new`].
 
 use super::inputs::Inputs;
+use super::process_noise::{Bounds, ProcessNoise};
 use handeye_contract::vec3::V3;
 
 /// −E[ln χ²₁] = γ + ln 2: the bias of a log-averaged single-degree variance sample.
@@ -54,8 +55,16 @@ pub struct EstimatorParams {
     /// Largest noise the adaptation goes up to, feature units (at least 10× the prior is
     /// always allowed).
     pub noise_ceiling: f64,
-    /// Spectral density q of the disturbance's jerk, feature²/s⁵.
+    /// Spectral density q of the disturbance's jerk, feature²/s⁵: the fixed value, or where
+    /// the adaptation starts.
     pub process_noise: f64,
+    /// Follow the object's motion: lower q while the model holds, raise it while the
+    /// innovations show the filter lagging ([`super::process_noise`]).
+    pub adapt_process_noise: bool,
+    /// Smallest q the adaptation goes down to, feature²/s⁵.
+    pub process_noise_floor: f64,
+    /// Time constant of the adaptation's decay of q (per e-fold), s.
+    pub process_noise_time_s: f64,
     /// The largest process noise the controller may raise q to for the loop's speed-up
     /// (`generator.max_speedup`), feature²/s⁵.
     pub max_process_noise: f64,
@@ -64,6 +73,10 @@ pub struct EstimatorParams {
     /// acceleration over each propagation. Opens the filter while the loop accelerates, and
     /// leaves it smoothing when the hand is still.
     pub input_uncertainty: f64,
+    /// The same for the mappings whose error the disturbance feed-forward absorbs (the network,
+    /// the calibrated controllers): the part of their error that changes faster than the
+    /// disturbance state follows (the controller sets the one in force by mapping).
+    pub feedforward_input_uncertainty: f64,
     /// Initial standard deviation of the velocity, feature units/s.
     pub initial_velocity: f64,
     /// Initial standard deviation of the disturbance, feature units/s².
@@ -125,8 +138,8 @@ impl Axis {
         v + q * tau.powi(5) / 20.0
     }
 
-    /// Measurement update with variance r; returns the innovation.
-    fn update(&mut self, z: f64, r: f64) -> f64 {
+    /// Measurement update with variance r; returns the innovation and its variance.
+    fn update(&mut self, z: f64, r: f64) -> (f64, f64) {
         let nu = z - self.x[0];
         let s = self.p[0][0] + r;
         let k = [self.p[0][0] / s, self.p[1][0] / s, self.p[2][0] / s];
@@ -145,7 +158,7 @@ impl Axis {
                 self.p[j][i] = m;
             }
         }
-        nu
+        (nu, s)
     }
 }
 
@@ -203,6 +216,11 @@ pub struct FeatureFilter {
     block: usize,
     blocks_used: usize,
     block_start: u64,
+    /// The adapted process noise, and the least one in force (the loop's speed-up).
+    q_adapt: ProcessNoise,
+    q_least: f64,
+    /// The mean input over the last frame interval, per axis.
+    mean_u: V3,
     inputs: Inputs,
 }
 
@@ -236,12 +254,18 @@ impl FeatureFilter {
             block: 0,
             blocks_used: 0,
             block_start: 0,
+            q_adapt: ProcessNoise::new(p.process_noise),
+            q_least: 0.0,
+            mean_u: [0.0; 3],
         }
     }
 
-    /// Sets the input uncertainty κ in force (the controller sets it by mapping).
-    pub fn set_input_uncertainty(&mut self, k: f64) {
+    /// Sets the input uncertainties in force (the controller sets them by mapping): κ of the
+    /// whole input (`input_uncertainty`) and κ_d of its fast part
+    /// (`feedforward_input_uncertainty`), each as a random acceleration held over an interval.
+    pub fn set_input_uncertainty(&mut self, k: f64, k_d: f64) {
         self.p.input_uncertainty = k;
+        self.p.feedforward_input_uncertainty = k_d;
     }
 
     /// Parameters.
@@ -269,21 +293,25 @@ impl FeatureFilter {
         [self.r[0].sqrt(), self.r[1].sqrt(), self.r[2].sqrt()]
     }
 
-    /// The time constant of the disturbance estimate, s, for frames every `interval_s`: the
-    /// per-axis model is a triple integrator driven by white jerk of density q, measured with
-    /// variance r, whose steady-state Kalman filter has its poles near (q / (r T))^(1/6) rad/s
-    /// (the largest r of the axes in use); this returns 1/ω. The estimate of d reaches 63 % of a
-    /// step in 2.4-2.7 times that (unit test). 0 when any of the three is not positive.
-    pub fn disturbance_time_constant(&self, interval_s: f64) -> f64 {
-        let r = self.r[0].max(self.r[1]).max(self.r[2]);
-        let q = self.p.process_noise;
-        if interval_s > 0.0 && r > 0.0 && q > 0.0 {
-            let t = (r * interval_s / q).powf(1.0 / 6.0);
-            if t.is_finite() {
-                return t;
+    /// The time constant of the disturbance estimate per axis, s, for frames every
+    /// `interval_s`: the per-axis model is a triple integrator driven by white jerk of density
+    /// q (the axis's, in force), measured with variance r (the axis's), whose steady-state
+    /// Kalman filter has its poles near (q / (r T))^(1/6) rad/s; this returns 1/ω. The
+    /// estimate of d reaches 63 % of a step in 2.4-2.7 times that (unit test). 0 on an axis
+    /// where any of the three is not positive.
+    pub fn disturbance_time_constant(&self, interval_s: f64) -> V3 {
+        let q = self.process_noise();
+        let mut out = [0.0; 3];
+        for i in 0..3 {
+            let r = self.r[i];
+            if interval_s > 0.0 && r > 0.0 && q[i] > 0.0 {
+                let t = (r * interval_s / q[i]).powf(1.0 / 6.0);
+                if t.is_finite() {
+                    out[i] = t;
+                }
             }
         }
-        0.0
+        out
     }
 
     /// The bandwidth of the filter's steady state, rad/s, at process noise `q` and frames every
@@ -305,9 +333,21 @@ impl FeatureFilter {
         r * interval_s * rad_s.powi(6)
     }
 
-    /// Sets the process noise in force (the controller raises it for the loop's speed-up).
-    pub fn set_process_noise(&mut self, q: f64) {
-        self.p.process_noise = q;
+    /// Sets the least process noise in force (the controller raises it for the loop's
+    /// speed-up; 0: none).
+    pub fn set_least_process_noise(&mut self, q: f64) {
+        self.q_least = q;
+    }
+
+    /// The process noise in force: the larger of the least one set and the configured (or,
+    /// with `adapt_process_noise`, the adapted) one.
+    pub fn process_noise(&self) -> V3 {
+        let base = if self.p.adapt_process_noise {
+            self.q_adapt.q()
+        } else {
+            [self.p.process_noise; 3]
+        };
+        base.map(|q| q.max(self.q_least))
     }
 
     /// Until `until_ns`, the hand moves by inputs that the filter is not told (at rest the
@@ -325,6 +365,8 @@ impl FeatureFilter {
     /// A frame `z` captured at `t_ns` (after the last one).
     pub fn update(&mut self, t_ns: u64, z: V3) {
         if self.frames == 0 {
+            self.q_adapt.break_sequence();
+            self.mean_u = [0.0; 3];
             for i in 0..3 {
                 self.axes[i] = Axis {
                     x: [z[i], 0.0, 0.0],
@@ -338,13 +380,41 @@ impl FeatureFilter {
         } else {
             let tau = t_ns.saturating_sub(self.t_ns) as f64 * 1e-9;
             let (ds, dv, energy) = self.inputs.effect_and_energy(self.t_ns, t_ns);
-            let q = self.p.process_noise;
+            let q = self.process_noise();
             let k2 = self.p.input_uncertainty * self.p.input_uncertainty;
+            let kd = self.p.feedforward_input_uncertainty;
+            let mut nus = [0.0; 3];
             for i in 0..3 {
                 let a = &mut self.axes[i];
-                let qu = if tau > 0.0 { k2 * energy[i] / tau } else { 0.0 };
-                a.propagate(tau, ds[i], dv[i], q, qu);
-                a.update(z[i], self.r[i]);
+                // A random acceleration held over the interval: κ of the whole input (a mapping
+                // learnt online), or κ_d of its fast part only, the change of its mean from the
+                // last interval and its spread within this one (a mapping whose slow error the
+                // disturbance state follows: what changes faster than d follows is not).
+                let mean_u = if tau > 0.0 {
+                    dv[i] / tau
+                } else {
+                    self.mean_u[i]
+                };
+                let spread = if tau > 0.0 {
+                    (energy[i] / tau - mean_u * mean_u).max(0.0)
+                } else {
+                    0.0
+                };
+                let change = mean_u - self.mean_u[i];
+                self.mean_u[i] = mean_u;
+                let qu = if tau > 0.0 { k2 * energy[i] / tau } else { 0.0 }
+                    + kd * kd * (spread + change * change);
+                a.propagate(tau, ds[i], dv[i], q[i], qu);
+                let (nu, s) = a.update(z[i], self.r[i]);
+                nus[i] = if s > 0.0 { nu / s.sqrt() } else { 0.0 };
+            }
+            if self.p.adapt_process_noise {
+                let bounds = Bounds {
+                    ceiling: self.p.max_process_noise.max(self.p.process_noise),
+                    floor: self.p.process_noise_floor,
+                    decay_s: self.p.process_noise_time_s,
+                };
+                self.q_adapt.observe(tau, nus, &bounds);
             }
             for i in 0..3 {
                 self.h[i] += self.hv[i] * tau + ds[i];
@@ -496,7 +566,7 @@ impl FeatureFilter {
         let now = now_ns.max(self.t_ns);
         let tau = (now - self.t_ns) as f64 * 1e-9;
         let (ds, dv) = self.inputs.effect(self.t_ns, now);
-        let q = self.p.process_noise;
+        let q = self.process_noise();
         let mut out = Prediction {
             s: [0.0; 3],
             v: [0.0; 3],
@@ -511,7 +581,7 @@ impl FeatureFilter {
             out.d[i] = d;
             out.sigma = out
                 .sigma
-                .max(a.position_variance_after(tau, q).max(0.0).sqrt());
+                .max(a.position_variance_after(tau, q[i]).max(0.0).sqrt());
         }
         out
     }

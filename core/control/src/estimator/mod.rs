@@ -9,6 +9,8 @@
 //! - [`inputs`]: the planned feature accelerations the controller has commanded, kept so that
 //!   the filter can replay them between a frame's capture and now.
 //! - [`kalman`]: the per-axis filter, state [s, v, d] with s'' = u + d.
+//! - [`process_noise`]: the filter's process noise, following the object's motion from the
+//!   innovations (`estimator.adapt_process_noise`).
 //!
 //! `docs/method.md` §3 gives the model, the reasons and how to choose the settings. Pure
 //! arithmetic: [`kalman::FeatureFilter::new`] allocates the input ring; nothing else does.
@@ -16,6 +18,7 @@
 pub mod gate;
 pub mod inputs;
 pub mod kalman;
+pub mod process_noise;
 pub mod timing;
 
 pub use gate::{FrameGate, Gate, Rejection};

@@ -12,8 +12,12 @@ fn params(noise: f64, adapt: bool) -> EstimatorParams {
         noise_floor: 1e-7,
         noise_ceiling: 1e-2,
         process_noise: 1e-5,
+        adapt_process_noise: false,
+        process_noise_floor: 1e-9,
+        process_noise_time_s: 0.5,
         max_process_noise: 0.1,
         input_uncertainty: 0.3,
+        feedforward_input_uncertainty: 0.0,
         initial_velocity: 1.0,
         initial_disturbance: 10.0,
         input_capacity: 2048,
@@ -192,7 +196,7 @@ fn the_disturbance_time_constant_follows_q_r_and_the_frame_interval() {
     ] {
         let mut p = params(noise, false);
         p.process_noise = q;
-        let tc = FeatureFilter::new(p).disturbance_time_constant(ms as f64 * 1e-3);
+        let tc = FeatureFilter::new(p).disturbance_time_constant(ms as f64 * 1e-3)[0];
         let measured = d_step_time(noise, q, ms);
         let ratio = measured / tc;
         assert!(
@@ -205,7 +209,7 @@ fn the_disturbance_time_constant_follows_q_r_and_the_frame_interval() {
     let f = FeatureFilter::new(params(0.0, false));
     assert_eq!(
         f.disturbance_time_constant(0.02),
-        0.0,
+        [0.0; 3],
         "no noise: no time constant"
     );
 }
@@ -311,5 +315,71 @@ fn the_bandwidth_and_the_process_noise_for_it_are_inverse() {
     assert!((q - 1e-5).abs() < 1e-12 * 1e-5 * 1e3, "{q}");
     assert_eq!(f.bandwidth(0.0, 0.01), 0.0);
     assert_eq!(f.bandwidth(1e-5, 0.0), 0.0);
-    assert!((f.disturbance_time_constant(0.01) * w - 1.0).abs() < 1e-9);
+    assert!((f.disturbance_time_constant(0.01)[2] * w - 1.0).abs() < 1e-9);
+}
+
+/// RMS position error of the posterior over frames `from..` of a 50 Hz camera at 0.5 px
+/// (6.25e-4) of noise, the measured noise in use, on the object `truth`; with the process
+/// noise fixed at 1e-5 or adapted.
+fn static_and_moving_rms(adapt_q: bool, truth: impl Fn(f64) -> f64, from: u64) -> (f64, f64) {
+    let mut p = params(6.25e-4, true);
+    p.adapt_process_noise = adapt_q;
+    let mut f = FeatureFilter::new(p);
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (mut sq, mut n) = (0.0, 0);
+    for k in 0..1500u64 {
+        let t = k as f64 * 0.02;
+        f.update(
+            k * 20 * MS,
+            [truth(t) + 6.25e-4 * gauss(&mut rng), 0.0, 0.1],
+        );
+        if k >= from {
+            sq += (f.posterior().s[0] - truth(t)).powi(2);
+            n += 1;
+        }
+    }
+    ((sq / n as f64).sqrt(), f.process_noise()[0])
+}
+
+#[test]
+fn the_adapted_process_noise_smooths_a_still_object_and_follows_one_that_moves() {
+    // Still: q falls to its floor, and the estimate is several times better than at 1e-5.
+    let (fixed, _) = static_and_moving_rms(false, |_| 0.05, 500);
+    let (adapted, q) = static_and_moving_rms(true, |_| 0.05, 500);
+    assert_eq!(q, 1e-9);
+    assert!(
+        adapted < 0.5 * fixed,
+        "still: {adapted:e} adapted, {fixed:e} fixed"
+    );
+    // The same object starting at 10 s on a circle of 0.05 at 0.2 Hz: q rises, and the
+    // estimate stays within the camera's noise (it would lag by many times that at the floor).
+    let circle = |t: f64| {
+        if t < 10.0 {
+            0.05
+        } else {
+            0.05 * (std::f64::consts::TAU * 0.2 * (t - 10.0)).cos()
+        }
+    };
+    let (moving, q) = static_and_moving_rms(true, circle, 600);
+    assert!(q > 1e-6, "q {q:e} on a moving object");
+    assert!(moving < 6.25e-4, "moving: {moving:e}");
+    let mut p = params(6.25e-4, true);
+    p.process_noise = 1e-9;
+    let mut f = FeatureFilter::new(p);
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let mut worst: f64 = 0.0;
+    for k in 0..1500u64 {
+        let t = k as f64 * 0.02;
+        f.update(
+            k * 20 * MS,
+            [circle(t) + 6.25e-4 * gauss(&mut rng), 0.0, 0.1],
+        );
+        if k >= 600 {
+            worst = worst.max((f.posterior().s[0] - circle(t)).abs());
+        }
+    }
+    assert!(
+        worst > 5.0 * 6.25e-4,
+        "a filter held at the floor lags by {worst:e} only"
+    );
 }
