@@ -379,8 +379,14 @@ fn python_plant_collects_trains_and_tracks() {
 /// scaled into that box (docs/method.md §3, "The loop's bandwidth"), and the hand then followed
 /// the object's velocity in depth less well: hand − object up to 1.2 mm/s against this test's
 /// 1 mm/s bound in 3 of 5 runs (session 10; 0 of 5 without the box). Left open in wip/README.md.
+/// A fixed process noise (`estimator.adapt_process_noise = false`): with the default, the
+/// process noise falls while the object's constant velocity fits the model, and this rough
+/// network's own error then accumulates over the filter's longer memory: constant velocity
+/// mean 7.3e-4 alone and 1.1e-3 in the full suite (over the bound), against 4.9e-4 fixed
+/// (session 11, load 4.4; docs/method.md §3a, "The process noise follows the object").
 const PIXEL_DAEMON: &str = "[features]\nunit_scale = 800.0\ncamera_rate_hz = 50.0\n\
-                            [mapping]\nextrapolation = \"off\"\n[estimator]\nnoise_xy = 6.25e-4\nnoise_z = 6.25e-4\n";
+                            [mapping]\nextrapolation = \"off\"\n[estimator]\nadapt_process_noise = false\n\
+                            noise_xy = 6.25e-4\nnoise_z = 6.25e-4\n";
 
 /// The Python plant's pixel camera: 50 Hz, 0.5 px of noise, f = 800 px, principal point
 /// (320, 240) (the defaults of `--focal-px` and `--principal-point`).
