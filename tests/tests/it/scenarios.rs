@@ -147,8 +147,8 @@ fn lockstep_circle_is_tracked_in_the_pi_regime() {
 
 /// The static object seen by a 0.5 px, 50 Hz, 15 ms camera (issue 11), with the camera's noise
 /// configured, in lockstep: the network trained on noisy samples (`noisy-50hz.json`) against
-/// the calibrated controller. Measured: mean true error over the final 5 s 3.64e-4 against
-/// 3.46e-4 (1.05x; goal <= 1.5x). Before the feed-forward time rule of docs/method.md §3a the
+/// the calibrated controller. Measured before session 11's defaults: mean true error over the
+/// final 5 s 3.64e-4 against 3.46e-4 (1.05x; goal <= 1.5x). Before the feed-forward time rule of docs/method.md §3a the
 /// network was lost (6.2e-2).
 #[test]
 fn lockstep_noisy_static_network_is_within_1_5x_of_the_calibrated_controller() {
@@ -170,6 +170,27 @@ fn lockstep_noisy_static_network_is_within_1_5x_of_the_calibrated_controller() {
         mean(&net) <= 1.5 * mean(&cal),
         "network {net}\ncalibrated {cal}"
     );
+}
+
+/// The same camera with the default config, its noise never stated (issue 11): the daemon
+/// measures the noise and lets the process noise fall while the object is still (docs/method.md
+/// §3a). Measured (session 11): final mean 2.40e-4 network, 2.51e-4 calibrated, commanded
+/// acceleration RMS there 0.088 and 0.061 m/s². Until session 11 the default lost the object
+/// with the network (2.6e-1) and the calibrated controller hunted (4.95e-3).
+#[test]
+fn lockstep_a_noisy_camera_never_configured_is_held_with_the_default_config() {
+    let inst = Instance::new("lsnoisydef");
+    let file = repo_root().join("scenarios/real-camera/static-noisy-50hz.toml");
+    for (controller, label) in [(None, "network"), (Some("jacobian-oracle"), "calibrated")] {
+        let (m, _) = lockstep_file(&inst, &file, controller, label);
+        assert_eq!(m["metrics"]["stayed_in_view"], true, "{m}");
+        assert!(metric(&m, "steady_state_mean") < 3.5e-4, "{label}: {m}");
+        assert!(
+            m["metrics"]["accel_rms_final"].as_f64().unwrap() < 0.15,
+            "{label}: {m}"
+        );
+        assert_eq!(m["metrics"]["rest_fraction_final"], 0.0, "{label}: {m}");
+    }
 }
 
 /// A waypoint trajectory (four legs, a velocity step at each corner) and a target change, in
