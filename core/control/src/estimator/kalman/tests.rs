@@ -383,3 +383,20 @@ fn the_adapted_process_noise_smooths_a_still_object_and_follows_one_that_moves()
         "a filter held at the floor lags by {worst:e} only"
     );
 }
+
+#[test]
+fn the_noise_is_settled_after_its_warm_up_and_one_window() {
+    assert!(FeatureFilter::new(params(6.25e-4, false)).noise_settled());
+    let mut f = FeatureFilter::new(params(1e-7, true));
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut settled_at = None;
+    for k in 0..150u64 {
+        f.update(k * 20 * MS, [0.1 + 6.25e-4 * gauss(&mut rng); 3]);
+        if settled_at.is_none() && f.noise_settled() {
+            settled_at = Some(k);
+        }
+    }
+    // The window is 1 s (50 frames): not before it, and soon after it.
+    let k = settled_at.expect("never settled");
+    assert!((50..80).contains(&k), "settled at frame {k}");
+}
