@@ -554,13 +554,7 @@ impl<M: InverseMapping> Controller<M> {
                 time_ns: self.feature_capture_ns,
                 s,
                 v: post.v,
-                // The adaptive network (a fixed mapping refined online: fed forward, not
-                // `learns_online`) does not learn before the camera's noise is known (with
-                // `adapt_noise`, a whole window of it): its gates are in units of it. Measured
-                // on static-noisy-50hz: 1.60e-3 without this, 2.41e-4 with it (docs/method.md
-                // §11). The Broyden estimators start learning at once, as before.
-                first: self.filter.frames() <= 3
-                    || (m.feedforward() && !m.learns_online() && !self.filter.noise_settled()),
+                first: self.filter.frames() <= 3,
                 hand_pos: self.history.at(self.feature_capture_ns),
                 hand_vel: self.hand_vel,
                 error: sub(s, target),
