@@ -486,8 +486,8 @@ mod tests {
     }
 
     /// `scenario check` on the committed real-camera scenarios: none is a config that cannot
-    /// track its camera; the two with a noisy camera are told that the estimator's noise is the
-    /// ideal camera's (they keep the default, `docs/results.md`).
+    /// track its camera; a noisy camera is told that the estimator's noise is the ideal camera's
+    /// only where the noise is neither configured nor measured online (the default measures it).
     #[test]
     fn the_real_camera_scenarios_are_checked_against_their_cameras() {
         use handeye_config::daemon::camera::Severity;
@@ -507,7 +507,9 @@ mod tests {
                 .iter()
                 .any(|w| w.text.contains("daemon.estimator.noise_xy"));
             let configured = s.daemon.estimator.filter.noise[0] > 1e-5;
-            assert_eq!(told, noisy && !configured, "{f:?}: {w:?}");
+            // The default measures the noise online (session 11): no advice then.
+            let measured = s.daemon.estimator.filter.adapt_noise;
+            assert_eq!(told, noisy && !configured && !measured, "{f:?}: {w:?}");
         }
         // A scenario whose daemon cannot serve its camera is told so, with the keys.
         let s = load(&format!(
