@@ -6,20 +6,30 @@
 //! [`Controller::tick`] does no allocation, no locking and no I/O. Requests from clients are
 //! applied between ticks with [`Controller::set_target`], [`Controller::stop`] and
 //! [`Controller::start_collect`].
+//!
+//! This file holds the types, construction, the requests and the cycle itself
+//! ([`Controller::tick`]: the dispatch to rest, collect or track, and what every cycle does
+//! around it); the steps are in `controller/`: `ingest.rs` (the frame intake), `track.rs` (the
+//! track step), `collect.rs` (the collect step and the exploration's dead reckoning),
+//! `motion.rs` (the limits and the hand's dead-reckoned velocity), `bandwidth.rs` (the loop's
+//! speed-up), `status.rs` (the status snapshot).
 
 use crate::estimator::{EstimatorParams, FeatureFilter, FrameGate, FrameTiming, Gate, Rejection};
 use crate::exploration::{CollectParams, Exploration};
 use crate::generator::{GeneratorParams, Regime, VelocityGenerator};
 use crate::hand::{HandCycle, HandParams, HandSource};
-use crate::mapping::{InverseMapping, Observation};
+use crate::mapping::InverseMapping;
 use handeye_contract::ipc::{
-    rest_reason, validity, CommandMode, FeatureSample, HandState, Mode, Status, TrainingSample,
+    rest_reason, CommandMode, FeatureSample, HandState, Mode, Status, TrainingSample,
 };
-use handeye_contract::vec3::{clamp_norm, is_finite, norm, scale, sub, V3};
+use handeye_contract::vec3::{is_finite, norm, scale, sub, V3};
 
 mod bandwidth;
 mod collect;
+mod ingest;
+mod motion;
 mod status;
+mod track;
 
 /// The controller's parameters (`handeye-config` builds them from the daemon's config).
 #[derive(Debug, Clone, PartialEq)]
@@ -304,46 +314,6 @@ impl<M: InverseMapping> Controller<M> {
         self.hand.offer(h);
     }
 
-    fn ingest(&mut self, f: &FeatureSample, now_ns: u64) -> (bool, Option<Rejection>) {
-        // A repeated `seq` is rejected and counted as out of order: the daemon's subscriber only
-        // hands over newly received samples, so a repeat means the plant sent it twice.
-        let limit = self.timing.limit_ns();
-        let mut check = self.gate.check(f, now_ns, limit);
-        if check == Err(Rejection::OutOfOrder)
-            && f.seq <= self.gate.last_seq()
-            && self.is_stale(now_ns)
-        {
-            // A restarted plant counts from 1 again: accept once the old stream is stale.
-            self.gate.reset();
-            self.timing.restart();
-            check = self.gate.check(f, now_ns, limit);
-        }
-        if let Err(r) = check {
-            self.rejected += 1;
-            self.rejections[r.index()] += 1;
-            return (false, Some(r));
-        }
-        self.gate.pass(f);
-        self.timing.frame(f.capture_time_ns, now_ns);
-        self.last_frame_ns = Some(f.capture_time_ns);
-        if f.valid != validity::VALID {
-            self.filter.reset();
-            self.last_valid = false;
-            return (false, None);
-        }
-        self.last_valid = true;
-        self.feature_seq = f.seq;
-        self.feature_capture_ns = f.capture_time_ns;
-        (true, None)
-    }
-
-    fn is_stale(&self, now_ns: u64) -> bool {
-        match self.last_frame_ns {
-            None => true,
-            Some(t) => now_ns.saturating_sub(t) > self.timing.limit_ns(),
-        }
-    }
-
     fn rest(&mut self, reason: u32) -> V3 {
         self.mode = Mode::Rest;
         self.reason = reason;
@@ -386,26 +356,7 @@ impl<M: InverseMapping> Controller<M> {
             Some(q) => self.history.advance_to(now_ns, q),
             None => self.history.advance(now_ns, self.hand_vel, self.cycle_dt),
         }
-        if let Some(c) = self.collect.as_mut() {
-            let dt = self.cycle_dt;
-            let a = if prev_m == CommandMode::Collect {
-                prev_a
-            } else {
-                // Rest during a collect run (a feature gap): the plant brakes, at least at our
-                // own limit; model that, or the dead-reckoned box drifts across the gap.
-                let v = c.explore.velocity();
-                let n = norm(v);
-                if n > 0.0 {
-                    let k = -(self.p.max_accel * dt).min(n) / (dt * n);
-                    [v[0] * k, v[1] * k, v[2] * k]
-                } else {
-                    [0.0; 3]
-                }
-            };
-            c.explore.advance(a, dt);
-            self.hand
-                .correct_exploration(&mut c.explore, self.history.now(), self.hand_vel);
-        }
+        self.advance_exploration(prev_a, prev_m);
         let stale = self.is_stale(now_ns);
         let mut sample = None;
         self.planned = [0.0; 3];
@@ -507,193 +458,6 @@ impl<M: InverseMapping> Controller<M> {
             target: self.target,
             sample,
             rejected,
-        }
-    }
-
-    fn track(&mut self, target: V3, now_ns: u64, new_frame: bool) -> V3 {
-        let hand_speed = norm(self.hand_vel);
-        let cancel = self.p.cancel_bias;
-        // The loop's speed-up, and the process noise the filter needs for it (docs/method.md
-        // §3, "The loop's bandwidth"); only for a mapping that is fixed while it tracks (the
-        // network, the calibrated one), not for those that learn online.
-        // Only on fresh frames: while a dropout is bridged on the prediction, what the loop
-        // does not model goes unobserved, and the loop keeps the configured gains.
-        let blind = self
-            .timing
-            .overdue(now_ns.saturating_sub(self.feature_capture_ns));
-        let fixed = self
-            .mapping
-            .as_ref()
-            .is_some_and(|m| m.feedforward() && !m.learns_online());
-        let (alpha, q) = self.speedup(fixed && !blind);
-        self.filter.set_least_process_noise(q);
-        self.gen.set_speedup(alpha);
-        // The feed-forward's low-pass keeps its ratio to the loop, and stays slower than the
-        // filter's own estimate of d.
-        let ff_time = self
-            .disturbance_time_constant()
-            .map_or([f64::INFINITY; 3], |t| {
-                t.map(|t| {
-                    (self.p.feedforward_time_s / alpha).max(self.p.feedforward_separation * t)
-                })
-            });
-        let Some(m) = self.mapping.as_mut() else {
-            return self.rest(rest_reason::FAULT);
-        };
-        if new_frame {
-            let post = self.filter.posterior();
-            // Frames were missing before this one (a dropout): more than 1.5 measured intervals.
-            let interval = self.timing.interval_ns();
-            let gap = interval > 0 && self.frame_gap_ns > interval + interval / 2;
-            // Online identification (Broyden) pairs the measured feature change with the hand's
-            // motion: it sees the frame itself, since the filter's state lags whatever the
-            // mapping gets wrong (and, while it commands by itself, all of its motion). The
-            // velocity is the filter's.
-            let s = self.feature;
-            let obs = Observation {
-                time_ns: self.feature_capture_ns,
-                s,
-                v: post.v,
-                first: self.filter.frames() <= 3,
-                hand_pos: self.history.at(self.feature_capture_ns),
-                hand_vel: self.hand_vel,
-                error: sub(s, target),
-                sigma: post.sigma,
-                noise: self.filter.noise(),
-                gap,
-            };
-            // A mapping may command this frame itself (exploration, p-ibvs): regime 0, held
-            // until the next frame.
-            match m.observe(&obs) {
-                Some(a) => {
-                    self.observed = true;
-                    return self.tracking(a, 0);
-                }
-                None => self.observed = false,
-            }
-        } else if self.observed {
-            return self.held_accel;
-        }
-        // Plan on the state predicted to this instant: latency compensated, and between frames
-        // on the prediction.
-        let pred = self.filter.predict(now_ns);
-        self.sigma = pred.sigma;
-        self.bridging = self
-            .timing
-            .overdue(now_ns.saturating_sub(self.feature_capture_ns));
-        let [x, y, z] = pred.s;
-        let outside = x.abs() > self.p.max_abs_xy
-            || y.abs() > self.p.max_abs_xy
-            || z <= 0.0
-            || z > self.p.max_z;
-        // A prediction beyond the gate's bounds is as unusable as a frame there would be.
-        if pred.sigma > self.p.max_uncertainty || outside || !is_finite(pred.v) {
-            self.gen.reset();
-            return self.rest(rest_reason::UNCERTAIN);
-        }
-        let e = sub(pred.s, target);
-        let plan = self.gen.plan(e, pred.v, hand_speed, self.cycle_dt);
-        // Feed-forward of the disturbance (the object's own feature acceleration and what the
-        // mapping did not realise), low-passed so that this disturbance-observer loop stays
-        // slower than the servo loop whatever the mapping's error: docs/method.md §3.
-        for i in 0..3 {
-            let w = self.cycle_dt / (ff_time[i] + self.cycle_dt);
-            self.ff[i] += w * (pred.d[i] - self.ff[i]);
-        }
-        // A trained or calibrated mapping's error is absorbed by the disturbance state and fed
-        // forward; an online estimate (Broyden) gets no feed-forward, and the filter is told
-        // its input is uncertain instead (docs/method.md §3).
-        // The fast part of a fixed mapping's error counts while the filter smooths over many
-        // frames (the loop at its configured gains); a sped-up loop's filter follows it.
-        let (gain, kappa, kappa_d) = if m.feedforward() {
-            let k_d = if alpha > 1.0 {
-                0.0
-            } else {
-                self.p.estimator.feedforward_input_uncertainty
-            };
-            (self.p.feedforward, 0.0, k_d)
-        } else {
-            (0.0, self.p.estimator.input_uncertainty, 0.0)
-        };
-        self.filter.set_input_uncertainty(kappa, kappa_d);
-        let wanted = sub(plan.accel, scale(self.ff, gain));
-        let wanted = scale(wanted, m.plan_scale(pred.s, wanted));
-        let mut a = m.map(pred.s, pred.v, wanted);
-        self.extrapolating = m.outside();
-        if cancel && m.has_bias() {
-            let b = m.map(pred.s, [0.0; 3], [0.0; 3]);
-            a = sub(a, b);
-        }
-        self.planned = wanted;
-        self.feature = pred.s;
-        self.tracking(a, plan.regime as u32)
-    }
-
-    fn tracking(&mut self, a: V3, regime: u32) -> V3 {
-        if !is_finite(a) {
-            self.faults += 1;
-            self.planned = [0.0; 3];
-            return self.rest(rest_reason::FAULT);
-        }
-        self.mode = Mode::Track;
-        self.reason = rest_reason::NONE;
-        self.regime = regime;
-        self.held_accel = a;
-        a
-    }
-
-    fn limit(&self, a: V3) -> V3 {
-        if !is_finite(a) || self.mode == Mode::Rest {
-            // Rest means zero on the wire; the plant brakes by itself (docs/ipc.md §4.2).
-            return [0.0; 3];
-        }
-        let (max_a, max_v) = if self.mode == Mode::Collect {
-            (self.p.collect.max_accel, self.p.collect.max_speed)
-        } else {
-            (self.p.max_accel, self.p.max_speed)
-        };
-        let mut a = clamp_norm(a, max_a);
-        let dt = self.p.period_s;
-        let next = [
-            self.hand_vel[0] + a[0] * dt,
-            self.hand_vel[1] + a[1] * dt,
-            self.hand_vel[2] + a[2] * dt,
-        ];
-        if norm(next) > max_v {
-            let lim = clamp_norm(next, max_v);
-            a = [
-                (lim[0] - self.hand_vel[0]) / dt,
-                (lim[1] - self.hand_vel[1]) / dt,
-                (lim[2] - self.hand_vel[2]) / dt,
-            ];
-            a = clamp_norm(a, max_a);
-        }
-        a
-    }
-
-    fn dead_reckon(&mut self, a: V3, mode: CommandMode) {
-        let dt = self.cycle_dt;
-        match mode {
-            CommandMode::Rest => {
-                // Model of the plant braking at (at least) our own limit.
-                let n = norm(self.hand_vel);
-                let dv = self.p.max_accel * dt;
-                if n <= dv {
-                    self.hand_vel = [0.0; 3];
-                } else {
-                    let k = (n - dv) / n;
-                    self.hand_vel = [
-                        self.hand_vel[0] * k,
-                        self.hand_vel[1] * k,
-                        self.hand_vel[2] * k,
-                    ];
-                }
-            }
-            _ => {
-                for i in 0..3 {
-                    self.hand_vel[i] += a[i] * dt;
-                }
-            }
         }
     }
 

@@ -1,12 +1,38 @@
-//! The collect phase's cycle: the exploration's command, the drift stop without hand state, and
-//! the training sample assembled from three frames (`docs/method.md` §5).
+//! The collect phase's cycle: the exploration advanced by the command in force, the exploration's
+//! command, the drift stop without hand state, and the training sample assembled from three
+//! frames (`docs/method.md` §5).
 
 use super::{Controller, Frame};
 use crate::mapping::InverseMapping;
-use handeye_contract::ipc::{rest_reason, Mode, TrainingSample};
-use handeye_contract::vec3::{sub, V3};
+use handeye_contract::ipc::{rest_reason, CommandMode, Mode, TrainingSample};
+use handeye_contract::vec3::{norm, sub, V3};
 
 impl<M: InverseMapping> Controller<M> {
+    /// While collecting, the exploration's own dead-reckoned state advanced over the last cycle
+    /// by the command in force (`prev_a` in mode `prev_m`), then corrected by the hand state.
+    pub(super) fn advance_exploration(&mut self, prev_a: V3, prev_m: CommandMode) {
+        if let Some(c) = self.collect.as_mut() {
+            let dt = self.cycle_dt;
+            let a = if prev_m == CommandMode::Collect {
+                prev_a
+            } else {
+                // Rest during a collect run (a feature gap): the plant brakes, at least at our
+                // own limit; model that, or the dead-reckoned box drifts across the gap.
+                let v = c.explore.velocity();
+                let n = norm(v);
+                if n > 0.0 {
+                    let k = -(self.p.max_accel * dt).min(n) / (dt * n);
+                    [v[0] * k, v[1] * k, v[2] * k]
+                } else {
+                    [0.0; 3]
+                }
+            };
+            c.explore.advance(a, dt);
+            self.hand
+                .correct_exploration(&mut c.explore, self.history.now(), self.hand_vel);
+        }
+    }
+
     pub(super) fn collect_step(
         &mut self,
         now_ns: u64,

@@ -283,16 +283,6 @@ impl FeatureFilter {
         self.frames
     }
 
-    /// Whether the measurement noise in use can be trusted: always for a fixed noise; with
-    /// `adapt_noise`, once the measurement has taken its warm-up samples on every axis and run
-    /// for a whole `noise_window_s`. (Not used by the loop: holding the adaptive network's
-    /// learning on it was measured and not kept, docs/method.md §11.)
-    pub fn noise_settled(&self) -> bool {
-        !self.p.adapt_noise
-            || (self.noise_samples.iter().all(|&n| n >= NOISE_WARMUP)
-                && self.blocks_used >= MIN_BLOCKS)
-    }
-
     /// Capture time of the last frame, ns.
     pub fn time_ns(&self) -> u64 {
         self.t_ns

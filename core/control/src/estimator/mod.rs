@@ -11,6 +11,7 @@
 //! - [`kalman`]: the per-axis filter, state [s, v, d] with s'' = u + d.
 //! - [`process_noise`]: the filter's process noise, following the object's motion from the
 //!   innovations (`estimator.adapt_process_noise`).
+//! - `test_util` (tests only): the helpers their unit tests share (`gauss`).
 //!
 //! `docs/method.md` §3 gives the model, the reasons and how to choose the settings. Pure
 //! arithmetic: [`kalman::FeatureFilter::new`] allocates the input ring; nothing else does.
@@ -19,6 +20,8 @@ pub mod gate;
 pub mod inputs;
 pub mod kalman;
 pub mod process_noise;
+#[cfg(test)]
+pub(crate) mod test_util;
 pub mod timing;
 
 pub use gate::{FrameGate, Gate, Rejection};

@@ -130,6 +130,7 @@ impl ProcessNoise {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::estimator::test_util::gauss;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
@@ -138,12 +139,6 @@ mod tests {
         ceiling: 0.1,
         decay_s: 0.5,
     };
-
-    fn gauss(rng: &mut ChaCha8Rng) -> f64 {
-        use rand::RngExt;
-        let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
 
     #[test]
     fn white_innovations_let_q_decay_to_its_floor() {

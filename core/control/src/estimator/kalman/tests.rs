@@ -1,4 +1,5 @@
 use super::*;
+use crate::estimator::test_util::gauss;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -22,12 +23,6 @@ fn params(noise: f64, adapt: bool) -> EstimatorParams {
         initial_disturbance: 10.0,
         input_capacity: 2048,
     }
-}
-
-/// Standard normal by Box–Muller.
-fn gauss(rng: &mut ChaCha8Rng) -> f64 {
-    let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 #[test]
@@ -382,21 +377,4 @@ fn the_adapted_process_noise_smooths_a_still_object_and_follows_one_that_moves()
         worst > 5.0 * 6.25e-4,
         "a filter held at the floor lags by {worst:e} only"
     );
-}
-
-#[test]
-fn the_noise_is_settled_after_its_warm_up_and_one_window() {
-    assert!(FeatureFilter::new(params(6.25e-4, false)).noise_settled());
-    let mut f = FeatureFilter::new(params(1e-7, true));
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let mut settled_at = None;
-    for k in 0..150u64 {
-        f.update(k * 20 * MS, [0.1 + 6.25e-4 * gauss(&mut rng); 3]);
-        if settled_at.is_none() && f.noise_settled() {
-            settled_at = Some(k);
-        }
-    }
-    // The window is 1 s (50 frames): not before it, and soon after it.
-    let k = settled_at.expect("never settled");
-    assert!((50..80).contains(&k), "settled at frame {k}");
 }

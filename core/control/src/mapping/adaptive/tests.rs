@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::geometry::mount_rotation;
-use handeye_contract::vec3::add;
+use handeye_contract::vec3::{add, sub};
 
 fn builtin() -> Mlp {
     Mlp::from_json(
@@ -14,7 +14,7 @@ fn builtin() -> Mlp {
 }
 
 /// A plant whose true inverse Jacobian is G·N(s): the network's own Jacobian with the
-/// correction `g` (what a mount or stick change is, `adaptive.rs`). The object moves at `w`
+/// correction `g` (what a mount or stick change is, `mod.rs`). The object moves at `w`
 /// (feature motion b = −J w).
 struct Plant {
     net: Mlp,
@@ -236,17 +236,13 @@ fn the_correction_is_bounded() {
     assert!(a.gain().iter().flatten().all(|x| x.is_finite()));
 }
 
-#[test]
-fn frozen_across_gaps_and_uncertainty_and_forgets_toward_the_network() {
-    let g = mount(0.0, 0.0, 90.0, 1.0);
-    let params = AdaptiveParams {
-        recall_time_s: 5.0,
-        ..fd()
-    };
-    let mut a = run(g, [0.0; 3], 0.0, 1500, params);
+/// Learns the 90° turn for 15 s with `params`, then offers uncertain and gap frames (with a
+/// wild feature and hand position) and checks that each leaves G and the update count alone
+/// and freezes the correction; the network as it is after them.
+fn learned_then_frozen(params: AdaptiveParams) -> AdaptiveNetwork {
+    let mut a = run(mount(0.0, 0.0, 90.0, 1.0), [0.0; 3], 0.0, 1500, params);
     let learned = a.gain();
     let before = a.status().updates;
-    // Uncertain and gap frames: nothing learned, G unchanged, even with a wild feature.
     for (k, (sigma, gap)) in [(1.0, false), (0.0, true), (1.0, true)].iter().enumerate() {
         let o = Observation {
             time_ns: (2000 + k as u64) * 10_000_000,
@@ -258,13 +254,27 @@ fn frozen_across_gaps_and_uncertainty_and_forgets_toward_the_network() {
             ..Default::default()
         };
         a.observe(&o);
-        assert_eq!(a.gain(), learned);
-        assert_eq!(a.status().updates, before);
-        assert!(matches!(
-            a.status().state,
-            state::FROZEN_GAP | state::FROZEN_UNCERTAIN
-        ));
+        assert_eq!(a.gain(), learned, "{params:?}");
+        assert_eq!(a.status().updates, before, "{params:?}");
+        assert!(
+            matches!(
+                a.status().state,
+                state::FROZEN_GAP | state::FROZEN_UNCERTAIN
+            ),
+            "{params:?}"
+        );
     }
+    a
+}
+
+#[test]
+fn frozen_across_gaps_and_uncertainty_and_forgets_toward_the_network() {
+    let g = mount(0.0, 0.0, 90.0, 1.0);
+    let params = AdaptiveParams {
+        recall_time_s: 5.0,
+        ..fd()
+    };
+    let mut a = learned_then_frozen(params);
     // Long without excitation, the next update starts from (nearly) the trained network
     // again: forgetting goes toward I, not toward anything.
     let mut p = Plant {
@@ -417,24 +427,7 @@ fn second_difference_under_camera_noise() {
 
 #[test]
 fn second_difference_is_frozen_across_gaps() {
-    let g = mount(0.0, 0.0, 90.0, 1.0);
-    let mut a = run(g, [0.0; 3], 0.0, 1500, sd());
-    let learned = a.gain();
-    let before = a.status().updates;
-    for (k, (sigma, gap)) in [(1.0, false), (0.0, true), (1.0, true)].iter().enumerate() {
-        let o = Observation {
-            time_ns: (2000 + k as u64) * 10_000_000,
-            s: [0.3, -0.3, 0.2],
-            hand_pos: [1.0, 1.0, 1.0],
-            sigma: *sigma,
-            gap: *gap,
-            noise: [1e-7; 3],
-            ..Default::default()
-        };
-        a.observe(&o);
-        assert_eq!(a.gain(), learned);
-        assert_eq!(a.status().updates, before);
-    }
+    learned_then_frozen(sd());
 }
 
 #[test]
@@ -452,7 +445,7 @@ fn a_shrinking_correction_lets_the_plan_reach_beyond_the_box_along_its_ray() {
     let dv = [50.0, -40.0, 30.0];
     let beta = net.accel_scale(s, dv);
     assert!(beta < 0.5, "{beta}");
-    let sigma = super::largest_singular_value(&a.gain());
+    let sigma = super::update::largest_singular_value(&a.gain());
     let reach = (1.0 / sigma).max(1.0);
     assert!(reach > 1.8, "{sigma}");
     let scale = a.plan_scale(s, dv);
