@@ -117,6 +117,7 @@ pub fn validate_mapping(
         )?,
         min_snr: c.range("mapping.adapt_min_snr", m.adapt_min_snr, 0.0, 1e6)?,
         max_nis: c.positive("mapping.adapt_max_nis", m.adapt_max_nis, 1e9)?,
+        shrink: m.adapt_shrink,
     };
     if adaptive.deadband >= adaptive.max_correction {
         return Err(c.err(

@@ -364,6 +364,8 @@ pub struct RawMapping {
     /// network-adaptive: innovation gate of the second-difference identification (χ², 3
     /// degrees of freedom).
     pub adapt_max_nis: f64,
+    /// network-adaptive: apply the correction shrunk by its own significance (James–Stein).
+    pub adapt_shrink: bool,
 }
 
 impl Default for RawMapping {
@@ -403,6 +405,7 @@ impl Default for RawMapping {
             adapt_object_accel: a.object_accel,
             adapt_min_snr: a.min_snr,
             adapt_max_nis: a.max_nis,
+            adapt_shrink: a.shrink,
         }
     }
 }

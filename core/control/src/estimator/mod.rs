@@ -11,7 +11,8 @@
 //! - [`kalman`]: the per-axis filter, state [s, v, d] with s'' = u + d.
 //! - [`process_noise`]: the filter's process noise, following the object's motion from the
 //!   innovations (`estimator.adapt_process_noise`).
-//! - `test_util` (tests only): the helpers their unit tests share (`gauss`).
+//! - `test_util` (tests only): the helpers the unit tests share (`gauss`; also used by
+//!   `mapping/adaptive/frame_noise.rs`).
 //!
 //! `docs/method.md` §3 gives the model, the reasons and how to choose the settings. Pure
 //! arithmetic: [`kalman::FeatureFilter::new`] allocates the input ring; nothing else does.

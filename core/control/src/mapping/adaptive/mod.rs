@@ -64,6 +64,20 @@
 //! the output, the plan may reach beyond the network's box of ΔV by 1/σ_max(G)
 //! ([`AdaptiveNetwork::plan_scale`], [`AdaptiveNetwork::map`]). `docs/method.md` §11.
 //!
+//! **The noise the identification judges against.** The estimator's noise starts at its prior
+//! (an ideal camera's by default) and is measured only while the inputs are quiet, so a noisy
+//! camera's first pairs would be judged against far too little noise. The second-difference
+//! identification takes the larger of it and the noise the last few frames show
+//! (`frame_noise.rs`: third differences whose lag-one correlation says they are noise, not
+//! motion), and the pair's feature velocity at its junction from the pair's own frames, not
+//! the filter's (which is far off while its noise is still being measured).
+//!
+//! **Significance.** Each pair is a 3-dimensional measurement of 9 unknowns; under camera
+//! noise a few pairs move Ĝ by what their noise says, not the plant. The correction applied is
+//! shrunk by its own significance (`shrink.rs`: positive-part James–Stein on H − I against its
+//! posterior covariance, `mapping.adapt_shrink`): a correction within what the updates' noise
+//! explains is not applied, one that stands out of it is applied nearly whole.
+//!
 //! **Dead band.** The trained network is not exactly the plant's Jacobian even where it was
 //! trained, and on Fig. 5(b)'s motion its small errors happen to track better than the exact
 //! Jacobian (`docs/results.md`). The correction applied is the estimate shrunk toward I by
@@ -76,7 +90,8 @@
 //! The files: this one holds [`AdaptiveNetwork`] and its public face (construction, reset, the
 //! corrected map and the plan's reach, status); `params.rs` the parameters and the gates'
 //! constants; `observe.rs` how frames become baselines and baselines measurements (the
-//! first- and second-difference identifications and their excitation gates); `update.rs` the
+//! first- and second-difference identifications and their excitation gates); `frame_noise.rs`
+//! the noise the frames show; `shrink.rs` the significance of the correction; `update.rs` the
 //! Kalman filter of θ (the time update toward the prior, the gated measurement update with its
 //! bounds and partial steps, the applied G through the dead band); `tests.rs` the unit tests.
 
@@ -85,12 +100,15 @@ use super::Observation;
 use crate::network::Mlp;
 use handeye_contract::vec3::V3;
 
+mod frame_noise;
 mod observe;
 mod params;
+mod shrink;
 mod update;
 
 pub use params::{AdaptiveParams, GATE_PERSISTENCE, MIN_SNR, NIS_GATE};
 
+use frame_noise::FrameNoise;
 use observe::{Anchor, Segment};
 
 /// What the correction did at the last frame ([`AdaptiveStatus::state`]): the contract's
@@ -141,6 +159,9 @@ pub struct AdaptiveNetwork {
     refused: u64,
     state: u32,
     fingerprint: u64,
+    /// The camera's noise as the last few frames show it: the second-difference
+    /// identification's noise is at least this.
+    frame_noise: FrameNoise,
 }
 
 fn prior_theta() -> [f64; N] {
@@ -171,6 +192,7 @@ impl AdaptiveNetwork {
             refused: 0,
             state: state::WAITING,
             fingerprint,
+            frame_noise: FrameNoise::default(),
         };
         a.reset();
         a
@@ -198,6 +220,7 @@ impl AdaptiveNetwork {
         self.prev = None;
         self.gated = 0;
         self.last_update_ns = 0;
+        self.frame_noise.reset();
         self.updates = 0;
         self.refused = 0;
         self.state = state::WAITING;

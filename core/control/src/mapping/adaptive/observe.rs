@@ -39,11 +39,16 @@ impl AdaptiveNetwork {
             q: o.hand_pos,
         };
         if o.first || o.gap || !is_finite(o.s) || !is_finite(o.v) || !is_finite(o.hand_pos) {
+            self.frame_noise.reset();
+            if !o.first && is_finite(o.s) {
+                self.frame_noise.push(o.time_ns, o.s);
+            }
             self.state = state::FROZEN_GAP;
             self.prev = None;
             self.anchor = (!o.first && is_finite(o.s) && is_finite(o.hand_pos)).then_some(here);
             return;
         }
+        self.frame_noise.push(o.time_ns, o.s);
         if o.sigma.is_nan() || o.sigma > self.p.max_sigma {
             self.state = state::FROZEN_UNCERTAIN;
             self.anchor = None;
@@ -56,7 +61,14 @@ impl AdaptiveNetwork {
             return;
         };
         if self.p.object_accel > 0.0 {
-            self.observe_second(&a, &here, o.noise);
+            // The noise is at least what the frames show: the estimator's starts at its prior
+            // (an ideal camera's) and is measured only while the inputs are quiet.
+            let Some(seen) = self.frame_noise.sigma() else {
+                self.state = state::WAITING;
+                return;
+            };
+            let noise = [0, 1, 2].map(|i| o.noise[i].max(seen[i]));
+            self.observe_second(&a, &here, noise);
             return;
         }
         let dq = sub(o.hand_pos, a.q);
@@ -146,7 +158,13 @@ impl AdaptiveNetwork {
         }
         let dvs = [0, 1, 2].map(|i| seg.ds[i] / seg.dt - p.ds[i] / p.dt);
         let dvq = [0, 1, 2].map(|i| seg.dq[i] / seg.dt - p.dq[i] / p.dt);
-        let nj = self.net.dv_jacobian(a.s, a.v);
+        // The network's Jacobian at the pair's junction, at zero velocity: ∂f/∂A does not depend
+        // on V for a translating camera (the velocity enters only the second-order term, §11),
+        // so what the network's slope does with V is its own error, least where its samples
+        // are densest; and the filter's V, which the loop uses, can be far off while the
+        // camera's noise is still being measured (0.55/s against a true 0.05/s on
+        // static-noisy-50hz at 1.76 s, outside the network's box).
+        let nj = self.net.dv_jacobian(a.s, [0.0; 3]);
         let Some(m) = mat3::inverse(&nj) else {
             self.refused += 1;
             self.state = state::REFUSED;

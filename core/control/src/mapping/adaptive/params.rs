@@ -51,6 +51,10 @@ pub struct AdaptiveParams {
     /// velocity changed faster than `object_accel` allows (the onset of a motion), not a
     /// mount.
     pub max_nis: f64,
+    /// Apply the correction shrunk by its own significance (positive-part James–Stein on
+    /// H − I against its posterior covariance): what a few noisy pairs put in Ĝ is not
+    /// applied, a correction that stands out of its uncertainty is applied nearly whole.
+    pub shrink: bool,
 }
 
 impl Default for AdaptiveParams {
@@ -71,6 +75,7 @@ impl Default for AdaptiveParams {
             object_accel: 0.02,
             min_snr: 100.0,
             max_nis: 16.0,
+            shrink: true,
         }
     }
 }

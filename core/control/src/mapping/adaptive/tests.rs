@@ -125,9 +125,19 @@ fn identifies_mount_and_stick_changes() {
         (mount(0.0, 0.0, 0.0, 0.5), "stick 0.05 m"),
         (mount(-20.0, 40.0, 0.0, 1.5), "both"),
     ] {
-        // The applied correction is the estimate shrunk by the dead band.
+        // The applied correction is the estimate shrunk by the dead band (and, by default, by
+        // its significance, `shrink.rs`: here nearly 1).
         let dead = fd().deadband;
-        let b = run(g, [0.0; 3], 0.0, 3000, fd());
+        let b = run(
+            g,
+            [0.0; 3],
+            0.0,
+            3000,
+            AdaptiveParams {
+                shrink: false,
+                ..fd()
+            },
+        );
         let (de, da) = (err(&b.estimate(), &IDENTITY), err(&b.gain(), &IDENTITY));
         assert!((de - da - dead).abs() < 1e-9, "{what}: {de} {da}");
         let a = run(g, [0.0; 3], 0.0, 3000, fd());
@@ -420,9 +430,13 @@ fn second_difference_under_camera_noise() {
         a.estimate(),
         a.status()
     );
-    // On the trained plant, measured 0.19 (0.11 of it G_zz again).
+    // On the trained plant the estimate wanders by what the noise says (measured 0.37, G_zz
+    // most; 0.19 before the identification's noise was at least the frames' own), and the
+    // correction applied is shrunk by its significance (measured 0: not applied).
     let b = run(IDENTITY, [0.0; 3], 6.25e-4, 6000, sd());
-    assert!(err(&b.estimate(), &IDENTITY) < 0.25, "{:?}", b.estimate());
+    let (de, da) = (err(&b.estimate(), &IDENTITY), err(&b.gain(), &IDENTITY));
+    assert!(de < 0.5, "{:?}", b.estimate());
+    assert!(da < 0.25, "{:?}", b.gain());
 }
 
 #[test]

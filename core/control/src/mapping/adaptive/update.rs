@@ -2,8 +2,8 @@
 //! update (`relax`: H back toward the trained network, b a random walk), and
 //! the measurement update (`update`, `update_with`): the innovation gate, the factors on the
 //! measurement variance tried in turn until the updated G lies within the bounds (the partial
-//! steps), the covariance update, and the applied correction through the dead band with the
-//! plan's reach (1/σ_max of G, [`largest_singular_value`]).
+//! steps), the covariance update, and the applied correction through the significance shrink
+//! (`shrink.rs`) and the dead band with the plan's reach (1/σ_max of G, [`largest_singular_value`]).
 
 use super::mat3::{self, Mat3, IDENTITY};
 use super::{prior_theta, AdaptiveNetwork, GATE_PERSISTENCE, N, NIS_GATE};
@@ -240,6 +240,11 @@ impl AdaptiveNetwork {
             1.0 - self.p.deadband / dist
         } else {
             0.0
+        };
+        let k = if self.p.shrink {
+            k * super::shrink::james_stein(&self.theta, &self.cov)
+        } else {
+            k
         };
         self.applied = mat3::add_scaled(&IDENTITY, &mat3::add_scaled(&g, &IDENTITY, -1.0), k);
         self.reach = 1.0 / largest_singular_value(&self.applied).max(1e-3);
