@@ -265,11 +265,15 @@ impl AdaptiveNetwork {
     /// a = G f(s, V, ΔV), with the network's training range in force (`mapping.extrapolation`).
     /// A plan beyond the network's box of ΔV (one [`Self::plan_scale`] let through, on a plant
     /// where G shrinks the output) is extrapolated along its ray: f(0) + (f(βΔV) − f(0))/β, β
-    /// the factor that brings it into the box.
+    /// the factor that brings it into the box. Only where the reach is above 1: a plan that
+    /// [`Self::plan_scale`] brought to the box's edge reads a β a rounding below 1, and the
+    /// extrapolation's rounding then differed from the plain network's (measured: a noisy
+    /// Lissajous run 1.14 × the network's RMS with G = I throughout, the same run exactly
+    /// the network's without).
     #[inline]
     pub fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
         let beta = self.net.accel_scale(s, dv);
-        let f = if beta < 1.0 && beta > 0.0 {
+        let f = if self.reach > 1.0 && beta < 1.0 && beta > 0.0 {
             let f0 = self.net.evaluate(s, v, [0.0; 3]);
             let fc = self
                 .net
