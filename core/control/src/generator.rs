@@ -47,6 +47,13 @@ pub struct GeneratorParams {
     /// The loop is sped up only while the feature estimator's bandwidth is at least this many
     /// times the loop's own natural frequency.
     pub speedup_separation: f64,
+    /// The smallest speed-up, at most 1: the loop may run this much slower than the configured
+    /// gains ([`VelocityGenerator::set_speedup`]) while the feature estimator is slow (a noisy
+    /// camera on a still object); 1 never slows it.
+    pub min_speedup: f64,
+    /// The loop is slowed while the feature estimator's bandwidth at the process noise in force
+    /// is below this many times the loop's natural frequency: α = bandwidth / (this · ω₀).
+    pub slowdown_separation: f64,
 }
 
 impl Default for GeneratorParams {
@@ -64,6 +71,8 @@ impl Default for GeneratorParams {
             max_hand_speed: 0.2,
             max_speedup: 2.0,
             speedup_separation: 15.0,
+            min_speedup: 0.3,
+            slowdown_separation: 0.3,
         }
     }
 }
@@ -102,7 +111,7 @@ pub struct VelocityGenerator {
     /// The regime of the last plan, and whether there was one since the last reset.
     regime: Regime,
     started: bool,
-    /// The speed-up in force, α ≥ 1: c1 → α·c1 and T_pi → T_pi/α.
+    /// The speed-up in force, α in [`min_speedup`, `max_speedup`]: c1 → α·c1 and T_pi → T_pi/α.
     speedup: f64,
 }
 
@@ -144,12 +153,26 @@ impl VelocityGenerator {
         }
     }
 
-    /// Runs the loop α times faster than the configured gains (α ≥ 1, clamped to
-    /// `max_speedup`): c1 → α·c1 and T_pi → T_pi/α, which keeps the damping of eq. (6) and
-    /// multiplies its bandwidth, and the approach regimes' velocity loop, by α.
+    /// The slow-down that an estimator of bandwidth `estimator_rad_s` asks for:
+    /// estimator_rad_s / (`slowdown_separation` · ω₀), clamped to [`min_speedup`, 1]. 1 when
+    /// either is unknown (not positive or not finite: an ideal estimator).
+    pub fn slowdown_for(&self, estimator_rad_s: f64) -> f64 {
+        let w0 = self.natural_frequency();
+        let a = estimator_rad_s / (self.p.slowdown_separation * w0);
+        if a.is_finite() && a > 0.0 && a < 1.0 {
+            a.max(self.p.min_speedup.min(1.0))
+        } else {
+            1.0
+        }
+    }
+
+    /// Runs the loop α times faster than the configured gains (α clamped to
+    /// [`min_speedup`, `max_speedup`]; below 1, slower): c1 → α·c1 and T_pi → T_pi/α, which
+    /// keeps the damping of eq. (6) and multiplies its bandwidth, and the approach regimes'
+    /// velocity loop, by α.
     pub fn set_speedup(&mut self, alpha: f64) {
         self.speedup = if alpha.is_finite() {
-            alpha.clamp(1.0, self.p.max_speedup.max(1.0))
+            alpha.clamp(self.p.min_speedup.min(1.0), self.p.max_speedup.max(1.0))
         } else {
             1.0
         };
@@ -358,13 +381,62 @@ mod tests {
                 p.accel[i]
             );
         }
-        // Clamped to [1, max_speedup]; a non-finite request keeps the configured gains.
+        // Clamped to [min_speedup, max_speedup]; a non-finite request keeps the configured
+        // gains.
         g.set_speedup(5.0);
         assert_eq!(g.speedup(), 2.0);
-        g.set_speedup(0.3);
-        assert_eq!(g.speedup(), 1.0);
+        g.set_speedup(0.01);
+        assert_eq!(g.speedup(), g.params().min_speedup);
         g.set_speedup(f64::NAN);
         assert_eq!(g.speedup(), 1.0);
+        let mut never = VelocityGenerator::new(GeneratorParams {
+            min_speedup: 1.0,
+            ..GeneratorParams::default()
+        });
+        never.set_speedup(0.3);
+        assert_eq!(never.speedup(), 1.0);
+    }
+
+    #[test]
+    fn a_slowdown_divides_the_bandwidth_and_keeps_the_damping() {
+        let mut g = gen();
+        g.set_speedup(0.5);
+        assert_eq!(g.speedup(), 0.5);
+        let e = [5e-4, -2e-4, 1e-4];
+        let v = [1e-3, 0.0, -2e-3];
+        let p = g.plan(e, v, 0.0, 0.01);
+        assert_eq!(p.regime, Regime::Pi);
+        for i in 0..3 {
+            // ω = 5 rad/s, still critically damped: A' = −ω² e − 2ω V.
+            let pd = -25.0 * e[i] - 10.0 * v[i];
+            assert!(
+                (p.accel[i] - pd).abs() < 1e-12,
+                "{} against {pd}",
+                p.accel[i]
+            );
+        }
+    }
+
+    #[test]
+    fn the_slowdown_follows_a_slow_estimator() {
+        let g = gen();
+        let p = *g.params();
+        // slowdown_separation × ω₀ 10 rad/s: below it the loop slows in proportion, down to
+        // min_speedup; at or above it, or unknown (an ideal filter), not at all.
+        let full = p.slowdown_separation * 10.0;
+        assert_eq!(g.slowdown_for(full), 1.0);
+        assert_eq!(g.slowdown_for(10.0 * full), 1.0);
+        let half = 0.5_f64.max(p.min_speedup);
+        assert!((g.slowdown_for(half * full) - half).abs() < 1e-12);
+        assert_eq!(g.slowdown_for(1e-3 * full), p.min_speedup);
+        for w in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(g.slowdown_for(w), 1.0, "{w}");
+        }
+        let never = VelocityGenerator::new(GeneratorParams {
+            min_speedup: 1.0,
+            ..p
+        });
+        assert_eq!(never.slowdown_for(1e-3 * full), 1.0);
     }
 
     #[test]

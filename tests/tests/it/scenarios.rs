@@ -173,24 +173,36 @@ fn lockstep_noisy_static_network_is_within_1_5x_of_the_calibrated_controller() {
 }
 
 /// The same camera with the default config, its noise never stated (issue 11): the daemon
-/// measures the noise and lets the process noise fall while the object is still (docs/method.md
-/// §3a). Measured (session 11): final mean 2.40e-4 network, 2.51e-4 calibrated, commanded
-/// acceleration RMS there 0.088 and 0.061 m/s². Until session 11 the default lost the object
-/// with the network (2.6e-1) and the calibrated controller hunted (4.95e-3).
+/// measures the noise and lets the process noise fall while the object is still, and the loop
+/// runs slower while the filter is that slow (docs/method.md §3, "The loop's bandwidth", and
+/// §3a). Measured (session 12): final mean 2.57e-4 network, 2.60e-4 calibrated, commanded
+/// acceleration RMS there 0.044 and 0.031 m/s² (goal 0.05); without the slow-down
+/// (`generator.min_speedup = 1`, session 11) 2.40e-4 and 2.51e-4, 0.088 and 0.061 m/s². Until
+/// session 11 the default lost the object with the network (2.6e-1) and the calibrated
+/// controller hunted (4.95e-3).
 #[test]
 fn lockstep_a_noisy_camera_never_configured_is_held_with_the_default_config() {
     let inst = Instance::new("lsnoisydef");
     let file = repo_root().join("scenarios/real-camera/static-noisy-50hz.toml");
+    let accel = |m: &serde_json::Value| m["metrics"]["accel_rms_final"].as_f64().unwrap();
     for (controller, label) in [(None, "network"), (Some("jacobian-oracle"), "calibrated")] {
         let (m, _) = lockstep_file(&inst, &file, controller, label);
         assert_eq!(m["metrics"]["stayed_in_view"], true, "{m}");
         assert!(metric(&m, "steady_state_mean") < 3.5e-4, "{label}: {m}");
-        assert!(
-            m["metrics"]["accel_rms_final"].as_f64().unwrap() < 0.15,
-            "{label}: {m}"
-        );
+        assert!(accel(&m) < 0.05, "{label}: {m}");
         assert_eq!(m["metrics"]["rest_fraction_final"], 0.0, "{label}: {m}");
     }
+    // The slow-down is what meets the acceleration goal: without it the network chatters
+    // twice as much.
+    let committed = std::fs::read_to_string(&file).unwrap();
+    let never = inst.dir.join("static-noisy-never-slowed.toml");
+    std::fs::write(
+        &never,
+        format!("{committed}\n[daemon.generator]\nmin_speedup = 1.0\n"),
+    )
+    .unwrap();
+    let (m, _) = lockstep_file(&inst, &never, None, "network-never-slowed");
+    assert!(accel(&m) > 0.07, "{m}");
 }
 
 /// A waypoint trajectory (four legs, a velocity step at each corner) and a target change, in

@@ -236,6 +236,12 @@ impl RawDaemonConfig {
                 1.0,
                 1e3,
             )?,
+            min_speedup: c.range("generator.min_speedup", g.min_speedup, 0.01, 1.0)?,
+            slowdown_separation: c.positive(
+                "generator.slowdown_separation",
+                g.slowdown_separation,
+                1e3,
+            )?,
         };
         let max_accel = c.positive("limits.max_accel", self.limits.max_accel, 1000.0)?;
         let max_speed = c.positive("limits.max_speed", self.limits.max_speed, 100.0)?;

@@ -250,6 +250,13 @@ pub struct RawGenerator {
     /// The speed-up α is the feature estimator's bandwidth over this many times the loop's
     /// natural frequency, within [1, max_speedup].
     pub speedup_separation: f64,
+    /// The loop may run down to this fraction of the bandwidth c1, c2 and pi_step_s give it,
+    /// while the feature estimator is slow (a noisy camera on a still object); 1 never slows it.
+    pub min_speedup: f64,
+    /// The loop is slowed while the feature estimator's bandwidth at the process noise in force
+    /// is below this many times the loop's natural frequency: α = bandwidth / (this · ω₀),
+    /// within [min_speedup, 1].
+    pub slowdown_separation: f64,
 }
 
 impl Default for RawGenerator {
@@ -267,6 +274,8 @@ impl Default for RawGenerator {
             low_hand_speed: p.low_hand_speed,
             max_speedup: p.max_speedup,
             speedup_separation: p.speedup_separation,
+            min_speedup: p.min_speedup,
+            slowdown_separation: p.slowdown_separation,
         }
     }
 }

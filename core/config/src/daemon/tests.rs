@@ -374,6 +374,45 @@ fn a_speedup_below_one_or_absurd_names_its_key() {
 }
 
 #[test]
+fn a_slowdown_above_one_or_absurd_names_its_key() {
+    for (text, key, why) in [
+        (
+            "[generator]\nmin_speedup = 1.5\n",
+            "generator.min_speedup",
+            "outside [0.01, 1]",
+        ),
+        (
+            "[generator]\nmin_speedup = 0.0\n",
+            "generator.min_speedup",
+            "outside [0.01, 1]",
+        ),
+        (
+            "[generator]\nmin_speedup = nan\n",
+            "generator.min_speedup",
+            "not finite",
+        ),
+        (
+            "[generator]\nslowdown_separation = 0.0\n",
+            "generator.slowdown_separation",
+            "must be > 0",
+        ),
+        (
+            "[generator]\nslowdown_separation = inf\n",
+            "generator.slowdown_separation",
+            "not finite",
+        ),
+    ] {
+        refused(text, key, why);
+    }
+    let ok = load("[generator]\nmin_speedup = 1.0\nslowdown_separation = 0.5\n").unwrap();
+    assert_eq!(ok.generator.min_speedup, 1.0);
+    assert_eq!(ok.generator.slowdown_separation, 0.5);
+    let default = load("").unwrap();
+    assert_eq!(default.generator.min_speedup, 0.3);
+    assert_eq!(default.generator.slowdown_separation, 0.3);
+}
+
+#[test]
 fn non_finite_and_absurd_estimator_settings_name_file_key_and_reason() {
     // (key, values refused, the reason's words). TOML writes non-finite floats as nan / inf.
     let cases: &[(&str, &[&str], &str)] = &[

@@ -14,12 +14,25 @@ impl<M: InverseMapping> Controller<M> {
     /// separation · α · ω₀. The filter's bandwidth is raised for it by its process noise, up to
     /// `estimator.max_process_noise`; a camera whose noise or latency does not allow α > 1
     /// within that keeps the configured gains and process noise.
-    /// Returns α and the least process noise for it (0 at α = 1).
-    pub(super) fn speedup(&self, feedforward: bool) -> (f64, f64) {
+    /// It runs slower (α < 1, down to `generator.min_speedup`) while the filter's bandwidth at
+    /// the process noise in force, ω_q, is below `slowdown_separation` · ω₀: α = ω_q /
+    /// (slowdown_separation · ω₀). That is a noisy camera on a still object, whose process noise
+    /// the adaptation has brought down; a moving object raises it, and α with it.
+    /// Neither for a mapping that learns online (`feedforward` false); no speed-up while a
+    /// dropout is bridged (`blind`).
+    /// Returns α and the least process noise for it (0 at α ≤ 1).
+    pub(super) fn speedup(&self, feedforward: bool, blind: bool) -> (f64, f64) {
         let t = self.timing.interval_ns() as f64 * 1e-9;
         let g = self.gen.params();
         let w0 = self.gen.natural_frequency();
-        if !feedforward || t <= 0.0 || g.max_speedup <= 1.0 || w0 <= 0.0 {
+        if !feedforward || t <= 0.0 || w0 <= 0.0 {
+            return (1.0, 0.0);
+        }
+        let slow = self.gen.slowdown_for(self.filter_bandwidth(t));
+        if slow < 1.0 {
+            return (slow, 0.0);
+        }
+        if blind || g.max_speedup <= 1.0 {
             return (1.0, 0.0);
         }
         let latency = self.timing.latency_ns() as f64 * 1e-9;
@@ -35,6 +48,18 @@ impl<M: InverseMapping> Controller<M> {
             return (1.0, 0.0);
         }
         (alpha, q.min(self.p.estimator.max_process_noise))
+    }
+
+    /// The filter's bandwidth at the process noise in force, rad/s: that of its fastest axis
+    /// (1 / the smallest disturbance time constant), infinite when an axis's filter is ideal.
+    fn filter_bandwidth(&self, interval_s: f64) -> f64 {
+        let tc = self.filter.disturbance_time_constant(interval_s);
+        let fastest = tc[0].min(tc[1]).min(tc[2]);
+        if fastest > 0.0 {
+            1.0 / fastest
+        } else {
+            f64::INFINITY
+        }
     }
 
     /// The time constant of the filter's disturbance estimate per axis at the measured frame

@@ -20,8 +20,8 @@ impl<M: InverseMapping> Controller<M> {
         // The loop's speed-up, and the process noise the filter needs for it (docs/method.md
         // §3, "The loop's bandwidth"); only for a mapping that is fixed while it tracks (the
         // network, the calibrated one), not for those that learn online.
-        // Only on fresh frames: while a dropout is bridged on the prediction, what the loop
-        // does not model goes unobserved, and the loop keeps the configured gains.
+        // No speed-up while a dropout is bridged on the prediction: what the loop does not
+        // model goes unobserved then. The slow-down (a slow filter) holds through it.
         let blind = self
             .timing
             .overdue(now_ns.saturating_sub(self.feature_capture_ns));
@@ -29,7 +29,7 @@ impl<M: InverseMapping> Controller<M> {
             .mapping
             .as_ref()
             .is_some_and(|m| m.feedforward() && !m.learns_online());
-        let (alpha, q) = self.speedup(fixed && !blind);
+        let (alpha, q) = self.speedup(fixed, blind);
         self.filter.set_least_process_noise(q);
         self.gen.set_speedup(alpha);
         // The feed-forward's low-pass keeps its ratio to the loop, and stays slower than the
