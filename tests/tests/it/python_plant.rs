@@ -229,18 +229,32 @@ fn python_plant_collects_trains_and_tracks() {
         );
         let plant = start_python_plant(&mut inst, &python, &["--no-hand-state"]);
         wait_connected(&mut inst, plant);
-        ctl_ok(
-            &inst,
-            &[
-                "collect",
-                "--samples",
-                "600",
-                "--out",
-                csv.to_str().unwrap(),
-                "--seed",
-                "3",
-            ],
-        );
+        let args = [
+            "collect",
+            "--samples",
+            "600",
+            "--out",
+            csv.to_str().unwrap(),
+            "--seed",
+            "3",
+        ];
+        let out = inst.ctl(&args);
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        // A plant starved of CPU does not follow the commands in time: its hand really leaves
+        // the dead reckoning, and the daemon stops the collect run for drift, as it should
+        // (measured once in the full suite on this 2-core machine: 5.2 mm/s after 578 of 750
+        // samples). That run is taken again, as a stalled one is below.
+        if !out.status.success() && err.contains("drifts") && attempt < COLLECT_ATTEMPTS {
+            stop(&mut inst, daemon, "handeyed");
+            stop(&mut inst, plant, "the Python plant");
+            eprintln!(
+                "python plant: collect attempt {attempt} stopped for drift (longest plant \
+                 wake-up delay {:.0} ms), collecting again: {err}",
+                longest_stall_ms(&inst.log(plant))
+            );
+            continue;
+        }
+        assert!(out.status.success(), "handeyectl {args:?}: {err}");
         let rows = handeye_train::samples::load(&csv).expect("sample file");
         assert_eq!(rows.len(), 600);
         let spread = |i: usize| {
