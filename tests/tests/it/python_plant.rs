@@ -166,6 +166,11 @@ fn wait_connected(inst: &mut Instance, plant: Pid) {
     }
 }
 
+/// `handeyectl collect` of the tests' 600 samples into `csv`, seed 3.
+fn collect_args(csv: &str) -> [&str; 7] {
+    ["collect", "--samples", "600", "--out", csv, "--seed", "3"]
+}
+
 /// SIGTERM, then the exit code must be 0.
 fn stop(inst: &mut Instance, pid: Pid, what: &str) {
     inst.signal(pid, Signal::TERM);
@@ -229,15 +234,7 @@ fn python_plant_collects_trains_and_tracks() {
         );
         let plant = start_python_plant(&mut inst, &python, &["--no-hand-state"]);
         wait_connected(&mut inst, plant);
-        let args = [
-            "collect",
-            "--samples",
-            "600",
-            "--out",
-            csv.to_str().unwrap(),
-            "--seed",
-            "3",
-        ];
+        let args = collect_args(csv.to_str().unwrap());
         let out = inst.ctl(&args);
         let err = String::from_utf8_lossy(&out.stderr).into_owned();
         // A plant starved of CPU does not follow the commands in time: its hand really leaves
@@ -478,18 +475,7 @@ fn python_plant_in_pixels_collects_trains_and_tracks() {
         wait_connected(&mut inst, plant);
         let s = inst.status().expect("status");
         assert_eq!(s["estimator"]["unit_scale"].as_f64(), Some(800.0), "{s}");
-        ctl_ok(
-            &inst,
-            &[
-                "collect",
-                "--samples",
-                "600",
-                "--out",
-                csv.to_str().unwrap(),
-                "--seed",
-                "3",
-            ],
-        );
+        ctl_ok(&inst, &collect_args(csv.to_str().unwrap()));
         let rows = handeye_train::samples::load(&csv).expect("sample file");
         assert_eq!(rows.len(), 600);
         // The samples are in pixels: z about the stick's 80 px at 1 m (0.1 in normalised
