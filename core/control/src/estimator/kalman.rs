@@ -466,16 +466,7 @@ impl FeatureFilter {
                     (d[0] + d[1] + d[2]) as f64,
                 ]
                 .map(|t| t * 1e-9);
-                let mut w = [0.0; 4];
-                for k in 0..4 {
-                    let mut prod = 1.0;
-                    for j in 0..4 {
-                        if j != k {
-                            prod *= ts[k] - ts[j];
-                        }
-                    }
-                    w[k] = 1.0 / prod;
-                }
+                let w = super::third_difference_weights(ts);
                 let w2: f64 = w.iter().map(|x| x * x).sum();
                 // The covariance of this third difference with the previous one on white noise
                 // is σ² times the products of their weights on the three frames they share.

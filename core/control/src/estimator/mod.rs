@@ -26,5 +26,23 @@ pub(crate) mod test_util;
 pub mod timing;
 
 pub use gate::{FrameGate, Gate, Rejection};
+
+/// The weights of the third divided difference on four sample times (s): w_k = 1/∏_{j≠k}(t_k −
+/// t_j), so that Σ w_k s_k is exact for any cubic-free signal at unequal intervals, with the
+/// variance σ²·Σw² on white noise. Used by the filter's noise measurement (`kalman`) and by the
+/// adaptive network's frame noise (`mapping/adaptive/frame_noise.rs`).
+pub fn third_difference_weights(ts: [f64; 4]) -> [f64; 4] {
+    let mut w = [0.0; 4];
+    for k in 0..4 {
+        let mut prod = 1.0;
+        for j in 0..4 {
+            if j != k {
+                prod *= ts[k] - ts[j];
+            }
+        }
+        w[k] = 1.0 / prod;
+    }
+    w
+}
 pub use kalman::{EstimatorParams, FeatureFilter, Prediction};
 pub use timing::FrameTiming;

@@ -60,16 +60,7 @@ impl FrameNoise {
         if self.frames < 4 {
             return;
         }
-        let mut c = [0.0; 4];
-        for k in 0..4 {
-            let mut p = 1.0;
-            for j in 0..4 {
-                if j != k {
-                    p *= self.t[k] - self.t[j];
-                }
-            }
-            c[k] = 1.0 / p;
-        }
+        let c = crate::estimator::third_difference_weights(self.t);
         let gain = c.iter().map(|x| x * x).sum::<f64>().sqrt();
         if !(gain.is_finite() && gain > 0.0) {
             return;

@@ -69,8 +69,8 @@
 //! camera's first pairs would be judged against far too little noise. The second-difference
 //! identification takes the larger of it and the noise the last few frames show
 //! (`frame_noise.rs`: third differences whose lag-one correlation says they are noise, not
-//! motion), and the pair's feature velocity at its junction from the pair's own frames, not
-//! the filter's (which is far off while its noise is still being measured).
+//! motion), and evaluates the network's Jacobian at zero velocity, not at the filter's
+//! (which is far off while its noise is still being measured; `observe.rs`).
 //!
 //! **Significance.** Each pair is a 3-dimensional measurement of 9 unknowns; under camera
 //! noise a few pairs move Ĝ by what their noise says, not the plant. The correction applied is
