@@ -205,6 +205,25 @@ fn lockstep_a_noisy_camera_never_configured_is_held_with_the_default_config() {
     assert!(accel(&m) > 0.07, "{m}");
 }
 
+/// A detector that reports whole pixels (0.3 px of noise rounded to the pixel grid, 60 Hz,
+/// 25 ms), a still object, the default config. Most frames repeat exactly; until session 13 the
+/// online noise measurement took that for a noise-free camera and the loop chattered at the
+/// acceleration limit (network: final mean 5.2e-3, acceleration RMS 1.46 m/s²). Measured
+/// (session 13): final mean 3.3e-4 for both, acceleration RMS 0.051 (network) and 0.037 m/s²
+/// (calibrated).
+#[test]
+fn lockstep_a_camera_reporting_whole_pixels_is_held_with_the_default_config() {
+    let inst = Instance::new("lswholepx");
+    let file = repo_root().join("scenarios/real-camera/static-whole-pixels-60hz.toml");
+    for (controller, label) in [(None, "network"), (Some("jacobian-oracle"), "calibrated")] {
+        let (m, _) = lockstep_file(&inst, &file, controller, label);
+        assert_eq!(m["metrics"]["stayed_in_view"], true, "{m}");
+        assert!(metric(&m, "steady_state_mean") < 1e-3, "{label}: {m}");
+        assert!(metric(&m, "accel_rms_final") < 0.2, "{label}: {m}");
+        assert_eq!(m["metrics"]["rest_fraction_final"], 0.0, "{label}: {m}");
+    }
+}
+
 /// A waypoint trajectory (four legs, a velocity step at each corner) and a target change, in
 /// lockstep. Measured: in view throughout, two target segments, the error below 1e-6 from
 /// t = 20.95 s (the object stops at 20 s), steady-state max 6.6e-7, peak accel 0.39 m/s².

@@ -28,6 +28,16 @@ const MIN_BLOCKS: usize = 8;
 /// The minimum of the short average lies this far (in ln σ²) below its mean, for white noise
 /// (measured by the unit test `the_noise_estimate_holds_at_every_camera_rate`).
 const MIN_BIAS: f64 = 1.1;
+/// The noise is at least this fraction of the plain (linear-domain) mean of the samples over
+/// `noise_window_s`. The log-domain minimum above is exact for Gaussian noise only: a camera
+/// that reports whole pixels gives runs of identical frames, whose third differences are 0, and
+/// the log average of a distribution with that much weight at 0 goes to its floor (measured:
+/// 0.3 px of noise on a pixel grid was estimated at 0.000 px, 1 px at 0.12 px; the filter then
+/// took every pixel flip for motion and the loop chattered at the acceleration limit). The
+/// mean of the squares is the variance for any distribution; half of it leaves a Gaussian
+/// camera's estimate alone (the minimum statistic's median is 0.77 of the variance) but for its
+/// lowest tail. Samples enter it on the whiteness test's terms (white, or below the mean).
+const LONG_FRACTION: f64 = 0.5;
 /// A noise sample is taken only while the commanded inputs' own third difference is at most
 /// this fraction of the larger of the sample and the noise in use: then a mapping error of up to
 /// 1/INPUT_GATE (10×) of the input cannot be what the sample shows.
@@ -187,6 +197,9 @@ pub struct FeatureFilter {
     /// Running mean of ln((third difference)² / 20) of the input-compensated frames (bias
     /// corrected), per axis, and its sample count.
     msq: V3,
+    /// The mean of the samples themselves (linear domain) over `noise_window_s`: the noise is
+    /// at least [`LONG_FRACTION`] of it.
+    long_lin: V3,
     innovations: u32,
     /// Noise samples taken so far per axis (saturating), for the warm-up average.
     noise_samples: [u32; 3],
@@ -236,6 +249,7 @@ impl FeatureFilter {
             frames: 0,
             r,
             msq: r.map(f64::ln),
+            long_lin: r,
             innovations: 0,
             noise_samples: [0; 3],
             prev_d: [0.0; 3],
@@ -468,6 +482,7 @@ impl FeatureFilter {
                 .map(|t| t * 1e-9);
                 let w = super::third_difference_weights(ts);
                 let w2: f64 = w.iter().map(|x| x * x).sum();
+                let long_weight = (d[2] as f64 * 1e-9 / self.p.noise_window_s).min(1.0);
                 // The covariance of this third difference with the previous one on white noise
                 // is σ² times the products of their weights on the three frames they share.
                 let pw = self.prev_w;
@@ -495,8 +510,10 @@ impl FeatureFilter {
                     if d3h.abs() <= INPUT_GATE * scale {
                         // Floored so that a residual of nothing gives the floor itself once
                         // the biases below are added back.
-                        let sample = (d3 * d3 / w2).max(floor * (-(LN_CHI2_BIAS + MIN_BIAS)).exp());
+                        let raw = d3 * d3 / w2;
+                        let sample = raw.max(floor * (-(LN_CHI2_BIAS + MIN_BIAS)).exp());
                         let l = sample.ln() + LN_CHI2_BIAS;
+                        let lin = raw.max(floor);
                         let n = self.noise_samples[i];
                         if n < NOISE_WARMUP {
                             // The first samples replace the prior by their plain average: a
@@ -509,6 +526,12 @@ impl FeatureFilter {
                             // the window: what the model missed while the loop moved raises the
                             // average for a while, never the minimum.
                             self.msq[i] += SHORT_WEIGHT * (l - self.msq[i]);
+                        }
+                        if n < NOISE_WARMUP || white || lin < self.long_lin[i] {
+                            // The plain mean up to one window's frames, then a window-long
+                            // exponential average.
+                            let k = (1.0 / f64::from(n + 1)).max(long_weight);
+                            self.long_lin[i] += k * (lin - self.long_lin[i]);
                         }
                         self.noise_samples[i] = n.saturating_add(1);
                         if self.noise_samples[i] >= NOISE_WARMUP {
@@ -523,7 +546,10 @@ impl FeatureFilter {
                         .fold(self.blocks[self.block][i], |m, b| m.min(b[i]));
                     if low.is_finite() {
                         let ceiling = (10.0 * self.p.noise[i]).max(self.p.noise_ceiling).powi(2);
-                        self.r[i] = (low + MIN_BIAS).exp().clamp(floor, ceiling);
+                        self.r[i] = (low + MIN_BIAS)
+                            .exp()
+                            .max(LONG_FRACTION * self.long_lin[i])
+                            .clamp(floor, ceiling);
                     }
                 }
                 self.prev_d = d3s;

@@ -378,3 +378,33 @@ fn the_adapted_process_noise_smooths_a_still_object_and_follows_one_that_moves()
         "a filter held at the floor lags by {worst:e} only"
     );
 }
+
+#[test]
+fn a_camera_that_reports_whole_pixels_is_not_taken_for_a_noise_free_one() {
+    // A still feature at several sub-pixel positions, Gaussian noise, then rounded to a pixel
+    // grid (f = 800 px). Most frames repeat exactly; the estimate must still be of the order of
+    // the frames' real error, not the floor (it was 0.000-0.12 px before the linear-domain
+    // bound, `LONG_FRACTION`).
+    let px = 1.0 / 800.0;
+    for (sigma_px, at_px) in [(0.3, 0.0), (0.3, 0.25), (0.3, 0.5), (0.5, 0.0), (1.0, 0.0)] {
+        let mut f = FeatureFilter::new(params(1e-7, true));
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let s0 = 0.1 + at_px * px;
+        let (mut sq, mut seen) = (0.0, Vec::new());
+        for k in 0..3000u64 {
+            let m = ((s0 + sigma_px * px * gauss(&mut rng)) / px).round() * px;
+            sq += (m - s0) * (m - s0);
+            f.update(k * 20 * MS, [m; 3]);
+            if k > 250 {
+                seen.push(f.noise()[0]);
+            }
+        }
+        let rms = (sq / 3000.0).sqrt();
+        seen.sort_by(f64::total_cmp);
+        let (p5, med) = (seen[seen.len() / 20] / rms, seen[seen.len() / 2] / rms);
+        assert!(
+            med > 0.5 && med < 1.3 && p5 > 0.4,
+            "{sigma_px} px at {at_px} px: estimate / rms error median {med:.3}, p5 {p5:.3}"
+        );
+    }
+}
