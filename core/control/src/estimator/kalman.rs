@@ -38,6 +38,9 @@ const MIN_BIAS: f64 = 1.1;
 /// camera's estimate alone (the minimum statistic's median is 0.77 of the variance) but for its
 /// lowest tail. Samples enter it on the whiteness test's terms (white, or below the mean).
 const LONG_FRACTION: f64 = 0.5;
+/// A sample enters that mean clipped at this many times the noise already seen (the 99.7 %
+/// point of a Gaussian sample's χ²₁), so that a glitch raises it by a bounded step.
+const LIN_CLIP: f64 = 9.0;
 /// A noise sample is taken only while the commanded inputs' own third difference is at most
 /// this fraction of the larger of the sample and the noise in use: then a mapping error of up to
 /// 1/INPUT_GATE (10×) of the input cannot be what the sample shows.
@@ -513,8 +516,15 @@ impl FeatureFilter {
                         let raw = d3 * d3 / w2;
                         let sample = raw.max(floor * (-(LN_CHI2_BIAS + MIN_BIAS)).exp());
                         let l = sample.ln() + LN_CHI2_BIAS;
-                        let lin = raw.max(floor);
                         let n = self.noise_samples[i];
+                        // A glitch (one wild frame) enters the plain mean clipped at
+                        // [`LIN_CLIP`] times the noise already seen.
+                        let lin = if n < NOISE_WARMUP {
+                            raw
+                        } else {
+                            raw.min(LIN_CLIP * self.long_lin[i].max(self.r[i]))
+                        }
+                        .max(floor);
                         if n < NOISE_WARMUP {
                             // The first samples replace the prior by their plain average: a
                             // prior far below the camera's noise would otherwise stay the

@@ -408,3 +408,26 @@ fn a_camera_that_reports_whole_pixels_is_not_taken_for_a_noise_free_one() {
         );
     }
 }
+
+#[test]
+fn a_glitch_moves_the_noise_estimate_by_a_bounded_step() {
+    // 0.5 px of noise at 50 Hz, and one wild frame (50 px off) every 5 s: a detector's
+    // occasional false detection. The estimate stays near the camera's noise.
+    let noise = 6.25e-4;
+    let mut f = FeatureFilter::new(params(1e-7, true));
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut seen = Vec::new();
+    for k in 0..3000u64 {
+        let glitch = if k % 250 == 125 { 0.0625 } else { 0.0 };
+        f.update(k * 20 * MS, [0.1 + noise * gauss(&mut rng) + glitch; 3]);
+        if k > 250 {
+            seen.push(f.noise()[0] / noise);
+        }
+    }
+    seen.sort_by(f64::total_cmp);
+    let (med, max) = (seen[seen.len() / 2], seen[seen.len() - 1]);
+    assert!(
+        (0.75..1.5).contains(&med) && max < 4.0,
+        "estimate / noise: median {med:.3}, max {max:.3}"
+    );
+}
