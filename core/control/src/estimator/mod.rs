@@ -9,6 +9,7 @@
 //! - [`inputs`]: the planned feature accelerations the controller has commanded, kept so that
 //!   the filter can replay them between a frame's capture and now.
 //! - [`kalman`]: the per-axis filter, state [s, v, d] with s'' = u + d.
+//! - `noise`: the online measurement of the camera's noise (`estimator.adapt_noise`).
 //! - [`process_noise`]: the filter's process noise, following the object's motion from the
 //!   innovations (`estimator.adapt_process_noise`).
 //! - `test_util` (tests only): the helpers the unit tests share (`gauss`; also used by
@@ -20,6 +21,7 @@
 pub mod gate;
 pub mod inputs;
 pub mod kalman;
+mod noise;
 pub mod process_noise;
 #[cfg(test)]
 pub(crate) mod test_util;
