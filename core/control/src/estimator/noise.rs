@@ -189,12 +189,9 @@ impl NoiseMeter {
                         let n = self.noise_samples[i];
                         // A glitch (one wild frame) enters the plain mean clipped at
                         // [`LIN_CLIP`] times the noise already seen.
-                        let lin = if n < NOISE_WARMUP {
-                            raw
-                        } else {
-                            raw.min(LIN_CLIP * self.long_lin[i].max(self.r[i]))
-                        }
-                        .max(floor);
+                        let lin = raw
+                            .min(LIN_CLIP * self.long_lin[i].max(self.r[i]))
+                            .max(floor);
                         if n < NOISE_WARMUP {
                             // The first samples replace the prior by their plain average: a
                             // prior far below the camera's noise would otherwise stay the
@@ -207,11 +204,17 @@ impl NoiseMeter {
                             // average for a while, never the minimum.
                             self.msq[i] += SHORT_WEIGHT * (l - self.msq[i]);
                         }
-                        if n < NOISE_WARMUP || white || lin < self.long_lin[i] {
-                            // The plain mean up to one window's frames, then a window-long
-                            // exponential average.
-                            let k = (1.0 / f64::from(n + 1)).max(long_weight);
-                            self.long_lin[i] += k * (lin - self.long_lin[i]);
+                        if n == NOISE_WARMUP {
+                            // From nothing after the warm-up, not through it: its first samples
+                            // are the approach's transients as often as noise. The clip lets it
+                            // rise by at most (1 + 8 k) per frame, k the frame interval over
+                            // the window (a 60 Hz camera's real noise is reached from the floor
+                            // in about 2 s).
+                            self.long_lin[i] = floor;
+                        }
+                        if n >= NOISE_WARMUP && (white || lin < self.long_lin[i]) {
+                            // A window-long exponential average.
+                            self.long_lin[i] += long_weight * (lin - self.long_lin[i]);
                         }
                         self.noise_samples[i] = n.saturating_add(1);
                         if self.noise_samples[i] >= NOISE_WARMUP {
