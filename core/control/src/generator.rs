@@ -54,6 +54,12 @@ pub struct GeneratorParams {
     /// The loop is slowed while the feature estimator's bandwidth at the process noise in force
     /// is below this many times the loop's natural frequency: α = bandwidth / (this · ω₀).
     pub slowdown_separation: f64,
+    /// The arm's velocity lag, s (the time constant of its velocity servo behind the commands;
+    /// 0: not stated, an arm that realises the commands at once).
+    pub arm_lag_s: f64,
+    /// The loop's bandwidth times the arm's lag is kept at most this: α ≤ this / (ω₀ · lag)
+    /// ([`VelocityGenerator::lag_cap`]).
+    pub lag_separation: f64,
 }
 
 impl Default for GeneratorParams {
@@ -73,6 +79,8 @@ impl Default for GeneratorParams {
             speedup_separation: 15.0,
             min_speedup: 0.3,
             slowdown_separation: 0.3,
+            arm_lag_s: 0.0,
+            lag_separation: 0.3,
         }
     }
 }
@@ -118,13 +126,31 @@ pub struct VelocityGenerator {
 impl VelocityGenerator {
     /// A generator at rest.
     pub fn new(p: GeneratorParams) -> Self {
-        Self {
+        let mut g = Self {
             p,
             planned_speed: 0.0,
             in_pi: false,
             regime: Regime::Approach,
             started: false,
             speedup: 1.0,
+        };
+        g.speedup = g.lag_cap().min(1.0);
+        g
+    }
+
+    /// The largest speed-up an arm that lags behind the commands allows: the PI loop's
+    /// bandwidth α·ω₀ times the arm's lag τ at most `lag_separation`, α ≤ lag_separation /
+    /// (ω₀ · τ). On the critically damped loop (crossover at 2.06 α ω₀, 76° of phase margin on
+    /// an exact plant) a first-order lag costs atan(2.06 α ω₀ τ): at 0.3 the margin is 45°, and
+    /// a lag stated half its real value still leaves 25° (measured: it tracks).
+    /// Infinite when the lag is not stated. Never below 0.01.
+    pub fn lag_cap(&self) -> f64 {
+        let w0 = self.natural_frequency();
+        let cap = self.p.lag_separation / (w0 * self.p.arm_lag_s);
+        if self.p.arm_lag_s > 0.0 && cap.is_finite() {
+            cap.max(0.01)
+        } else {
+            f64::INFINITY
         }
     }
 
@@ -167,15 +193,16 @@ impl VelocityGenerator {
     }
 
     /// Runs the loop α times faster than the configured gains (α clamped to
-    /// [`min_speedup`, `max_speedup`]; below 1, slower): c1 → α·c1 and T_pi → T_pi/α, which
-    /// keeps the damping of eq. (6) and multiplies its bandwidth, and the approach regimes'
-    /// velocity loop, by α.
+    /// [`min_speedup`, `max_speedup`], then to at most [`Self::lag_cap`]; below 1, slower):
+    /// c1 → α·c1 and T_pi → T_pi/α, which keeps the damping of eq. (6) and multiplies its
+    /// bandwidth, and the approach regimes' velocity loop, by α.
     pub fn set_speedup(&mut self, alpha: f64) {
-        self.speedup = if alpha.is_finite() {
+        let a = if alpha.is_finite() {
             alpha.clamp(self.p.min_speedup.min(1.0), self.p.max_speedup.max(1.0))
         } else {
             1.0
         };
+        self.speedup = a.min(self.lag_cap());
     }
 
     /// The speed-up in force.
@@ -437,6 +464,38 @@ mod tests {
             ..p
         });
         assert_eq!(never.slowdown_for(1e-3 * full), 1.0);
+    }
+
+    #[test]
+    fn an_arm_that_lags_caps_the_loops_bandwidth() {
+        let p = *gen().params();
+        assert_eq!(gen().lag_cap(), f64::INFINITY, "no lag stated: no cap");
+        // 50 ms at ω₀ = 10 rad/s: α ≤ 0.3 / (10 · 0.05) = 0.6.
+        let mut g = VelocityGenerator::new(GeneratorParams {
+            arm_lag_s: 0.05,
+            ..p
+        });
+        assert!((g.lag_cap() - 0.6).abs() < 1e-12);
+        assert!((g.speedup() - 0.6).abs() < 1e-12, "from the start");
+        g.set_speedup(2.0);
+        assert!((g.speedup() - 0.6).abs() < 1e-12);
+        g.set_speedup(0.5);
+        assert_eq!(g.speedup(), 0.5);
+        let slow = VelocityGenerator::new(GeneratorParams {
+            arm_lag_s: 1.0,
+            ..p
+        });
+        assert!(
+            (slow.lag_cap() - 0.03).abs() < 1e-12,
+            "below the slow-down's floor too"
+        );
+        let mut fast = VelocityGenerator::new(GeneratorParams {
+            arm_lag_s: 0.01,
+            ..p
+        });
+        assert!((fast.lag_cap() - 3.0).abs() < 1e-12);
+        fast.set_speedup(2.0);
+        assert_eq!(fast.speedup(), 2.0, "a 10 ms lag leaves the speed-up alone");
     }
 
     #[test]

@@ -328,6 +328,44 @@ fn lockstep_real_arms_keep_commands_finite_and_within_limits() {
     }
 }
 
+/// A sluggish arm (50 ms velocity lag) in lockstep: with the lag stated
+/// (`generator.arm_lag_ms`, as `scenarios/real-arm/5b-lag-50ms.toml` does) the loop's bandwidth
+/// stays within what the lag allows and it tracks; the same arm unstated rings at the
+/// acceleration limit. Measured (session 13, network): stated, final mean 6.3e-5, RMS 3.8e-4;
+/// unstated, final mean 1.1e-3, final acceleration RMS above 1 m/s²; stated at half its real
+/// value (25 ms), final mean 9.0e-6.
+#[test]
+fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated() {
+    let inst = Instance::new("lslag");
+    let (m, _) = lockstep_real_arm(&inst, "5b-lag-50ms");
+    assert_eq!(m["metrics"]["stayed_in_view"], true, "{m}");
+    assert!(metric(&m, "steady_state_mean") < 2e-4, "{m}");
+    assert!(metric(&m, "accel_rms_final") < 0.2, "{m}");
+    let committed =
+        std::fs::read_to_string(repo_root().join("scenarios/real-arm/5b-lag-50ms.toml")).unwrap();
+    let stated = "arm_lag_ms = 50.0";
+    assert!(
+        committed.contains(stated),
+        "5b-lag-50ms changed: update this test"
+    );
+    for (value, label, rings) in [("0.0", "unstated", true), ("25.0", "half", false)] {
+        let file = inst.dir.join(format!("lag-{label}.toml"));
+        std::fs::write(
+            &file,
+            committed.replace(stated, &format!("arm_lag_ms = {value}")),
+        )
+        .unwrap();
+        let (m, _) = lockstep_file(&inst, &file, None, label);
+        assert_eq!(m["metrics"]["stayed_in_view"], true, "{label}: {m}");
+        if rings {
+            assert!(metric(&m, "steady_state_mean") > 5e-4, "{label}: {m}");
+            assert!(metric(&m, "accel_rms_final") > 0.5, "{label}: {m}");
+        } else {
+            assert!(metric(&m, "steady_state_mean") < 2e-4, "{label}: {m}");
+        }
+    }
+}
+
 /// Lockstep is deterministic: two runs of one scenario write byte-identical traces.
 #[test]
 fn two_lockstep_runs_give_identical_traces() {

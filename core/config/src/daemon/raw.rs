@@ -257,6 +257,11 @@ pub struct RawGenerator {
     /// is below this many times the loop's natural frequency: α = bandwidth / (this · ω₀),
     /// within [min_speedup, 1].
     pub slowdown_separation: f64,
+    /// The arm's velocity lag, ms: the time constant with which its velocity follows the
+    /// commands (0: not stated). The loop's bandwidth is kept below `lag_separation` over it.
+    pub arm_lag_ms: f64,
+    /// The loop's bandwidth (rad/s) times the arm's lag (s) is kept at most this.
+    pub lag_separation: f64,
 }
 
 impl Default for RawGenerator {
@@ -276,6 +281,8 @@ impl Default for RawGenerator {
             speedup_separation: p.speedup_separation,
             min_speedup: p.min_speedup,
             slowdown_separation: p.slowdown_separation,
+            arm_lag_ms: p.arm_lag_s * 1e3,
+            lag_separation: p.lag_separation,
         }
     }
 }

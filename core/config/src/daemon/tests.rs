@@ -410,6 +410,28 @@ fn a_slowdown_above_one_or_absurd_names_its_key() {
     let default = load("").unwrap();
     assert_eq!(default.generator.min_speedup, 0.3);
     assert_eq!(default.generator.slowdown_separation, 0.3);
+    assert_eq!(default.generator.arm_lag_s, 0.0);
+    for (text, key, why) in [
+        (
+            "[generator]\narm_lag_ms = -1.0\n",
+            "generator.arm_lag_ms",
+            "outside [0, 10000]",
+        ),
+        (
+            "[generator]\narm_lag_ms = nan\n",
+            "generator.arm_lag_ms",
+            "not finite",
+        ),
+        (
+            "[generator]\nlag_separation = 0.0\n",
+            "generator.lag_separation",
+            "must be > 0",
+        ),
+    ] {
+        refused(text, key, why);
+    }
+    let lag = load("[generator]\narm_lag_ms = 50.0\n").unwrap();
+    assert!((lag.generator.arm_lag_s - 0.05).abs() < 1e-15);
 }
 
 #[test]

@@ -20,8 +20,31 @@ impl<M: InverseMapping> Controller<M> {
     /// the adaptation has brought down; a moving object raises it, and α with it.
     /// Neither for a mapping that learns online (`feedforward` false); no speed-up while a
     /// dropout is bridged (`blind`).
+    /// For every mapping, α is at most what the arm's stated lag allows
+    /// ([`crate::generator::VelocityGenerator::lag_cap`], `generator.arm_lag_ms`).
     /// Returns α and the least process noise for it (0 at α ≤ 1).
     pub(super) fn speedup(&self, feedforward: bool, blind: bool) -> (f64, f64) {
+        let cap = self.gen.lag_cap();
+        let (alpha, q) = self.speedup_uncapped(feedforward, blind);
+        if alpha <= cap {
+            (alpha, q)
+        } else if cap > 1.0 {
+            let t = self.timing.interval_ns() as f64 * 1e-9;
+            let latency = self.timing.latency_ns() as f64 * 1e-9;
+            let w0 = self.gen.natural_frequency();
+            let need = 1.0 / (1.0 / (self.gen.params().speedup_separation * cap * w0) - latency);
+            let q = self.filter.process_noise_for(need, t);
+            if q.is_finite() && need > 0.0 {
+                (cap, q.min(self.p.estimator.max_process_noise))
+            } else {
+                (1.0, 0.0)
+            }
+        } else {
+            (cap, 0.0)
+        }
+    }
+
+    fn speedup_uncapped(&self, feedforward: bool, blind: bool) -> (f64, f64) {
         let t = self.timing.interval_ns() as f64 * 1e-9;
         let g = self.gen.params();
         let w0 = self.gen.natural_frequency();
