@@ -28,6 +28,7 @@ mod bandwidth;
 mod collect;
 mod ingest;
 mod motion;
+mod ring;
 mod status;
 mod track;
 
@@ -137,6 +138,8 @@ pub struct Controller<M: InverseMapping> {
     /// The disturbance fed forward: the filter's, low-passed.
     ff: V3,
     gen: VelocityGenerator,
+    /// Cuts the loop's bandwidth when it rings (`generator.ring_guard`).
+    ring: ring::RingGuard,
     target: Option<V3>,
     stopped: bool,
     collect: Option<Collect>,
@@ -189,6 +192,7 @@ impl<M: InverseMapping> Controller<M> {
         });
         Self {
             gen: VelocityGenerator::new(p.generator),
+            ring: ring::RingGuard::new(p.generator.ring_guard),
             gate: FrameGate::new(gate),
             filter: FeatureFilter::new(p.estimator),
             timing: FrameTiming::new(p.max_feature_age_ns, p.max_dropout_ns),
@@ -419,6 +423,13 @@ impl<M: InverseMapping> Controller<M> {
         };
         let raw = accel;
         let accel = self.limit(accel);
+        let tracked = if self.mode == Mode::Track {
+            accel
+        } else {
+            [0.0; 3]
+        };
+        self.ring
+            .observe(self.cycle_dt, tracked, self.gen.speedup(), self.p.max_accel);
         // The filter learns what feature acceleration was asked for: the plan, scaled as the
         // command was by the limits (0 at rest, and when the mapping commanded by itself).
         let u = if self.mode == Mode::Track && !self.observed {

@@ -60,6 +60,9 @@ pub struct GeneratorParams {
     /// The loop's bandwidth times the arm's lag is kept at most this: α ≤ this / (ω₀ · lag)
     /// ([`VelocityGenerator::lag_cap`]).
     pub lag_separation: f64,
+    /// Cut the loop's bandwidth when it rings: a large commanded acceleration with no mean for
+    /// a second (`controller/ring.rs`).
+    pub ring_guard: bool,
 }
 
 impl Default for GeneratorParams {
@@ -81,6 +84,7 @@ impl Default for GeneratorParams {
             slowdown_separation: 0.3,
             arm_lag_s: 0.0,
             lag_separation: 0.3,
+            ring_guard: true,
         }
     }
 }
@@ -203,6 +207,15 @@ impl VelocityGenerator {
             1.0
         };
         self.speedup = a.min(self.lag_cap());
+    }
+
+    /// Sets the speed-up in force as it is (the controller's, already within
+    /// [`Self::set_speedup`]'s bounds and its own caps, which may be below `min_speedup`).
+    pub fn set_speedup_capped(&mut self, alpha: f64, cap: f64) {
+        self.set_speedup(alpha);
+        if cap.is_finite() && cap < self.speedup {
+            self.speedup = cap.max(0.01);
+        }
     }
 
     /// The speed-up in force.

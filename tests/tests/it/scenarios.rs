@@ -330,12 +330,14 @@ fn lockstep_real_arms_keep_commands_finite_and_within_limits() {
 
 /// A sluggish arm (50 ms velocity lag) in lockstep: with the lag stated
 /// (`generator.arm_lag_ms`, as `scenarios/real-arm/5b-lag-50ms.toml` does) the loop's bandwidth
-/// stays within what the lag allows and it tracks; the same arm unstated rings at the
-/// acceleration limit. Measured (session 13, network): stated, final mean 6.3e-5, RMS 3.8e-4;
-/// unstated, final mean 1.1e-3, final acceleration RMS above 1 m/s²; stated at half its real
-/// value (25 ms), final mean 9.0e-6.
+/// stays within what the lag allows and it tracks; stated at half its value it still tracks;
+/// unstated, the ring guard (`generator.ring_guard`) finds the loop ringing and cuts its
+/// bandwidth, and without the guard it rings at the acceleration limit throughout. Measured
+/// (session 13, network): stated, final mean 6.3e-5, RMS 3.8e-4; at half, 9.0e-6; unstated,
+/// 9.1e-6 and 2.8e-4 RMS; unstated without the guard, 1.1e-3 and a final acceleration RMS of
+/// 1.5 m/s².
 #[test]
-fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated() {
+fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated_or_found() {
     let inst = Instance::new("lslag");
     let (m, _) = lockstep_real_arm(&inst, "5b-lag-50ms");
     assert_eq!(m["metrics"]["stayed_in_view"], true, "{m}");
@@ -348,13 +350,13 @@ fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated() {
         committed.contains(stated),
         "5b-lag-50ms changed: update this test"
     );
-    for (value, label, rings) in [("0.0", "unstated", true), ("25.0", "half", false)] {
+    for (keys, label, rings) in [
+        ("arm_lag_ms = 25.0", "half", false),
+        ("arm_lag_ms = 0.0", "unstated", false),
+        ("arm_lag_ms = 0.0\nring_guard = false", "unguarded", true),
+    ] {
         let file = inst.dir.join(format!("lag-{label}.toml"));
-        std::fs::write(
-            &file,
-            committed.replace(stated, &format!("arm_lag_ms = {value}")),
-        )
-        .unwrap();
+        std::fs::write(&file, committed.replace(stated, keys)).unwrap();
         let (m, _) = lockstep_file(&inst, &file, None, label);
         assert_eq!(m["metrics"]["stayed_in_view"], true, "{label}: {m}");
         if rings {
@@ -362,6 +364,7 @@ fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated() {
             assert!(metric(&m, "accel_rms_final") > 0.5, "{label}: {m}");
         } else {
             assert!(metric(&m, "steady_state_mean") < 2e-4, "{label}: {m}");
+            assert!(metric(&m, "accel_rms_final") < 0.2, "{label}: {m}");
         }
     }
 }

@@ -262,6 +262,8 @@ pub struct RawGenerator {
     pub arm_lag_ms: f64,
     /// The loop's bandwidth (rad/s) times the arm's lag (s) is kept at most this.
     pub lag_separation: f64,
+    /// Cut the loop's bandwidth when it rings.
+    pub ring_guard: bool,
 }
 
 impl Default for RawGenerator {
@@ -283,6 +285,7 @@ impl Default for RawGenerator {
             slowdown_separation: p.slowdown_separation,
             arm_lag_ms: p.arm_lag_s * 1e3,
             lag_separation: p.lag_separation,
+            ring_guard: p.ring_guard,
         }
     }
 }

@@ -21,10 +21,11 @@ impl<M: InverseMapping> Controller<M> {
     /// Neither for a mapping that learns online (`feedforward` false); no speed-up while a
     /// dropout is bridged (`blind`).
     /// For every mapping, α is at most what the arm's stated lag allows
-    /// ([`crate::generator::VelocityGenerator::lag_cap`], `generator.arm_lag_ms`).
+    /// ([`crate::generator::VelocityGenerator::lag_cap`], `generator.arm_lag_ms`) and what the
+    /// ring guard has left it (`generator.ring_guard`, `ring.rs`).
     /// Returns α and the least process noise for it (0 at α ≤ 1).
     pub(super) fn speedup(&self, feedforward: bool, blind: bool) -> (f64, f64) {
-        let cap = self.gen.lag_cap();
+        let cap = self.gen.lag_cap().min(self.ring.cap());
         let (alpha, q) = self.speedup_uncapped(feedforward, blind);
         if alpha <= cap {
             (alpha, q)

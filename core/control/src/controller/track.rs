@@ -31,7 +31,7 @@ impl<M: InverseMapping> Controller<M> {
             .is_some_and(|m| m.feedforward() && !m.learns_online());
         let (alpha, q) = self.speedup(fixed, blind);
         self.filter.set_least_process_noise(q);
-        self.gen.set_speedup(alpha);
+        self.gen.set_speedup_capped(alpha, self.ring.cap());
         // The feed-forward's low-pass keeps its ratio to the loop, and stays slower than the
         // filter's own estimate of d.
         let ff_time = self
