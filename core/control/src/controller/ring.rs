@@ -47,7 +47,7 @@ impl RingGuard {
     /// One cycle of `dt_s`: the acceleration commanded in track mode (0 otherwise), the speed-up
     /// in force and the acceleration limit.
     pub(super) fn observe(&mut self, dt_s: f64, accel: V3, speedup: f64, max_accel: f64) {
-        if !self.on || !(dt_s > 0.0) {
+        if !self.on || dt_s.is_nan() || dt_s <= 0.0 {
             return;
         }
         let k = (dt_s / WINDOW_S).min(1.0);
