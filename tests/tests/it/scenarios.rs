@@ -209,8 +209,8 @@ fn lockstep_a_noisy_camera_never_configured_is_held_with_the_default_config() {
 /// 25 ms), a still object, the default config. Most frames repeat exactly; until session 13 the
 /// online noise measurement took that for a noise-free camera and the loop chattered at the
 /// acceleration limit (network: final mean 5.2e-3, acceleration RMS 1.46 m/s²). Measured
-/// (session 13): final mean 3.3e-4 for both, acceleration RMS 0.051 (network) and 0.037 m/s²
-/// (calibrated).
+/// (session 13): final mean 5.5e-4 (network) and 3.3e-4 (calibrated), acceleration RMS
+/// 0.164 and 0.065 m/s².
 #[test]
 fn lockstep_a_camera_reporting_whole_pixels_is_held_with_the_default_config() {
     let inst = Instance::new("lswholepx");
@@ -334,8 +334,8 @@ fn lockstep_real_arms_keep_commands_finite_and_within_limits() {
 /// unstated, the ring guard (`generator.ring_guard`) finds the loop ringing and cuts its
 /// bandwidth, and without the guard it rings at the acceleration limit throughout. Measured
 /// (session 13, network): stated, final mean 6.3e-5, RMS 3.8e-4; at half, 9.0e-6; unstated,
-/// 9.1e-6 and 2.8e-4 RMS; unstated without the guard, 1.1e-3 and a final acceleration RMS of
-/// 1.5 m/s².
+/// found after 15–20 s, 1.3e-5 and 6.9e-4 RMS; unstated without the guard, 1.1e-3 and a final
+/// acceleration RMS of 1.5 m/s².
 #[test]
 fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated_or_found() {
     let inst = Instance::new("lslag");
