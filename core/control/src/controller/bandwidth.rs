@@ -26,50 +26,33 @@ impl<M: InverseMapping> Controller<M> {
     /// Returns α and the least process noise for it (0 at α ≤ 1).
     pub(super) fn speedup(&self, feedforward: bool, blind: bool) -> (f64, f64) {
         let cap = self.gen.lag_cap().min(self.ring.cap());
-        let (alpha, q) = self.speedup_uncapped(feedforward, blind);
-        if alpha <= cap {
-            (alpha, q)
-        } else if cap > 1.0 {
-            let t = self.timing.interval_ns() as f64 * 1e-9;
-            let latency = self.timing.latency_ns() as f64 * 1e-9;
-            let w0 = self.gen.natural_frequency();
-            let need = 1.0 / (1.0 / (self.gen.params().speedup_separation * cap * w0) - latency);
-            let q = self.filter.process_noise_for(need, t);
-            if q.is_finite() && need > 0.0 {
-                (cap, q.min(self.p.estimator.max_process_noise))
-            } else {
-                (1.0, 0.0)
-            }
-        } else {
-            (cap, 0.0)
-        }
-    }
-
-    fn speedup_uncapped(&self, feedforward: bool, blind: bool) -> (f64, f64) {
+        let rest = (1.0f64.min(cap), 0.0);
         let t = self.timing.interval_ns() as f64 * 1e-9;
         let g = self.gen.params();
         let w0 = self.gen.natural_frequency();
         if !feedforward || t <= 0.0 || w0 <= 0.0 {
-            return (1.0, 0.0);
+            return rest;
         }
         let slow = self.gen.slowdown_for(self.filter_bandwidth(t));
         if slow < 1.0 {
-            return (slow, 0.0);
+            return (slow.min(cap), 0.0);
         }
         if blind || g.max_speedup <= 1.0 {
-            return (1.0, 0.0);
+            return rest;
         }
         let latency = self.timing.latency_ns() as f64 * 1e-9;
         let w_max = self.filter.bandwidth(self.p.estimator.max_process_noise, t);
         let reach = 1.0 / (1.0 / w_max + latency);
-        let alpha = (reach / (g.speedup_separation * w0)).min(g.max_speedup);
+        let alpha = (reach / (g.speedup_separation * w0))
+            .min(g.max_speedup)
+            .min(cap);
         if alpha.is_nan() || alpha <= 1.0 {
-            return (1.0, 0.0);
+            return rest;
         }
         let need = 1.0 / (1.0 / (g.speedup_separation * alpha * w0) - latency);
         let q = self.filter.process_noise_for(need, t);
         if !(q.is_finite() && need > 0.0) {
-            return (1.0, 0.0);
+            return rest;
         }
         (alpha, q.min(self.p.estimator.max_process_noise))
     }

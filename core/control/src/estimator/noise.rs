@@ -25,7 +25,7 @@ const MIN_BIAS: f64 = 1.1;
 /// 0.3 px of noise on a pixel grid was estimated at 0.000 px, 1 px at 0.12 px; the filter then
 /// took every pixel flip for motion and the loop chattered at the acceleration limit). The
 /// mean of the squares is the variance for any distribution; half of it leaves a Gaussian
-/// camera's estimate alone (the minimum statistic's median is 0.77 of the variance) but for its
+/// camera's estimate alone (the minimum statistic's median is 0.78 of the variance) but for its
 /// lowest tail. Samples enter it on the whiteness test's terms (white, or below the mean).
 const LONG_FRACTION: f64 = 0.5;
 /// A sample enters that mean clipped at this many times the noise already seen (the 99.7 %
