@@ -38,6 +38,9 @@ pub fn to_json(s: &Status) -> serde_json::Value {
             "unit_scale": s.unit_scale,
         },
         "loop_speedup": if s.loop_speedup_milli == 0 { serde_json::Value::Null } else { json!(f64::from(s.loop_speedup_milli) / 1000.0) },
+        "arm_lag_ms": if s.arm_lag_us == 0 { serde_json::Value::Null } else { json!(f64::from(s.arm_lag_us) / 1000.0) },
+        "arm_lag_model": handeye_contract::ipc::arm_lag_model::name(s.arm_lag_model),
+        "ring_cap": if s.ring_cap_milli == 0 { serde_json::Value::Null } else { json!(f64::from(s.ring_cap_milli) / 1000.0) },
         "dropped_samples": s.dropped,
         "faults": s.faults,
         "last_accel": s.last_accel,
@@ -211,6 +214,9 @@ pub fn to_text(s: &Status) -> String {
             "loop bandwidth   {:.2} x the configured PI gains'\n",
             f64::from(s.loop_speedup_milli) / 1000.0
         );
+    }
+    if let Some(arm) = explain::arm(s) {
+        out += &format!("arm              {arm}\n");
     }
     if s.extrapolating != 0 {
         out += &format!(

@@ -10,7 +10,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use handeye_config::daemon::DaemonConfig;
 use handeye_config::IpcOverrides;
-use handeye_contract::ipc::{validity, FeatureSample};
+use handeye_contract::ipc::{hand_valid, validity, FeatureSample, HandState};
 use handeye_control::controller::{Controller, ControllerParams};
 use handeye_control::generator::{GeneratorParams, VelocityGenerator};
 use handeye_control::network::{Mlp, Simd};
@@ -112,6 +112,42 @@ fn cycle(c: &mut Criterion) {
             black_box(ctl.tick(t, Some(&f)))
         })
     });
+    // The same with a hand state every cycle (the plant's measured velocity, moving), with
+    // the lag meter (its fit over the grid of shifts and time constants runs on each one) and
+    // without it.
+    for (id, measure) in [
+        ("cycle/new-frame-hand-state", true),
+        ("cycle/new-frame-hand-state-no-lag-meter", false),
+    ] {
+        let mut p = ControllerParams::from(&cfg);
+        p.generator.measure_arm_lag = measure;
+        let mut ctl = Controller::new(p, Some(weights("default.json")));
+        ctl.set_target([0.0, 0.0, 0.1]);
+        c.bench_function(id, |b| {
+            b.iter(|| {
+                t += 1_000_000;
+                seq += 1;
+                let ph = seq as f64 * 1e-3;
+                let f = FeatureSample {
+                    seq,
+                    capture_time_ns: t,
+                    feature: [1e-3 * ph.sin(), 1e-3 * ph.cos(), 0.1],
+                    valid: validity::VALID,
+                    link_latency_ns: 0,
+                };
+                ctl.hand_state(&HandState {
+                    seq,
+                    vel_time_ns: t,
+                    pos_time_ns: t,
+                    vel: [0.01 * ph.sin(), 0.01 * ph.cos(), 0.0],
+                    pos: [1e-2 * ph.cos(), 0.0, 0.0],
+                    valid: hand_valid::VELOCITY | hand_valid::POSITION,
+                    reserved: 0,
+                });
+                black_box(ctl.tick(t, Some(&f)))
+            })
+        });
+    }
 }
 
 /// The adaptive network (issue 13): its mapping (G times the network), one observation that

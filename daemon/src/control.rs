@@ -123,6 +123,7 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
     let status_period = Duration::from_nanos(cfg.status_period_ns);
     let mut announced = false;
     let mut logged_rest = ipc::rest_reason::NONE;
+    let mut logged_arm = (0u32, 0u32);
     // Dead peers' iceoryx2 resources (a SIGKILLed plant or client) are removed about once a
     // second, not only when some process next creates a node (docs/operations.md).
     let mut last_cleanup = std::time::Instant::now();
@@ -177,6 +178,16 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
             logged_rest = newest.rest_reason;
         } else if !resting {
             logged_rest = ipc::rest_reason::NONE;
+        }
+        // When the arm's lag is measured (or moves by a fifth), and when the ring guard cuts.
+        if arm_news(logged_arm, &newest) {
+            if let Some(arm) = ipc::explain::arm(&newest) {
+                eprintln!(
+                    "handeyed: arm: {arm}; the loop's bandwidth is capped for it \
+                     (docs/method.md §3, \"An arm that lags\")"
+                );
+            }
+            logged_arm = (newest.arm_lag_us, newest.ring_cap_milli);
         }
         if let Some(n) = &sd.notifier {
             let serving = announced
@@ -280,4 +291,35 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
         std::thread::sleep(Duration::from_millis(1));
     }
     Ok(())
+}
+
+/// True when the arm's lag or the ring guard's cap in `s` is news against what was logged
+/// (`logged` = (lag µs, cap × 1000)): a first lag, a lag a fifth away from the logged one, or
+/// a new cap.
+fn arm_news(logged: (u32, u32), s: &Status) -> bool {
+    let (lag, cap) = (s.arm_lag_us, s.ring_cap_milli);
+    let lag_moved = lag != 0
+        && (logged.0 == 0 || (f64::from(lag) - f64::from(logged.0)).abs() > 0.2 * f64::from(logged.0));
+    lag_moved || (cap != 0 && cap != logged.1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_arm_is_logged_when_its_lag_is_first_measured_moves_or_a_cap_comes() {
+        let mut s = Status::default();
+        assert!(!arm_news((0, 0), &s), "nothing measured");
+        s.arm_lag_us = 50_000;
+        assert!(arm_news((0, 0), &s), "a first lag");
+        assert!(!arm_news((50_000, 0), &s), "the same lag");
+        s.arm_lag_us = 55_000;
+        assert!(!arm_news((50_000, 0), &s), "within a fifth");
+        s.arm_lag_us = 65_000;
+        assert!(arm_news((50_000, 0), &s), "a fifth away");
+        s.ring_cap_milli = 700;
+        assert!(arm_news((65_000, 0), &s), "a new cap");
+        assert!(!arm_news((65_000, 700), &s), "the same cap");
+    }
 }

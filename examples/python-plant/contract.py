@@ -36,8 +36,9 @@ ICEORYX2_VERSION = "0.10"
 #: link_latency_ns, which a plant writes 0 (only handeye-bridge sets it), with no layout change,
 #: and added a sixth histogram to the daemon's latency reports, a service this plant does not
 #: use; version 10 named Status's reserved7 loop_speedup_milli, which a plant does not read,
-#: with no layout change.)
-CONTRACT_VERSION = 10
+#: with no layout change; version 11 appended the arm's measured lag and the ring guard's cap to
+#: Status, which a plant does not read.)
+CONTRACT_VERSION = 11
 
 
 # --- payloads (docs/ipc.md section 3) ---------------------------------------------------------

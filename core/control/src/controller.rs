@@ -17,7 +17,7 @@
 use crate::estimator::{EstimatorParams, FeatureFilter, FrameGate, FrameTiming, Gate, Rejection};
 use crate::exploration::{CollectParams, Exploration};
 use crate::generator::{GeneratorParams, Regime, VelocityGenerator};
-use crate::hand::{HandCycle, HandParams, HandSource};
+use crate::hand::{HandCycle, HandParams, HandSource, LagMeter};
 use crate::mapping::InverseMapping;
 use handeye_contract::ipc::{
     rest_reason, CommandMode, FeatureSample, HandState, Mode, Status, TrainingSample,
@@ -140,6 +140,8 @@ pub struct Controller<M: InverseMapping> {
     gen: VelocityGenerator,
     /// Cuts the loop's bandwidth when it rings (`generator.ring_guard`).
     ring: ring::RingGuard,
+    /// Measures the arm's lag from its hand state (`generator.measure_arm_lag`).
+    lag: LagMeter,
     target: Option<V3>,
     stopped: bool,
     collect: Option<Collect>,
@@ -193,6 +195,11 @@ impl<M: InverseMapping> Controller<M> {
         Self {
             gen: VelocityGenerator::new(p.generator),
             ring: ring::RingGuard::new(p.generator.ring_guard),
+            lag: LagMeter::new(
+                p.generator.measure_arm_lag && p.hand.enabled,
+                p.period_s,
+                p.hand.gate.max_age_ns,
+            ),
             gate: FrameGate::new(gate),
             filter: FeatureFilter::new(p.estimator),
             timing: FrameTiming::new(p.max_feature_age_ns, p.max_dropout_ns),
@@ -238,6 +245,11 @@ impl<M: InverseMapping> Controller<M> {
     /// The hand's state source (measured or dead-reckoned) and its drift checks.
     pub fn hand(&self) -> &HandSource {
         &self.hand
+    }
+
+    /// The arm's lag measured from its hand state (`generator.measure_arm_lag`).
+    pub fn arm_lag(&self) -> &LagMeter {
+        &self.lag
     }
 
     /// True when a mapping is loaded (tracking possible).
@@ -356,6 +368,20 @@ impl<M: InverseMapping> Controller<M> {
             dt: self.cycle_dt,
         });
         self.hand_vel = est.vel;
+        // The arm's lag: the hand's measured velocity against what the commands asked.
+        self.lag.cycle(
+            now_ns,
+            self.cycle_dt,
+            prev_a,
+            prev_m == CommandMode::Rest,
+            self.p.max_accel,
+        );
+        if let Some((t, v)) = self.hand.newest_velocity() {
+            self.lag.measured(t, v);
+        }
+        if let Some(e) = self.lag.lag() {
+            self.gen.set_measured_lag(e.lag_s);
+        }
         match est.pos {
             Some(q) => self.history.advance_to(now_ns, q),
             None => self.history.advance(now_ns, self.hand_vel, self.cycle_dt),

@@ -63,6 +63,9 @@ pub struct GeneratorParams {
     /// Cut the loop's bandwidth when it rings: a large commanded acceleration with no mean for
     /// a second (`controller/ring.rs`).
     pub ring_guard: bool,
+    /// Measure the arm's lag from its hand state and cap the bandwidth for it like a stated
+    /// one (the larger of the two counts; `hand/lag.rs`).
+    pub measure_arm_lag: bool,
 }
 
 impl Default for GeneratorParams {
@@ -85,6 +88,7 @@ impl Default for GeneratorParams {
             arm_lag_s: 0.0,
             lag_separation: 0.3,
             ring_guard: true,
+            measure_arm_lag: true,
         }
     }
 }
@@ -125,6 +129,8 @@ pub struct VelocityGenerator {
     started: bool,
     /// The speed-up in force, α in [`min_speedup`, `max_speedup`]: c1 → α·c1 and T_pi → T_pi/α.
     speedup: f64,
+    /// The arm's lag as measured from its hand state, s (0: none measured).
+    measured_lag_s: f64,
 }
 
 impl VelocityGenerator {
@@ -137,6 +143,7 @@ impl VelocityGenerator {
             regime: Regime::Approach,
             started: false,
             speedup: 1.0,
+            measured_lag_s: 0.0,
         };
         g.speedup = g.lag_cap().min(1.0);
         g
@@ -147,14 +154,30 @@ impl VelocityGenerator {
     /// (ω₀ · τ). On the critically damped loop (crossover at 2.06 α ω₀, 76° of phase margin on
     /// an exact plant) a first-order lag costs atan(2.06 α ω₀ τ): at 0.3 the margin is 45°, and
     /// a lag stated half its real value still leaves 25° (measured: it tracks).
-    /// Infinite when the lag is not stated. Never below 0.01.
+    /// The lag is the larger of the stated one and the measured one ([`Self::set_measured_lag`]).
+    /// Infinite when neither is known. Never below 0.01.
     pub fn lag_cap(&self) -> f64 {
         let w0 = self.natural_frequency();
-        let cap = self.p.lag_separation / (w0 * self.p.arm_lag_s);
-        if self.p.arm_lag_s > 0.0 && cap.is_finite() {
+        let lag = self.arm_lag_s();
+        let cap = self.p.lag_separation / (w0 * lag);
+        if lag > 0.0 && cap.is_finite() {
             cap.max(0.01)
         } else {
             f64::INFINITY
+        }
+    }
+
+    /// The arm's lag the bandwidth is capped for, s: the larger of `arm_lag_s` and the
+    /// measured lag (0: none).
+    pub fn arm_lag_s(&self) -> f64 {
+        self.p.arm_lag_s.max(self.measured_lag_s)
+    }
+
+    /// The arm's lag measured from its hand state, s (`hand/lag.rs`; ignored when
+    /// `measure_arm_lag` is off, or not finite and positive).
+    pub fn set_measured_lag(&mut self, lag_s: f64) {
+        if self.p.measure_arm_lag && lag_s.is_finite() && lag_s > 0.0 {
+            self.measured_lag_s = lag_s;
         }
     }
 

@@ -331,11 +331,13 @@ fn lockstep_real_arms_keep_commands_finite_and_within_limits() {
 /// A sluggish arm (50 ms velocity lag) in lockstep: with the lag stated
 /// (`generator.arm_lag_ms`, as `scenarios/real-arm/5b-lag-50ms.toml` does) the loop's bandwidth
 /// stays within what the lag allows and it tracks; stated at half its value it still tracks;
-/// unstated, the ring guard (`generator.ring_guard`) finds the loop ringing and cuts its
+/// unstated, it is measured from the hand state; unstated without hand state, the ring guard (`generator.ring_guard`) finds the loop ringing and cuts its
 /// bandwidth, and without the guard it rings at the acceleration limit throughout. Measured
 /// (session 13, network): stated, final mean 6.3e-5, RMS 3.8e-4; at half, 9.0e-6; unstated,
 /// found after 15–20 s, 1.3e-5 and 6.9e-4 RMS; unstated without the guard, 1.1e-3 and a final
-/// acceleration RMS of 1.5 m/s².
+/// acceleration RMS of 1.5 m/s². Since session 14 an unstated lag is measured from the hand
+/// state (`generator.measure_arm_lag`: 49.7 ms at 1.35 s, final mean 6.2e-5); the guard's case
+/// is the plant without hand state.
 #[test]
 fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated_or_found() {
     let inst = Instance::new("lslag");
@@ -350,14 +352,23 @@ fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated_or_found() {
         committed.contains(stated),
         "5b-lag-50ms changed: update this test"
     );
-    for (keys, label, rings) in [
-        ("arm_lag_ms = 25.0", "half", false),
-        ("arm_lag_ms = 0.0", "unstated", false),
-        ("arm_lag_ms = 0.0\nring_guard = false", "unguarded", true),
+    let no_hand_state = "\n[plant.hand_state]\npublish = false\n";
+    for (keys, label, rings, measured) in [
+        // Stated at half its value, no hand state (which would measure it).
+        ("arm_lag_ms = 25.0", "half", false, false),
+        // Not stated: measured from the plant's hand state, which sim-plant publishes.
+        ("arm_lag_ms = 0.0", "unstated", false, true),
+        // Not stated, and no hand state to measure it from: the ring guard finds the ring.
+        ("arm_lag_ms = 0.0", "unstated-no-hand-state", false, false),
+        ("arm_lag_ms = 0.0\nring_guard = false", "unguarded", true, false),
     ] {
         let file = inst.dir.join(format!("lag-{label}.toml"));
-        std::fs::write(&file, committed.replace(stated, keys)).unwrap();
-        let (m, _) = lockstep_file(&inst, &file, None, label);
+        let mut text = committed.replace(stated, keys);
+        if label != "unstated" {
+            text += no_hand_state;
+        }
+        std::fs::write(&file, text).unwrap();
+        let (m, out) = lockstep_file(&inst, &file, None, label);
         assert_eq!(m["metrics"]["stayed_in_view"], true, "{label}: {m}");
         if rings {
             assert!(metric(&m, "steady_state_mean") > 5e-4, "{label}: {m}");
@@ -365,6 +376,19 @@ fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated_or_found() {
         } else {
             assert!(metric(&m, "steady_state_mean") < 2e-4, "{label}: {m}");
             assert!(metric(&m, "accel_rms_final") < 0.2, "{label}: {m}");
+        }
+        // The daemon says what it measured, once; within 10 % of the arm's 50 ms.
+        let log = std::fs::read_to_string(out.join("handeyed.log")).unwrap();
+        let said: Vec<f64> = log
+            .lines()
+            .filter_map(|l| l.split("handeyed: arm: lag ").nth(1))
+            .filter_map(|r| r.split(" ms measured").next()?.parse().ok())
+            .collect();
+        if measured {
+            assert_eq!(said.len(), 1, "{label}: {log}");
+            assert!((said[0] - 50.0).abs() < 5.0, "{label}: {log}");
+        } else {
+            assert!(said.is_empty(), "{label}: nothing measured without hand state: {log}");
         }
     }
 }

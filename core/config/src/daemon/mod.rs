@@ -245,6 +245,7 @@ impl RawDaemonConfig {
             arm_lag_s: c.range("generator.arm_lag_ms", g.arm_lag_ms, 0.0, 10_000.0)? * 1e-3,
             lag_separation: c.positive("generator.lag_separation", g.lag_separation, 10.0)?,
             ring_guard: g.ring_guard,
+            measure_arm_lag: g.measure_arm_lag,
         };
         let max_accel = c.positive("limits.max_accel", self.limits.max_accel, 1000.0)?;
         let max_speed = c.positive("limits.max_speed", self.limits.max_speed, 100.0)?;

@@ -264,6 +264,8 @@ pub struct RawGenerator {
     pub lag_separation: f64,
     /// Cut the loop's bandwidth when it rings.
     pub ring_guard: bool,
+    /// Measure the arm's lag from its hand state and cap the bandwidth for it.
+    pub measure_arm_lag: bool,
 }
 
 impl Default for RawGenerator {
@@ -286,6 +288,7 @@ impl Default for RawGenerator {
             arm_lag_ms: p.arm_lag_s * 1e3,
             lag_separation: p.lag_separation,
             ring_guard: p.ring_guard,
+            measure_arm_lag: p.measure_arm_lag,
         }
     }
 }

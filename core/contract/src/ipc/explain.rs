@@ -2,7 +2,7 @@
 //! status`, the daemon's log (once per rest episode) and systemd's status line. Formats
 //! strings: not for the real-time path.
 
-use super::{drift_flags, hand_reject, hand_source, rest_reason, Mode, Status};
+use super::{arm_lag_model, drift_flags, hand_reject, hand_source, rest_reason, Mode, Status};
 
 /// Names of the rejection reasons, in the order of [`Status::rejected_by_reason`].
 pub const REJECTION_NAMES: [&str; 5] = [
@@ -124,9 +124,43 @@ pub fn rejections(s: &Status) -> String {
     }
 }
 
+/// What slows the loop for the arm (contract 11), e.g. "lag 49.7 ms measured (first-order)"
+/// or "lag 49.7 ms measured (delay); ring guard: speed-up at most 0.70"; None when neither.
+pub fn arm(s: &Status) -> Option<String> {
+    let mut parts = Vec::new();
+    if s.arm_lag_us != 0 {
+        parts.push(format!(
+            "lag {:.1} ms measured ({})",
+            f64::from(s.arm_lag_us) / 1000.0,
+            arm_lag_model::name(s.arm_lag_model)
+        ));
+    }
+    if s.ring_cap_milli != 0 {
+        parts.push(format!(
+            "ring guard: speed-up at most {:.2}",
+            f64::from(s.ring_cap_milli) / 1000.0
+        ));
+    }
+    (!parts.is_empty()).then(|| parts.join("; "))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn says_what_slows_the_loop_for_the_arm() {
+        let mut s = Status::default();
+        assert_eq!(arm(&s), None);
+        s.arm_lag_us = 49_700;
+        s.arm_lag_model = arm_lag_model::FIRST_ORDER;
+        assert_eq!(arm(&s).unwrap(), "lag 49.7 ms measured (first-order)");
+        s.ring_cap_milli = 700;
+        assert_eq!(
+            arm(&s).unwrap(),
+            "lag 49.7 ms measured (first-order); ring guard: speed-up at most 0.70"
+        );
+    }
 
     #[test]
     fn says_why_in_words() {

@@ -48,7 +48,7 @@ pub use status_values::*;
 pub type IoxService = iceoryx2::service::ipc::Service;
 
 /// Version of this contract; bumped on any layout change. Carried in [`Status::contract_version`].
-pub const CONTRACT_VERSION: u32 = 10;
+pub const CONTRACT_VERSION: u32 = 11;
 
 #[cfg(test)]
 mod doc_facts_tests;

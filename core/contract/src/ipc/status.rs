@@ -143,4 +143,17 @@ pub struct Status {
     pub iox_leftovers_removed: u64,
     /// Dead nodes whose resources the daemon removed since start (iceoryx2's cleanup).
     pub iox_dead_nodes_removed: u64,
+    // --- contract 11: the arm's lag and the ring guard ---
+    /// The arm's lag measured from its hand state, µs (`generator.measure_arm_lag`,
+    /// docs/method.md §3, "An arm that lags"): how long the hand's measured velocity trails the
+    /// velocity the commands asked for; 0 until one is measured.
+    pub arm_lag_us: u32,
+    /// An [`arm_lag_model`](crate::ipc::arm_lag_model) value: which model fitted the measured
+    /// lag best (0 none measured).
+    pub arm_lag_model: u32,
+    /// The ring guard's cap on the loop's speed-up, × 1000 (`generator.ring_guard`); 0 when it
+    /// has found no ring.
+    pub ring_cap_milli: u32,
+    /// Zero; reserved.
+    pub reserved8: u32,
 }

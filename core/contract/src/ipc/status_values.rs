@@ -99,6 +99,26 @@ pub mod extrapolating {
     }
 }
 
+/// Values of [`Status::arm_lag_model`](crate::ipc::Status::arm_lag_model) (contract 11).
+pub mod arm_lag_model {
+    /// No lag measured.
+    pub const NONE: u32 = 0;
+    /// The hand's velocity follows the asked one with a first-order lag of `arm_lag_us`.
+    pub const FIRST_ORDER: u32 = 1;
+    /// The hand's velocity is the asked one `arm_lag_us` late (a pure delay).
+    pub const DELAY: u32 = 2;
+
+    /// Name used by the CLI and JSON.
+    pub fn name(v: u32) -> &'static str {
+        match v {
+            NONE => "none",
+            FIRST_ORDER => "first-order",
+            DELAY => "delay",
+            _ => "unknown",
+        }
+    }
+}
+
 /// Values of [`Status::adapt_state`](crate::ipc::Status::adapt_state) (contract 7): what the online correction did at the last
 /// tracked frame.
 pub mod adapt_state {

@@ -40,8 +40,10 @@ use crate::ipc::{Command, FeatureSample, GroundTruth, HandState, Status, Tick, C
 /// `u32` `link_latency_ns`, so a recording of 8 reads with it 0 ("not bridged"), which it was;
 /// its other change, a sixth histogram in the latency reports, is not recorded. Version 10
 /// changed no layout: it named `Status`'s `reserved7` (0) `loop_speedup_milli`, so a recording
-/// of 9 reads with it 0 ("not reported").
-pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7, 8, 9, 10];
+/// of 9 reads with it 0 ("not reported"). Version 11 appended the arm's lag and the ring
+/// guard's cap to `Status`, so a recording of 7 to 10 holds [`STATUS_V10_SIZE`]-byte `Status`
+/// payloads, read with those fields 0 ("none measured", "no cap").
+pub const READABLE_CONTRACTS: &[u32] = &[3, 4, 5, 6, 7, 8, 9, 10, 11];
 
 /// Size of a `Status` of contracts 3 and 4: the prefix before the fields contract 5 appended.
 pub const STATUS_V4_SIZE: usize = std::mem::offset_of!(Status, frame_interval_us);
@@ -52,12 +54,16 @@ pub const STATUS_V5_SIZE: usize = std::mem::offset_of!(Status, hand_state_age_us
 /// Size of a `Status` of contract 6: the prefix before the fields contract 7 appended.
 pub const STATUS_V6_SIZE: usize = std::mem::offset_of!(Status, adapt_correction);
 
+/// Size of a `Status` of contracts 7 to 10: the prefix before the fields contract 11 appended.
+pub const STATUS_V10_SIZE: usize = std::mem::offset_of!(Status, arm_lag_us);
+
 /// The `Status` payload size a recording of `contract` holds.
 pub fn status_size(contract: u32) -> usize {
     match contract {
         ..=4 => STATUS_V4_SIZE,
         5 => STATUS_V5_SIZE,
         6 => STATUS_V6_SIZE,
+        7..=10 => STATUS_V10_SIZE,
         _ => std::mem::size_of::<Status>(),
     }
 }
@@ -329,6 +335,10 @@ le_struct!(Status {
     iox_segment_bytes,
     iox_leftovers_removed,
     iox_dead_nodes_removed,
+    arm_lag_us,
+    arm_lag_model,
+    ring_cap_milli,
+    reserved8,
 });
 le_struct!(GroundTruth {
     step,

@@ -83,6 +83,10 @@ fn items() -> Vec<Item> {
         iox_segment_bytes: 53,
         iox_leftovers_removed: 54,
         iox_dead_nodes_removed: 55,
+        arm_lag_us: 56,
+        arm_lag_model: 1,
+        ring_cap_milli: 57,
+        reserved8: 0,
     };
     let g = GroundTruth {
         step: 1,
@@ -440,6 +444,66 @@ fn background_writer_flushes_periodically_and_finishes_cleanly() {
     assert!(all.ending.is_clean());
 }
 
+/// This build's recording `b` rewritten as one of `contract`, whose `Status` payloads are
+/// `status_size` bytes: the header's version and `Status` size changed, each `Status` record
+/// cut, each record's checksum recomputed.
+fn as_older_recording(b: &[u8], contract: u32, status_size: usize) -> Vec<u8> {
+    let u32_at = |b: &[u8], i: usize| u32::from_le_bytes(b[i..i + 4].try_into().unwrap());
+    let header_len = u32_at(b, 16) as usize;
+    let kinds = u32_at(b, 20) as usize;
+    let mut sizes = std::collections::BTreeMap::new();
+    let mut out = b[..header_len].to_vec();
+    out[12..16].copy_from_slice(&contract.to_le_bytes());
+    for i in 0..kinds {
+        let e = HEADER_FIXED + i * KIND_ENTRY;
+        let (k, size) = (u32_at(b, e), u32_at(b, e + 4) as usize);
+        sizes.insert(k, size);
+        if k == kind::STATUS {
+            out[e + 4..e + 8].copy_from_slice(&(status_size as u32).to_le_bytes());
+        }
+    }
+    let mut at = header_len;
+    while at < b.len() {
+        let k = u32_at(b, at);
+        let size = sizes[&k];
+        let keep = if k == kind::STATUS { status_size } else { size };
+        let mut r = b[at..at + RECORD_HEADER + keep].to_vec();
+        let crc = crc32(crc32(0, &r[..4]), &r[8..]);
+        r[4..8].copy_from_slice(&crc.to_le_bytes());
+        out.extend_from_slice(&r);
+        at += RECORD_HEADER + size;
+    }
+    out
+}
+
+/// A recording of contract 10 (568-byte `Status` records, before the arm-lag fields) reads,
+/// with the contract-11 fields zero.
+#[test]
+fn a_contract_10_recording_reads_with_the_arm_lag_fields_zero() {
+    let p = tmp("v11.hel");
+    let recs = write_sample(&p, true);
+    assert_eq!(STATUS_V10_SIZE, 568);
+    let out = as_older_recording(&std::fs::read(&p).unwrap(), 10, STATUS_V10_SIZE);
+    let p10 = tmp("v10.hel");
+    std::fs::write(&p10, &out).unwrap();
+    let back = read_all(&p10).expect("a contract-10 recording reads");
+    assert_eq!(back.header.contract_version, 10);
+    let mut statuses = 0;
+    for (r, orig) in back.records.iter().zip(&recs) {
+        match (&r.item, &orig.item) {
+            (Item::Status(s), Item::Status(o)) => {
+                statuses += 1;
+                assert_eq!(s.iox_dead_nodes_removed, o.iox_dead_nodes_removed);
+                assert_eq!(s.loop_speedup_milli, o.loop_speedup_milli);
+                assert_eq!((s.arm_lag_us, s.arm_lag_model, s.ring_cap_milli), (0, 0, 0));
+                assert_ne!(o.arm_lag_us, 0, "the sample has the fields set");
+            }
+            (a, b) => assert_eq!(a, b),
+        }
+    }
+    assert_eq!(statuses, 1);
+}
+
 /// A recording of contract 5 (328-byte `Status` records, before the hand-state fields) reads,
 /// with the contract-6 fields zero. Made from this build's file by rewriting its header and
 /// cutting its `Status` payloads, each record's checksum recomputed.
@@ -447,36 +511,7 @@ fn background_writer_flushes_periodically_and_finishes_cleanly() {
 fn a_contract_5_recording_reads_with_the_hand_state_fields_zero() {
     let p = tmp("v6.hel");
     let recs = write_sample(&p, true);
-    let b = std::fs::read(&p).unwrap();
-    let u32_at = |b: &[u8], i: usize| u32::from_le_bytes(b[i..i + 4].try_into().unwrap());
-    let header_len = u32_at(&b, 16) as usize;
-    let kinds = u32_at(&b, 20) as usize;
-    let mut sizes = std::collections::BTreeMap::new();
-    let mut out = b[..header_len].to_vec();
-    out[12..16].copy_from_slice(&5u32.to_le_bytes());
-    for i in 0..kinds {
-        let e = HEADER_FIXED + i * KIND_ENTRY;
-        let (k, size) = (u32_at(&b, e), u32_at(&b, e + 4) as usize);
-        sizes.insert(k, size);
-        if k == kind::STATUS {
-            out[e + 4..e + 8].copy_from_slice(&(STATUS_V5_SIZE as u32).to_le_bytes());
-        }
-    }
-    let mut at = header_len;
-    while at < b.len() {
-        let k = u32_at(&b, at);
-        let size = sizes[&k];
-        let keep = if k == kind::STATUS {
-            STATUS_V5_SIZE
-        } else {
-            size
-        };
-        let mut r = b[at..at + RECORD_HEADER + keep].to_vec();
-        let crc = crc32(crc32(0, &r[..4]), &r[8..]);
-        r[4..8].copy_from_slice(&crc.to_le_bytes());
-        out.extend_from_slice(&r);
-        at += RECORD_HEADER + size;
-    }
+    let out = as_older_recording(&std::fs::read(&p).unwrap(), 5, STATUS_V5_SIZE);
     let p5 = tmp("v5.hel");
     std::fs::write(&p5, &out).unwrap();
     let back = read_all(&p5).expect("a contract-5 recording reads");

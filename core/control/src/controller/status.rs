@@ -86,7 +86,23 @@ impl<M: InverseMapping> Controller<M> {
             iox_segment_bytes: 0,
             iox_leftovers_removed: 0,
             iox_dead_nodes_removed: 0,
+            arm_lag_us: 0,
+            arm_lag_model: 0,
+            ring_cap_milli: if self.ring.cap().is_finite() {
+                (self.ring.cap() * 1000.0).round().max(1.0) as u32
+            } else {
+                0
+            },
+            reserved8: 0,
         };
+        if let Some(e) = self.lag.lag() {
+            st.arm_lag_us = (e.lag_s * 1e6).round().clamp(1.0, u32::MAX as f64) as u32;
+            st.arm_lag_model = if e.first_order {
+                handeye_contract::ipc::arm_lag_model::FIRST_ORDER
+            } else {
+                handeye_contract::ipc::arm_lag_model::DELAY
+            };
+        }
         if let Some(a) = self.adaptation() {
             st.adapt_correction = a.correction;
             st.adapt_gain = a.gain;

@@ -2,7 +2,8 @@
 //! [`handeye_contract::ipc::HandState`]s ([`gate`]), the selector of the hand velocity and
 //! position the controller uses, measured or dead-reckoned, with its cross-fade and the
 //! dead-reckoning drift against the measurement ([`source`]), and the drift that the features
-//! reveal when there is no hand state ([`drift`]).
+//! reveal when there is no hand state ([`drift`]), and the arm's lag measured from its hand state
+//! ([`lag`]).
 //!
 //! The controller calls it at three points of a cycle only (offer, update, exploration
 //! correction), so that its own logic stays as it was. Pure arithmetic, no allocation after
@@ -10,8 +11,10 @@
 
 pub mod drift;
 pub mod gate;
+pub mod lag;
 pub mod source;
 
 pub use drift::{FeatureDrift, FeatureDriftParams};
 pub use gate::{HandGate, HandGateParams, HandRejection};
+pub use lag::{LagEstimate, LagMeter};
 pub use source::{HandCycle, HandEstimate, HandParams, HandSource};

@@ -175,6 +175,11 @@ impl HandSource {
         }
     }
 
+    /// The newest accepted measured velocity and its time stamp (fresh or not).
+    pub fn newest_velocity(&self) -> Option<(u64, V3)> {
+        self.newest_vel.map(|h| (h.vel_time_ns, h.vel))
+    }
+
     /// The source in use (a [`hand_source`] value).
     pub fn source(&self) -> u32 {
         self.source
