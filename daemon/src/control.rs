@@ -182,12 +182,12 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
         // When the arm's lag is measured (or moves by a fifth), and when the ring guard cuts.
         if arm_news(logged_arm, &newest) {
             if let Some(arm) = ipc::explain::arm(&newest) {
-                eprintln!(
-                    "handeyed: arm: {arm}; the loop's bandwidth is capped for it \
-                     (docs/method.md §3, \"An arm that lags\")"
-                );
+                eprintln!("handeyed: arm: {arm} (docs/method.md §3, \"An arm that lags\")");
             }
             logged_arm = (newest.arm_lag_us, newest.ring_cap_milli);
+        } else if newest.ring_cap_milli > logged_arm.1 || newest.ring_cap_milli == 0 {
+            // The cap recovering (or gone) is not news; a cut from there is.
+            logged_arm.1 = newest.ring_cap_milli;
         }
         if let Some(n) = &sd.notifier {
             let serving = announced
@@ -294,13 +294,14 @@ pub fn run(cfg: &DaemonConfig, links: Links, has_net: bool, sd: &Systemd) -> any
 }
 
 /// True when the arm's lag or the ring guard's cap in `s` is news against what was logged
-/// (`logged` = (lag µs, cap × 1000)): a first lag, a lag a fifth away from the logged one, or
-/// a new cap.
+/// (`logged` = (lag µs, cap × 1000)): a first lag, a lag a fifth (and 1 ms) away from the
+/// logged one, or a cut of the cap (a first one, or one below the logged cap).
 fn arm_news(logged: (u32, u32), s: &Status) -> bool {
     let (lag, cap) = (s.arm_lag_us, s.ring_cap_milli);
-    let lag_moved = lag != 0
-        && (logged.0 == 0 || (f64::from(lag) - f64::from(logged.0)).abs() > 0.2 * f64::from(logged.0));
-    lag_moved || (cap != 0 && cap != logged.1)
+    let moved = (f64::from(lag) - f64::from(logged.0)).abs();
+    let lag_news =
+        lag != 0 && (logged.0 == 0 || (moved > 0.2 * f64::from(logged.0) && moved > 1000.0));
+    lag_news || (cap != 0 && (logged.1 == 0 || cap < logged.1))
 }
 
 #[cfg(test)]
@@ -321,5 +322,13 @@ mod tests {
         s.ring_cap_milli = 700;
         assert!(arm_news((65_000, 0), &s), "a new cap");
         assert!(!arm_news((65_000, 700), &s), "the same cap");
+        assert!(!arm_news((65_000, 690), &s), "a cap recovering");
+        s.ring_cap_milli = 490;
+        assert!(arm_news((65_000, 700), &s), "a second cut");
+        s.arm_lag_us = 600;
+        assert!(
+            !arm_news((1, 490), &s),
+            "a short lag that moves by less than 1 ms"
+        );
     }
 }

@@ -5,20 +5,26 @@
 //! is a plant of contract 5.
 
 use crate::arm::SimArm;
+use crate::camera::Noise;
 use handeye_config::plant::HandStateConfig;
 use handeye_contract::ipc::{hand_valid, HandState};
 
-/// Numbers the states and thins them to the configured rate.
-#[derive(Debug, Clone, PartialEq)]
+/// Numbers the states, thins them to the configured rate and adds the velocity noise.
+#[derive(Debug, Clone)]
 pub struct HandStatePublisher {
     cfg: HandStateConfig,
     seq: u64,
+    noise: Noise,
 }
 
 impl HandStatePublisher {
     /// A publisher that has published nothing.
     pub fn new(cfg: &HandStateConfig) -> Self {
-        Self { cfg: *cfg, seq: 0 }
+        Self {
+            cfg: *cfg,
+            seq: 0,
+            noise: Noise::new(cfg.vel_noise, cfg.noise_seed),
+        }
     }
 
     /// The state of `arm` at physics step `step`, time `time_ns`, when one is due (every
@@ -31,11 +37,12 @@ impl HandStatePublisher {
             return None;
         }
         self.seq += 1;
+        let n = self.noise.draw();
         Some(HandState {
             seq: self.seq,
             vel_time_ns: time_ns,
             pos_time_ns: time_ns,
-            vel: arm.v,
+            vel: [arm.v[0] + n[0], arm.v[1] + n[1], arm.v[2] + n[2]],
             pos: arm.p,
             valid: hand_valid::VELOCITY | hand_valid::POSITION,
             reserved: 0,
@@ -81,5 +88,32 @@ mod tests {
         raw.hand_state.rate_hz = 5000.0;
         let e = raw.validate("t").unwrap_err().to_string();
         assert!(e.contains("hand_state.rate_hz"), "{e}");
+    }
+
+    #[test]
+    fn the_velocity_noise_has_its_deviation_and_repeats_with_its_seed() {
+        let mut raw = RawPlantConfig::default();
+        raw.hand_state.vel_noise = 0.002;
+        let cfg = raw.validate("t").unwrap();
+        let mut arm = SimArm::new(&cfg.arm);
+        arm.v = [0.1, 0.0, 0.0];
+        let draw = |p: &mut HandStatePublisher| -> Vec<[f64; 3]> {
+            (0..20_000)
+                .filter_map(|k| p.measure(k, k, &arm))
+                .map(|h| h.vel)
+                .collect()
+        };
+        let a = draw(&mut HandStatePublisher::new(&cfg.hand_state));
+        let b = draw(&mut HandStatePublisher::new(&cfg.hand_state));
+        assert_eq!(a, b, "the same seed, the same noise");
+        let n = a.len() as f64;
+        let mean = a.iter().map(|v| v[0]).sum::<f64>() / n;
+        let sd = (a.iter().map(|v| (v[1]).powi(2)).sum::<f64>() / n).sqrt();
+        assert!((mean - 0.1).abs() < 1e-4, "{mean}");
+        assert!((sd - 0.002).abs() < 1e-4, "{sd}");
+        assert_eq!(a[0][2] != 0.0, true, "every component is noisy");
+        raw.hand_state.vel_noise = -1.0;
+        let e = raw.validate("t").unwrap_err().to_string();
+        assert!(e.contains("hand_state.vel_noise"), "{e}");
     }
 }

@@ -360,7 +360,12 @@ fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated_or_found() {
         ("arm_lag_ms = 0.0", "unstated", false, true),
         // Not stated, and no hand state to measure it from: the ring guard finds the ring.
         ("arm_lag_ms = 0.0", "unstated-no-hand-state", false, false),
-        ("arm_lag_ms = 0.0\nring_guard = false", "unguarded", true, false),
+        (
+            "arm_lag_ms = 0.0\nring_guard = false",
+            "unguarded",
+            true,
+            false,
+        ),
     ] {
         let file = inst.dir.join(format!("lag-{label}.toml"));
         let mut text = committed.replace(stated, keys);
@@ -388,7 +393,10 @@ fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated_or_found() {
             assert_eq!(said.len(), 1, "{label}: {log}");
             assert!((said[0] - 50.0).abs() < 5.0, "{label}: {log}");
         } else {
-            assert!(said.is_empty(), "{label}: nothing measured without hand state: {log}");
+            assert!(
+                said.is_empty(),
+                "{label}: nothing measured without hand state: {log}"
+            );
         }
     }
 }

@@ -17,6 +17,11 @@ pub struct RawPlantHandState {
     /// Stop publishing after this much simulated time, s (a plant whose arm state fails
     /// mid-run); 0 = never. Default 0.0.
     pub stop_after_s: f64,
+    /// Standard deviation of Gaussian noise on each published velocity component, m/s (an arm
+    /// whose velocity is differentiated from its encoders); 0 = exact. Default 0.0.
+    pub vel_noise: f64,
+    /// Seed of that noise. Default 7.
+    pub noise_seed: u64,
 }
 
 impl Default for RawPlantHandState {
@@ -25,6 +30,8 @@ impl Default for RawPlantHandState {
             publish: true,
             rate_hz: 1000.0,
             stop_after_s: 0.0,
+            vel_noise: 0.0,
+            noise_seed: 7,
         }
     }
 }
@@ -42,6 +49,10 @@ pub struct HandStateConfig {
     pub stop_after_step: Option<u64>,
     /// As written, s.
     pub stop_after_s: f64,
+    /// Velocity noise, m/s (standard deviation per component).
+    pub vel_noise: f64,
+    /// Its seed.
+    pub noise_seed: u64,
 }
 
 impl RawPlantHandState {
@@ -62,12 +73,15 @@ impl RawPlantHandState {
             ));
         }
         let stop = c.range("hand_state.stop_after_s", self.stop_after_s, 0.0, 1e7)?;
+        let vel_noise = c.range("hand_state.vel_noise", self.vel_noise, 0.0, 10.0)?;
         Ok(HandStateConfig {
             publish: self.publish,
             every_steps: ((physics_rate_hz / rate).round() as u64).max(1),
             rate_hz: rate,
             stop_after_step: (stop > 0.0).then(|| (stop * physics_rate_hz).round() as u64),
             stop_after_s: stop,
+            vel_noise,
+            noise_seed: self.noise_seed,
         })
     }
 
@@ -83,10 +97,15 @@ publish = {}
 rate_hz = {}
 # Stop publishing after this much simulated time, s (an arm state that fails mid-run); 0 = never.
 stop_after_s = {}
+# Gaussian noise on each published velocity component, m/s (0 = exact), and its seed.
+vel_noise = {}
+noise_seed = {}
 ",
             self.publish,
             toml::Value::Float(self.rate_hz),
-            toml::Value::Float(self.stop_after_s)
+            toml::Value::Float(self.stop_after_s),
+            toml::Value::Float(self.vel_noise),
+            self.noise_seed
         )
     }
 }

@@ -331,6 +331,8 @@ impl PlantConfig {
                 publish: self.hand_state.publish,
                 rate_hz: self.hand_state.rate_hz,
                 stop_after_s: self.hand_state.stop_after_s,
+                vel_noise: self.hand_state.vel_noise,
+                noise_seed: self.hand_state.noise_seed,
             },
         }
     }

@@ -10,14 +10,16 @@
 //! minimising Σ |y(t) − k·x(t − d)|² over a grid of shifts (0 to [`MAX_LAG_S`] in steps of
 //! [`STEP_S`]), with the best gain k > 0 for each shift (a gain error of the arm does not move
 //! the shift), refined by a parabola through the three best. y and x are the measured and the
-//! asked velocities high-passed alike (time constant [`HIGHPASS_S`]: a constant offset, from a
-//! rest whose braking the model did not know, does not count), and the sums forget
-//! exponentially ([`WINDOW_S`]).
+//! asked velocities band-passed alike (high-pass [`HIGHPASS_S`]: a constant offset, from a
+//! rest whose braking the model did not know, does not count; low-pass [`LOWPASS_S`]: the
+//! measurement's noise does not), and the sums forget exponentially ([`WINDOW_S`]).
 //!
 //! The measurement is believed only when the aligned velocities explain most of the measured
 //! velocity's variation (the residual at most [`MAX_RESIDUAL`] of it, over at least
-//! [`MIN_SPAN_S`] of hand states): a still arm's noisy velocity does not align with anything,
-//! and gives no lag. The last believed value is held. Samples from within the reach of a
+//! [`MIN_SPAN_S`] of hand states), and when the data pin it down (the grid points that fit
+//! about as well lie within 10 % of it, [`LagEstimate::believable`]): a still arm's noisy
+//! velocity does not align with anything, and gives no lag; a noisy one is believed once
+//! enough of its motion has been seen. The last believed value is held. Samples from within the reach of a
 //! rest that braked (the asked velocity then follows a model, not the commands) are left out.
 //!
 //! [`LagMeter::new`] allocates the ring of asked velocities; nothing else does.
@@ -36,6 +38,9 @@ pub const MAX_LAG_S: f64 = 0.3;
 pub const SHIFTS: usize = 61;
 /// The high-pass's time constant, s.
 pub const HIGHPASS_S: f64 = 1.0;
+/// The low-pass on both velocities, s: it takes the measured velocity's noise out (a 1 kHz
+/// arm's white noise by a factor of 40 in variance) and, applied alike, moves no shift.
+pub const LOWPASS_S: f64 = 0.02;
 /// The sums' memory, s.
 pub const WINDOW_S: f64 = 10.0;
 /// A measurement is believed when the best alignment leaves at most this share of the
@@ -57,6 +62,17 @@ pub struct LagEstimate {
     /// The better model: a first-order lag of time constant `lag_s` (true) or a pure delay
     /// `lag_s` (false).
     pub first_order: bool,
+    /// How far from `lag_s` the data still allow the lag to be (the half-width of the grid
+    /// points that fit about as well), s.
+    pub spread_s: f64,
+}
+
+impl LagEstimate {
+    /// Believed: it explains the measured velocity ([`MAX_RESIDUAL`]) and pins the lag down
+    /// to 10 % (or two grid steps, for a short lag).
+    pub fn believable(&self) -> bool {
+        self.residual <= MAX_RESIDUAL && self.spread_s <= (0.1 * self.lag_s).max(2.0 * STEP_S)
+    }
 }
 
 /// The lag meter's state.
@@ -66,6 +82,8 @@ pub struct LagMeter {
     /// The velocity the commands asked for, m/s (their integral).
     asked: V3,
     asked_slow: V3,
+    /// The high-passed asked velocity, low-passed ([`LOWPASS_S`]).
+    asked_smooth: V3,
     /// The high-passed asked velocity, by cycle time: a ring.
     ring_t: Box<[u64]>,
     ring_x: Box<[V3]>,
@@ -74,6 +92,8 @@ pub struct LagMeter {
     last_cycle_ns: u64,
     /// The measured velocity's low-pass, and the time of the last measurement.
     measured_slow: V3,
+    /// The high-passed measured velocity, low-passed alike.
+    measured_smooth: V3,
     last_vel_ns: u64,
     last_sum_ns: u64,
     /// The high-passed asked velocity through a first-order lag of each time constant on the
@@ -104,8 +124,8 @@ fn lerp(a: V3, b: V3, f: f64) -> V3 {
     ]
 }
 
-fn follow(slow: &mut V3, v: V3, dt: f64) {
-    let g = 1.0 - (-dt / HIGHPASS_S).exp();
+fn follow(slow: &mut V3, v: V3, dt: f64, tc: f64) {
+    let g = 1.0 - (-dt / tc).exp();
     for i in 0..3 {
         slow[i] += g * (v[i] - slow[i]);
     }
@@ -125,12 +145,14 @@ impl LagMeter {
             enabled,
             asked: [0.0; 3],
             asked_slow: [0.0; 3],
+            asked_smooth: [0.0; 3],
             ring_t: vec![0; n].into_boxed_slice(),
             ring_x: vec![[0.0; 3]; n].into_boxed_slice(),
             head: 0,
             len: 0,
             last_cycle_ns: 0,
             measured_slow: [0.0; 3],
+            measured_smooth: [0.0; 3],
             last_vel_ns: 0,
             last_sum_ns: 0,
             lagged: [[0.0; 3]; SHIFTS],
@@ -172,10 +194,16 @@ impl LagMeter {
         if self.last_cycle_ns == 0 {
             self.asked_slow = self.asked;
         } else {
-            follow(&mut self.asked_slow, self.asked, dt);
+            follow(&mut self.asked_slow, self.asked, dt, HIGHPASS_S);
         }
         self.last_cycle_ns = now_ns;
-        let x = sub(self.asked, self.asked_slow);
+        follow(
+            &mut self.asked_smooth,
+            sub(self.asked, self.asked_slow),
+            dt,
+            LOWPASS_S,
+        );
+        let x = self.asked_smooth;
         // The first-order bank, exact for an input linear over the cycle.
         if (dt - self.coef_dt).abs() > 1e-3 * dt {
             self.coef_dt = dt;
@@ -212,7 +240,13 @@ impl LagMeter {
     /// entry found: the shifts are asked in increasing order, so the walks add up to one pass.
     fn asked_at(&self, t_ns: u64, from: &mut usize) -> Option<V3> {
         let n = self.ring_t.len();
-        let back = |k: usize| if k <= self.head { self.head - k } else { self.head + n - k };
+        let back = |k: usize| {
+            if k <= self.head {
+                self.head - k
+            } else {
+                self.head + n - k
+            }
+        };
         let mut k = *from;
         while k < self.len {
             let i = back(k);
@@ -244,13 +278,19 @@ impl LagMeter {
         if self.last_vel_ns == 0 {
             self.measured_slow = vel;
         } else {
-            follow(&mut self.measured_slow, vel, dt);
+            follow(&mut self.measured_slow, vel, dt, HIGHPASS_S);
         }
         self.last_vel_ns = t_ns;
         if t_ns < self.blocked_until_ns || self.last_vel_ns == 0 || dt <= 0.0 {
             return;
         }
-        let y = sub(vel, self.measured_slow);
+        follow(
+            &mut self.measured_smooth,
+            sub(vel, self.measured_slow),
+            dt,
+            LOWPASS_S,
+        );
+        let y = self.measured_smooth;
         // The first-order bank is as of the last cycle; a measurement older than that is
         // compared with it brought back along its slope (dl/dt = (x − l)/τ), for the time
         // constants at least twice its age (the rest count as not fitting).
@@ -312,7 +352,7 @@ impl LagMeter {
         self.last_fit_ns = t_ns;
         self.current = self.fit();
         if let Some(e) = self.current {
-            if e.residual <= MAX_RESIDUAL && self.span_s >= MIN_SPAN_S {
+            if e.believable() && self.span_s >= MIN_SPAN_S {
                 self.held = Some(e);
             }
         }
@@ -351,14 +391,27 @@ impl LagMeter {
                 at += (0.5 * (a - c) / den).clamp(-0.5, 0.5);
             }
         }
+        // How well the data pin the lag down: the grid points of the same model whose residual
+        // is within about two standard deviations of the best's (an F-test over the
+        // independent samples the sums hold: one per 2·LOWPASS_S of low-passed noise).
+        let n_eff = (self.span_s / (2.0 * LOWPASS_S)).max(1.0);
+        let within = rb + 4.0 * rb / n_eff;
+        let (mut lo, mut hi) = (bi, bi);
+        while lo > 0 && r(bm, lo - 1) <= within {
+            lo -= 1;
+        }
+        while hi + 1 < SHIFTS && r(bm, hi + 1) <= within {
+            hi += 1;
+        }
         Some(LagEstimate {
             lag_s: (at * STEP_S).max(0.0),
             residual: rb,
             first_order: bm == 1,
+            spread_s: (hi - bi).max(bi - lo) as f64 * STEP_S,
         })
     }
 
-    /// The lag believed (the last measurement that met [`MAX_RESIDUAL`] over
+    /// The lag believed (the last measurement that was [`LagEstimate::believable`] over
     /// [`MIN_SPAN_S`]), None until then.
     pub fn lag(&self) -> Option<LagEstimate> {
         self.held

@@ -90,8 +90,6 @@ fn run(arm: &mut Arm, secs: f64, amp: f64, seed: u64) -> LagMeter {
     m
 }
 
-
-
 #[test]
 fn an_ideal_arm_measures_no_lag() {
     let m = run(&mut Arm::new(0.0, 0.0), 5.0, 0.3, 1);
@@ -168,5 +166,9 @@ fn samples_within_reach_of_a_braking_rest_are_left_out() {
         m.cycle(k * 10_000_000, 0.01, [0.0; 3], true, 2.0);
         m.measured(k * 10_000_000, [0.0; 3]);
     }
-    assert_eq!(m.current(), None, "nothing compared while the rest is in reach");
+    assert_eq!(
+        m.current(),
+        None,
+        "nothing compared while the rest is in reach"
+    );
 }
