@@ -111,7 +111,7 @@ mod tests {
         let sd = (a.iter().map(|v| (v[1]).powi(2)).sum::<f64>() / n).sqrt();
         assert!((mean - 0.1).abs() < 1e-4, "{mean}");
         assert!((sd - 0.002).abs() < 1e-4, "{sd}");
-        assert_eq!(a[0][2] != 0.0, true, "every component is noisy");
+        assert!(a[0][2] != 0.0, "every component is noisy");
         raw.hand_state.vel_noise = -1.0;
         let e = raw.validate("t").unwrap_err().to_string();
         assert!(e.contains("hand_state.vel_noise"), "{e}");

@@ -64,7 +64,7 @@ fn run(arm: &mut Arm, secs: f64, amp: f64, seed: u64) -> LagMeter {
     let mut m = LagMeter::new(true, dt, 20_000_000);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let f = [0.2, 0.7, 1.3, 3.0];
-    let ph: Vec<f64> = (0..12).map(|_| rng.random::<f64>() * 6.28).collect();
+    let ph: Vec<f64> = (0..12).map(|_| rng.random::<f64>() * std::f64::consts::TAU).collect();
     let mut a = [0.0; 3];
     let mut t = 0.0;
     while t < secs {
