@@ -81,19 +81,19 @@ pub struct LagMeter {
     enabled: bool,
     /// The velocity the commands asked for, m/s (their integral).
     asked: V3,
-    asked_slow: V3,
-    /// The high-passed asked velocity, low-passed ([`LOWPASS_S`]).
-    asked_smooth: V3,
+    /// The asked velocity's high-pass ([`HIGHPASS_S`]) and low-pass ([`LOWPASS_S`]).
+    asked_slow: Lowpass,
+    asked_smooth: Lowpass,
     /// The high-passed asked velocity, by cycle time: a ring.
     ring_t: Box<[u64]>,
     ring_x: Box<[V3]>,
     head: usize,
     len: usize,
     last_cycle_ns: u64,
-    /// The measured velocity's low-pass, and the time of the last measurement.
-    measured_slow: V3,
+    /// The measured velocity's high-pass and low-pass, and the time of the last measurement.
+    measured_slow: Lowpass,
     /// The high-passed measured velocity, low-passed alike.
-    measured_smooth: V3,
+    measured_smooth: Lowpass,
     last_vel_ns: u64,
     last_sum_ns: u64,
     /// The high-passed asked velocity through a first-order lag of each time constant on the
@@ -124,10 +124,47 @@ fn lerp(a: V3, b: V3, f: f64) -> V3 {
     ]
 }
 
-fn follow(slow: &mut V3, v: V3, dt: f64, tc: f64) {
-    let g = 1.0 - (-dt / tc).exp();
-    for i in 0..3 {
-        slow[i] += g * (v[i] - slow[i]);
+/// A first-order low-pass of time constant `tc`, exact for an input linear between its
+/// samples (whatever their spacing: the asked velocity at the cycles', the measured one at the
+/// hand states' own times, filtered alike). Starts at its first input.
+#[derive(Debug, Clone, Copy)]
+struct Lowpass {
+    out: V3,
+    last_in: V3,
+    started: bool,
+    tc: f64,
+}
+
+impl Lowpass {
+    fn new(tc: f64) -> Self {
+        Self {
+            out: [0.0; 3],
+            last_in: [0.0; 3],
+            started: false,
+            tc,
+        }
+    }
+
+    /// The input `x`, `dt` after the last one; the output.
+    fn step(&mut self, x: V3, dt: f64) -> V3 {
+        if !self.started || dt <= 0.0 {
+            self.started = true;
+            self.out = x;
+        } else {
+            let e = (-dt / self.tc).exp();
+            let ramp = (1.0 - e) * self.tc / dt;
+            for k in 0..3 {
+                let (x0, x1) = (self.last_in[k], x[k]);
+                self.out[k] = e * self.out[k] + x1 * (1.0 - e) - (x1 - x0) * (ramp - e);
+            }
+        }
+        self.last_in = x;
+        self.out
+    }
+
+    /// Its input minus its output: the high-pass.
+    fn high(&mut self, x: V3, dt: f64) -> V3 {
+        sub(x, self.step(x, dt))
     }
 }
 
@@ -144,15 +181,15 @@ impl LagMeter {
         Self {
             enabled,
             asked: [0.0; 3],
-            asked_slow: [0.0; 3],
-            asked_smooth: [0.0; 3],
+            asked_slow: Lowpass::new(HIGHPASS_S),
+            asked_smooth: Lowpass::new(LOWPASS_S),
             ring_t: vec![0; n].into_boxed_slice(),
             ring_x: vec![[0.0; 3]; n].into_boxed_slice(),
             head: 0,
             len: 0,
             last_cycle_ns: 0,
-            measured_slow: [0.0; 3],
-            measured_smooth: [0.0; 3],
+            measured_slow: Lowpass::new(HIGHPASS_S),
+            measured_smooth: Lowpass::new(LOWPASS_S),
             last_vel_ns: 0,
             last_sum_ns: 0,
             lagged: [[0.0; 3]; SHIFTS],
@@ -191,19 +228,9 @@ impl LagMeter {
                 self.asked[2] + accel[2] * dt,
             ];
         }
-        if self.last_cycle_ns == 0 {
-            self.asked_slow = self.asked;
-        } else {
-            follow(&mut self.asked_slow, self.asked, dt, HIGHPASS_S);
-        }
+        let hp = self.asked_slow.high(self.asked, dt);
+        let x = self.asked_smooth.step(hp, dt);
         self.last_cycle_ns = now_ns;
-        follow(
-            &mut self.asked_smooth,
-            sub(self.asked, self.asked_slow),
-            dt,
-            LOWPASS_S,
-        );
-        let x = self.asked_smooth;
         // The first-order bank, exact for an input linear over the cycle.
         if (dt - self.coef_dt).abs() > 1e-3 * dt {
             self.coef_dt = dt;
@@ -275,22 +302,12 @@ impl LagMeter {
         } else {
             (t_ns - self.last_vel_ns) as f64 * 1e-9
         };
-        if self.last_vel_ns == 0 {
-            self.measured_slow = vel;
-        } else {
-            follow(&mut self.measured_slow, vel, dt, HIGHPASS_S);
-        }
+        let hp = self.measured_slow.high(vel, dt);
+        let y = self.measured_smooth.step(hp, dt);
         self.last_vel_ns = t_ns;
-        if t_ns < self.blocked_until_ns || self.last_vel_ns == 0 || dt <= 0.0 {
+        if t_ns < self.blocked_until_ns || dt <= 0.0 {
             return;
         }
-        follow(
-            &mut self.measured_smooth,
-            sub(vel, self.measured_slow),
-            dt,
-            LOWPASS_S,
-        );
-        let y = self.measured_smooth;
         // The first-order bank is as of the last cycle; a measurement older than that is
         // compared with it brought back along its slope (dl/dt = (x − l)/τ), for the time
         // constants at least twice its age (the rest count as not fitting).

@@ -60,27 +60,38 @@ impl Arm {
 /// Runs `secs` of a loop at 100 Hz whose commands are a few sinusoids between 0.2 and 3 Hz
 /// (what a servo loop's accelerations look like) on `arm`; returns the meter.
 fn run(arm: &mut Arm, secs: f64, amp: f64, seed: u64) -> LagMeter {
+    run_every(arm, secs, amp, seed, 1)
+}
+
+/// [`run`] with a hand state every `every` cycles only.
+fn run_every(arm: &mut Arm, secs: f64, amp: f64, seed: u64, every: u64) -> LagMeter {
     let dt = 0.01;
     let mut m = LagMeter::new(true, dt, 20_000_000);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let f = [0.2, 0.7, 1.3, 3.0];
-    let ph: Vec<f64> = (0..12).map(|_| rng.random::<f64>() * std::f64::consts::TAU).collect();
+    let ph: Vec<f64> = (0..12)
+        .map(|_| rng.random::<f64>() * std::f64::consts::TAU)
+        .collect();
     let mut a = [0.0; 3];
     let mut t = 0.0;
+    let mut k = 0u64;
     while t < secs {
         t += dt;
+        k += 1;
         let now = (t * 1e9).round() as u64;
         m.cycle(now, dt, a, false, 2.0);
         arm.step(t, a, dt);
         let n = [gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)];
-        m.measured(
-            now,
-            [
-                arm.v[0] + arm.noise * n[0],
-                arm.v[1] + arm.noise * n[1],
-                arm.v[2] + arm.noise * n[2],
-            ],
-        );
+        if k.is_multiple_of(every) {
+            m.measured(
+                now,
+                [
+                    arm.v[0] + arm.noise * n[0],
+                    arm.v[1] + arm.noise * n[1],
+                    arm.v[2] + arm.noise * n[2],
+                ],
+            );
+        }
         for (k, ak) in a.iter_mut().enumerate() {
             *ak = (0..4)
                 .map(|j| amp * (std::f64::consts::TAU * f[j] * t + ph[k * 4 + j]).sin())
@@ -109,6 +120,15 @@ fn a_first_order_lag_is_measured_near_its_time_constant() {
             "tau {tau}: {e:?}"
         );
     }
+}
+
+#[test]
+fn hand_states_slower_than_the_loop_measure_the_same_lag() {
+    // 100 Hz cycles, hand states at 25 Hz: both velocities filtered alike, whatever their
+    // sampling.
+    let m = run_every(&mut Arm::new(0.05, 0.0), 8.0, 0.3, 7, 4);
+    let e = m.lag().expect("measured");
+    assert!((e.lag_s - 0.05).abs() < 0.006, "{e:?}");
 }
 
 #[test]
