@@ -249,6 +249,45 @@ impl Scenario {
         self.daemon.camera_warnings(&cam)
     }
 
+    /// What the daemon will make of the plant's arm lag (`arm.velocity_lag_ms`): None for an
+    /// arm without one or with it stated (`generator.arm_lag_ms` at least half of it); else
+    /// (a warning, the text): the daemon measures it from the hand state (not a warning), or
+    /// nothing will (a warning: the loop may ring until the ring guard finds it).
+    pub fn arm_lag_note(&self) -> Option<(bool, String)> {
+        let lag_ms = self.plant.arm.velocity_lag_ms;
+        let g = &self.daemon.generator;
+        if lag_ms <= 0.0 || g.arm_lag_s * 1e3 >= 0.5 * lag_ms {
+            return None;
+        }
+        let published = self.plant.hand_state.publish;
+        let used = self.daemon.hand.enabled;
+        Some(if g.measure_arm_lag && published && used {
+            (
+                false,
+                format!(
+                    "arm: {lag_ms} ms velocity lag, not stated: the daemon measures it from the \
+                     hand state (generator.measure_arm_lag) and slows the loop for it"
+                ),
+            )
+        } else {
+            let why = if !g.measure_arm_lag {
+                "generator.measure_arm_lag is off"
+            } else if !published {
+                "the plant publishes no hand state (hand_state.publish = false)"
+            } else {
+                "the daemon does not read the hand state (hand_state.enable = false)"
+            };
+            (
+                true,
+                format!(
+                    "warning: arm: {lag_ms} ms velocity lag, neither stated \
+                     (generator.arm_lag_ms) nor measured ({why}): the loop may ring at the \
+                     acceleration limit until the ring guard finds it; state the lag"
+                ),
+            )
+        })
+    }
+
     /// The controller this run uses.
     pub fn controller(&self) -> ControllerKind {
         self.daemon.mapping.controller

@@ -107,6 +107,9 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
             for w in s.camera_warnings() {
                 eprintln!("handeyectl: {w}");
             }
+            if let Some((true, w)) = s.arm_lag_note() {
+                eprintln!("handeyectl: {w}");
+            }
             let bridged = bridge.then(|| run::Bridged {
                 listen_port: *bridge_listen_port,
                 connect_port: *bridge_connect_port,
@@ -133,6 +136,9 @@ pub fn run(conn: &ConnArgs, cmd: &ScenarioCmd) -> anyhow::Result<()> {
                     "camera: {} Hz, {} ms latency: the daemon config can track it",
                     s.plant.camera.rate_hz, s.plant.camera.latency_ms
                 );
+            }
+            if let Some((_, note)) = s.arm_lag_note() {
+                println!("{note}");
             }
             Ok(())
         }

@@ -522,6 +522,47 @@ fn bad_scenario_files_are_refused_with_file_key_and_reason() {
     }
 }
 
+/// `scenario check` says what the daemon will make of a lagging arm: measured from the hand
+/// state (a note), stated (nothing), or neither (a warning that names why).
+#[test]
+fn scenario_check_says_whether_an_arm_lag_is_stated_measured_or_neither() {
+    let inst = Instance::new("scnlag");
+    let base = "[scenario]\nname = \"lag\"\nduration_s = 5.0\n\
+                [[targets]]\ntime_s = 0.0\nfeature = [0.0, 0.0, 0.1]\n\
+                [plant.arm]\nvelocity_lag_ms = 50.0\n";
+    for (name, extra, want) in [
+        (
+            "measured.toml",
+            "",
+            Some("the daemon measures it from the hand state"),
+        ),
+        (
+            "stated.toml",
+            "[daemon.generator]\narm_lag_ms = 50.0\n",
+            None,
+        ),
+        (
+            "no-hand-state.toml",
+            "[plant.hand_state]\npublish = false\n",
+            Some("warning: arm: 50 ms velocity lag, neither stated"),
+        ),
+        (
+            "off.toml",
+            "[daemon.generator]\nmeasure_arm_lag = false\n",
+            Some("generator.measure_arm_lag is off"),
+        ),
+    ] {
+        let path = inst.write(name, &format!("{base}{extra}"));
+        let out = inst.ctl(&["scenario", "check", path.to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{name}: {text}");
+        match want {
+            Some(w) => assert!(text.contains(w), "{name}: `{w}` missing in: {text}"),
+            None => assert!(!text.contains("arm:"), "{name}: {text}"),
+        }
+    }
+}
+
 /// `scenario compare DIR --out OUT` writes its table into OUT/results.md and nothing into the
 /// folder it runs in; `--table FILE` replaces only the generated section of FILE.
 #[test]
