@@ -336,7 +336,7 @@ fn lockstep_real_arms_keep_commands_finite_and_within_limits() {
 /// (session 13, network): stated, final mean 6.3e-5, RMS 3.8e-4; at half, 9.0e-6; unstated,
 /// found after 15–20 s, 1.3e-5 and 6.9e-4 RMS; unstated without the guard, 1.1e-3 and a final
 /// acceleration RMS of 1.5 m/s². Since session 14 an unstated lag is measured from the hand
-/// state (`generator.measure_arm_lag`: 49.7 ms at 1.35 s, final mean 6.2e-5); the guard's case
+/// state (`generator.measure_arm_lag`: 49.7 ms, believed at 1.86 s, final mean 6.2e-5); the guard's case
 /// is the plant without hand state.
 #[test]
 fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated_or_found() {
@@ -398,6 +398,27 @@ fn lockstep_an_arm_that_lags_tracks_once_its_lag_is_stated_or_found() {
                 "{label}: nothing measured without hand state: {log}"
             );
         }
+    }
+    // No lag, but an arm whose own acceleration limit (1 m/s²) is below the daemon's (2): it
+    // falls short of the commands at the onset of the motion for a moment, which fits a lag
+    // that grows and goes; no such lag is believed (measured: 0.0, 2.6, 4.6, 0.0 ms logged;
+    // the first version, without the agreement over 0.5 s, believed up to 47.6 ms and ran 1.78
+    // times the RMS of the run without the measurement).
+    let file = inst.dir.join("lag-short-arm.toml");
+    let text = committed.replace(stated, "arm_lag_ms = 0.0").replace(
+        "velocity_lag_ms = 50.0",
+        "velocity_lag_ms = 0.0\nmax_accel = 1.0",
+    );
+    std::fs::write(&file, text).unwrap();
+    let (m, out) = lockstep_file(&inst, &file, None, "short-arm");
+    assert_eq!(m["metrics"]["stayed_in_view"], true, "{m}");
+    let log = std::fs::read_to_string(out.join("handeyed.log")).unwrap();
+    for l in log
+        .lines()
+        .filter_map(|l| l.split("handeyed: arm: lag ").nth(1))
+    {
+        let ms: f64 = l.split(" ms measured").next().unwrap().parse().unwrap();
+        assert!(ms < 10.0, "no lag taken from the arm's own limit: {log}");
     }
 }
 

@@ -19,7 +19,9 @@
 //! [`MIN_SPAN_S`] of hand states), and when the data pin it down (the grid points that fit
 //! about as well lie within 10 % of it, [`LagEstimate::believable`]): a still arm's noisy
 //! velocity does not align with anything, and gives no lag; a noisy one is believed once
-//! enough of its motion has been seen. The last believed value is held. Samples from within the reach of a
+//! enough of its motion has been seen. Believable fits must then agree for [`CONFIRM_NS`]: an
+//! arm that for a moment does not do what the commands asked (its own acceleration limit
+//! below the daemon's, a contact) fits a lag that grows and goes again, not a steady one. The last believed value is held. Samples from within the reach of a
 //! rest that braked (the asked velocity then follows a model, not the commands) are left out.
 //!
 //! [`LagMeter::new`] allocates the ring of asked velocities; nothing else does.
@@ -49,6 +51,8 @@ pub const MAX_RESIDUAL: f64 = 0.1;
 /// ... over at least this much of hand states, s (forgotten like the sums).
 pub const MIN_SPAN_S: f64 = 1.0;
 
+/// Believable fits must agree this long before one is believed, ns of hand-state time.
+pub const CONFIRM_NS: u64 = 500_000_000;
 /// The fit is evaluated at most this often, ns of hand-state time.
 const FIT_EVERY_NS: u64 = 10_000_000;
 
@@ -114,6 +118,8 @@ pub struct LagMeter {
     blocked_until_ns: u64,
     current: Option<LagEstimate>,
     held: Option<LagEstimate>,
+    /// The believable fit the next ones are compared with, and since when they have agreed.
+    candidate: Option<(LagEstimate, u64)>,
 }
 
 fn lerp(a: V3, b: V3, f: f64) -> V3 {
@@ -204,6 +210,7 @@ impl LagMeter {
             blocked_until_ns: 0,
             current: None,
             held: None,
+            candidate: None,
         }
     }
 
@@ -368,10 +375,24 @@ impl LagMeter {
         }
         self.last_fit_ns = t_ns;
         self.current = self.fit();
-        if let Some(e) = self.current {
-            if e.believable() && self.span_s >= MIN_SPAN_S {
-                self.held = Some(e);
+        // A lag is the arm's: believed once believable fits have agreed (within 10 %, or a
+        // grid step) for CONFIRM_NS. What the commands asked and the arm did not do for a
+        // moment (an acceleration limit of its own, a contact) looks like a lag that grows
+        // and goes again, and is not taken for one.
+        match self.current {
+            Some(e) if e.believable() && self.span_s >= MIN_SPAN_S => {
+                let agrees =
+                    |c: &LagEstimate| (e.lag_s - c.lag_s).abs() <= (0.1 * c.lag_s).max(STEP_S);
+                match self.candidate {
+                    Some((c, since)) if agrees(&c) => {
+                        if t_ns.saturating_sub(since) >= CONFIRM_NS {
+                            self.held = Some(e);
+                        }
+                    }
+                    _ => self.candidate = Some((e, t_ns)),
+                }
             }
+            _ => self.candidate = None,
         }
     }
 
@@ -429,7 +450,8 @@ impl LagMeter {
     }
 
     /// The lag believed (the last measurement that was [`LagEstimate::believable`] over
-    /// [`MIN_SPAN_S`]), None until then.
+    /// [`MIN_SPAN_S`] and agreed with the believable ones before it for [`CONFIRM_NS`]), None
+    /// until then.
     pub fn lag(&self) -> Option<LagEstimate> {
         self.held
     }
