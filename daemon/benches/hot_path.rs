@@ -91,6 +91,18 @@ fn generator(c: &mut Criterion) {
     });
 }
 
+/// The frame of cycle `seq` at `t_ns`: a feature circling slowly about the target.
+fn moving_frame(seq: u64, t_ns: u64) -> FeatureSample {
+    let ph = seq as f64 * 1e-3;
+    FeatureSample {
+        seq,
+        capture_time_ns: t_ns,
+        feature: [1e-3 * ph.sin(), 1e-3 * ph.cos(), 0.1],
+        valid: validity::VALID,
+        link_latency_ns: 0,
+    }
+}
+
 fn cycle(c: &mut Criterion) {
     let cfg = DaemonConfig::load(None, &IpcOverrides::default()).expect("defaults");
     let mut ctl = Controller::new(ControllerParams::from(&cfg), Some(weights("default.json")));
@@ -101,15 +113,7 @@ fn cycle(c: &mut Criterion) {
         b.iter(|| {
             t += 1_000_000;
             seq += 1;
-            let ph = seq as f64 * 1e-3;
-            let f = FeatureSample {
-                seq,
-                capture_time_ns: t,
-                feature: [1e-3 * ph.sin(), 1e-3 * ph.cos(), 0.1],
-                valid: validity::VALID,
-                link_latency_ns: 0,
-            };
-            black_box(ctl.tick(t, Some(&f)))
+            black_box(ctl.tick(t, Some(&moving_frame(seq, t))))
         })
     });
     // The same with a hand state every cycle (the plant's measured velocity, moving), with
@@ -128,13 +132,6 @@ fn cycle(c: &mut Criterion) {
                 t += 1_000_000;
                 seq += 1;
                 let ph = seq as f64 * 1e-3;
-                let f = FeatureSample {
-                    seq,
-                    capture_time_ns: t,
-                    feature: [1e-3 * ph.sin(), 1e-3 * ph.cos(), 0.1],
-                    valid: validity::VALID,
-                    link_latency_ns: 0,
-                };
                 ctl.hand_state(&HandState {
                     seq,
                     vel_time_ns: t,
@@ -144,7 +141,7 @@ fn cycle(c: &mut Criterion) {
                     valid: hand_valid::VELOCITY | hand_valid::POSITION,
                     reserved: 0,
                 });
-                black_box(ctl.tick(t, Some(&f)))
+                black_box(ctl.tick(t, Some(&moving_frame(seq, t))))
             })
         });
     }
@@ -220,15 +217,7 @@ fn adaptive(c: &mut Criterion) {
         b.iter(|| {
             t += 1_000_000;
             seq += 1;
-            let ph = seq as f64 * 1e-3;
-            let f = FeatureSample {
-                seq,
-                capture_time_ns: t,
-                feature: [1e-3 * ph.sin(), 1e-3 * ph.cos(), 0.1],
-                valid: validity::VALID,
-                link_latency_ns: 0,
-            };
-            black_box(ctl.tick(t, Some(&f)))
+            black_box(ctl.tick(t, Some(&moving_frame(seq, t))))
         })
     });
 }
