@@ -21,6 +21,12 @@ pub fn scale(a: V3, k: f64) -> V3 {
     [a[0] * k, a[1] * k, a[2] * k]
 }
 
+/// Dot product.
+#[inline]
+pub fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
 /// Euclidean norm.
 #[inline]
 pub fn norm(a: V3) -> f64 {

@@ -12,11 +12,7 @@
 //!
 //! Pure arithmetic: no allocation, no I/O.
 
-use handeye_contract::vec3::{norm, scale, sub, V3};
-
-fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
+use handeye_contract::vec3::{dot, norm, scale, sub, V3};
 
 /// Generator parameters (validated by the config layer).
 #[derive(Debug, Clone, Copy, PartialEq)]

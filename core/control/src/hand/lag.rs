@@ -21,16 +21,13 @@
 //! velocity does not align with anything, and gives no lag; a noisy one is believed once
 //! enough of its motion has been seen. Believable fits must then agree for [`CONFIRM_NS`]: an
 //! arm that for a moment does not do what the commands asked (its own acceleration limit
-//! below the daemon's, a contact) fits a lag that grows and goes again, not a steady one. The last believed value is held. Samples from within the reach of a
-//! rest that braked (the asked velocity then follows a model, not the commands) are left out.
+//! below the daemon's, a contact) fits a lag that grows and goes again, not a steady one. The
+//! last believed value is held. Samples from within the reach of a rest that braked (the asked
+//! velocity then follows a model, not the commands) are left out.
 //!
 //! [`LagMeter::new`] allocates the ring of asked velocities; nothing else does.
 
-use handeye_contract::vec3::{norm, sub, V3};
-
-fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
+use handeye_contract::vec3::{add, dot, scale, sub, V3};
 
 /// The grid's step, s.
 pub const STEP_S: f64 = 0.005;
@@ -122,12 +119,12 @@ pub struct LagMeter {
     candidate: Option<(LagEstimate, u64)>,
 }
 
-fn lerp(a: V3, b: V3, f: f64) -> V3 {
-    [
-        a[0] + (b[0] - a[0]) * f,
-        a[1] + (b[1] - a[1]) * f,
-        a[2] + (b[2] - a[2]) * f,
-    ]
+/// One step of a first-order lag `out`, exact for an input going linearly from `x0` to `x1`
+/// over the step: `e` = exp(−dt/τ), `ramp` = (1 − e)·τ/dt.
+fn first_order_step(out: &mut V3, x0: V3, x1: V3, e: f64, ramp: f64) {
+    for k in 0..3 {
+        out[k] = e * out[k] + x1[k] * (1.0 - e) - (x1[k] - x0[k]) * (ramp - e);
+    }
 }
 
 /// A first-order low-pass of time constant `tc`, exact for an input linear between its
@@ -158,11 +155,7 @@ impl Lowpass {
             self.out = x;
         } else {
             let e = (-dt / self.tc).exp();
-            let ramp = (1.0 - e) * self.tc / dt;
-            for k in 0..3 {
-                let (x0, x1) = (self.last_in[k], x[k]);
-                self.out[k] = e * self.out[k] + x1 * (1.0 - e) - (x1 - x0) * (ramp - e);
-            }
+            first_order_step(&mut self.out, self.last_in, x, e, (1.0 - e) * self.tc / dt);
         }
         self.last_in = x;
         self.out
@@ -253,10 +246,7 @@ impl LagMeter {
                 continue;
             }
             let (e, ramp) = self.coef[i];
-            for k in 0..3 {
-                let (x0, x1) = (self.x_now[k], x[k]);
-                l[k] = e * l[k] + x1 * (1.0 - e) - (x1 - x0) * (ramp - e);
-            }
+            first_order_step(l, self.x_now, x, e, ramp);
         }
         self.x_now = x;
         self.head = if self.head + 1 == self.ring_t.len() {
@@ -292,7 +282,8 @@ impl LagMeter {
                 let j = back(k - 1);
                 let (t0, t1) = (self.ring_t[i], self.ring_t[j]);
                 let f = (t_ns - t0) as f64 / (t1 - t0) as f64;
-                return Some(lerp(self.ring_x[i], self.ring_x[j], f));
+                let (a, b) = (self.ring_x[i], self.ring_x[j]);
+                return Some(add(a, scale(sub(b, a), f)));
             }
             k += 1;
         }
@@ -459,11 +450,6 @@ impl LagMeter {
     /// The measurement as it stands, believed or not.
     pub fn current(&self) -> Option<LagEstimate> {
         self.current
-    }
-
-    /// The speed of the asked velocity, m/s (for tests and status).
-    pub fn asked_speed(&self) -> f64 {
-        norm(self.asked)
     }
 }
 

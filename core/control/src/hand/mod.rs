@@ -5,8 +5,8 @@
 //! reveal when there is no hand state ([`drift`]), and the arm's lag measured from its hand state
 //! ([`lag`]).
 //!
-//! The controller calls it at three points of a cycle only (offer, update, exploration
-//! correction), so that its own logic stays as it was. Pure arithmetic, no allocation after
+//! The controller calls it at four points of a cycle only (offer, update, exploration
+//! correction, the lag meter's cycle and measurement), so that its own logic stays as it was. Pure arithmetic, no allocation after
 //! construction.
 
 pub mod drift;
