@@ -135,6 +135,7 @@ pub fn validate_mapping(
         rls,
         p_ibvs,
         extrapolation: m.extrapolation,
+        plan_reach: m.plan_reach,
         adaptive,
     })
 }
@@ -165,6 +166,7 @@ pub fn load_mapping(
             WeightsSource::File(p) => Mlp::load(p)?,
         };
         net.set_extrapolation(s.extrapolation);
+        net.set_plan_reach(s.plan_reach);
         return Ok(Mapping::from_network(s, net));
     }
     let plant = match &s.oracle_plant {

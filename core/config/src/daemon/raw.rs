@@ -7,7 +7,7 @@ use super::hand_state::RawHandState;
 use super::RawIpc;
 use handeye_control::generator::GeneratorParams;
 use handeye_control::mapping::ControllerKind;
-use handeye_control::network::Extrapolation;
+use handeye_control::network::{Extrapolation, PlanReach};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::path::PathBuf;
 
@@ -325,6 +325,9 @@ pub struct RawMapping {
     /// nearest trained feature, with V and ΔV rescaled to its depth), "clamp" (the nearest trained
     /// feature) or "off" (the plain network).
     pub extrapolation: Extrapolation,
+    /// A planned feature acceleration beyond the box the network was trained on: "box" (scaled
+    /// into it) or "ray" (the network extrapolated along the plan's ray).
+    pub plan_reach: PlanReach,
     /// "network" | "network-adaptive" | "jacobian-oracle" | "broyden" | "dynamic-broyden" |
     /// "p-ibvs".
     pub controller: ControllerKind,
@@ -400,6 +403,7 @@ impl Default for RawMapping {
             weights: WeightsSource::Builtin,
             cancel_bias: true,
             extrapolation: Extrapolation::default(),
+            plan_reach: PlanReach::default(),
             controller: ControllerKind::Network,
             oracle_plant: String::new(),
             broyden_step: b.step,

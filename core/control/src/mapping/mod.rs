@@ -124,6 +124,8 @@ pub struct MappingSettings {
     pub p_ibvs: PIbvsParams,
     /// The network outside its training range (`mapping.extrapolation`).
     pub extrapolation: crate::network::Extrapolation,
+    /// A plan beyond the network's box of trained accelerations (`mapping.plan_reach`).
+    pub plan_reach: crate::network::PlanReach,
     /// The adaptive network's online correction.
     pub adaptive: AdaptiveParams,
 }
@@ -137,6 +139,7 @@ impl Default for MappingSettings {
             rls: RlsParams::default(),
             p_ibvs: PIbvsParams::default(),
             extrapolation: crate::network::Extrapolation::default(),
+            plan_reach: crate::network::PlanReach::default(),
             adaptive: AdaptiveParams::default(),
         }
     }
@@ -215,7 +218,7 @@ impl InverseMapping for Mapping {
     #[inline]
     fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
         match self {
-            Self::Network(n) => n.evaluate(s, v, dv),
+            Self::Network(n) => n.evaluate_plan(s, v, dv),
             Self::Calibrated(o) => o.accel(s, v, dv),
             Self::Broyden(b) => b.map(dv),
             Self::DynamicBroyden(d) => d.map(dv),
@@ -286,7 +289,7 @@ impl InverseMapping for Mapping {
     #[inline]
     fn plan_scale(&self, s: V3, dv: V3) -> f64 {
         match self {
-            Self::Network(n) => n.accel_scale(s, dv),
+            Self::Network(n) => n.plan_scale(s, dv),
             Self::NetworkAdaptive(a) => a.plan_scale(s, dv),
             _ => 1.0,
         }

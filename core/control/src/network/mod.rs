@@ -22,7 +22,7 @@ mod range;
 mod simd;
 mod weights;
 use kernel::Kernel;
-pub use range::{Extrapolation, TrainingRange, RANGE_UNKNOWN};
+pub use range::{Extrapolation, PlanReach, TrainingRange, RANGE_UNKNOWN};
 pub use simd::{Simd, SimdError, SIMD_ENV};
 pub use weights::{TrainingInfo, WeightsError, WeightsFile};
 
@@ -136,6 +136,8 @@ pub struct Mlp {
     pub range: Option<TrainingRange>,
     /// What [`Mlp::evaluate`] does outside [`Mlp::range`].
     extrapolation: Extrapolation,
+    /// What becomes of a plan beyond the box of trained accelerations.
+    plan_reach: PlanReach,
     /// Inputs of the last [`Mlp::evaluate`] outside the range ([`Mlp::outside`]).
     outside: u32,
     kernel: Kernel,
@@ -174,6 +176,7 @@ impl Mlp {
             training: TrainingInfo::default(),
             range: None,
             extrapolation: Extrapolation::default(),
+            plan_reach: PlanReach::default(),
             outside: 0,
             kernel,
         }
@@ -282,6 +285,7 @@ impl Mlp {
         n.training = self.training.clone();
         n.range = self.range;
         n.extrapolation = self.extrapolation;
+        n.plan_reach = self.plan_reach;
         // The same code path as the network it came from.
         n.kernel.set_path(self.kernel.path());
         n

@@ -90,6 +90,31 @@ pub enum Extrapolation {
     ScaleDepth,
 }
 
+/// What becomes of a planned feature acceleration beyond the box of trained ones
+/// (`mapping.plan_reach`; `docs/method.md` §3, "The loop's bandwidth").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlanReach {
+    /// The plan is scaled down, direction kept, into the box ([`Mlp::accel_scale`]; before
+    /// session 15).
+    Box,
+    /// The network is extrapolated linearly along the plan's ray from the box's edge:
+    /// f(0) + (f(βΔV) − f(0))/β ([`Mlp::evaluate_plan`]); the arm's acceleration limit bounds
+    /// the command.
+    #[default]
+    Ray,
+}
+
+impl PlanReach {
+    /// The config spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Box => "box",
+            Self::Ray => "ray",
+        }
+    }
+}
+
 impl Extrapolation {
     /// The config spelling.
     pub fn name(self) -> &'static str {
@@ -108,6 +133,49 @@ impl Mlp {
     /// Sets what the forward pass of [`Mlp::evaluate`] does outside the training range.
     pub fn set_extrapolation(&mut self, e: Extrapolation) {
         self.extrapolation = e;
+    }
+
+    /// Sets what becomes of a plan beyond the box of trained accelerations.
+    pub fn set_plan_reach(&mut self, r: PlanReach) {
+        self.plan_reach = r;
+    }
+
+    /// What becomes of a plan beyond the box of trained accelerations.
+    pub fn plan_reach(&self) -> PlanReach {
+        self.plan_reach
+    }
+
+    /// The factor a plan is scaled by before [`Mlp::evaluate_plan`]: [`Mlp::accel_scale`]
+    /// with [`PlanReach::Box`], 1 with [`PlanReach::Ray`] (the ray is extrapolated instead).
+    #[inline]
+    pub fn plan_scale(&self, s: [f64; 3], dv: [f64; 3]) -> f64 {
+        match self.plan_reach {
+            PlanReach::Box => self.accel_scale(s, dv),
+            PlanReach::Ray => 1.0,
+        }
+    }
+
+    /// f(s, V, ΔV) for a plan: with [`PlanReach::Ray`] a ΔV beyond the box of trained
+    /// accelerations is extrapolated along its ray, f(0) + (f(βΔV) − f(0))/β with β the
+    /// factor that brings it to the box's edge ([`Mlp::accel_scale`]). For a translating
+    /// camera the end-effector acceleration is affine in the feature acceleration
+    /// (`docs/method.md` §11), so the secant is the network's own slope; a tanh network
+    /// evaluated beyond its box is not. Otherwise [`Mlp::evaluate`]. [`Mlp::outside`] names
+    /// the plan's inputs beyond the box either way. Allocation-free.
+    #[inline]
+    pub fn evaluate_plan(&mut self, s: [f64; 3], v: [f64; 3], dv: [f64; 3]) -> [f64; 3] {
+        if self.plan_reach == PlanReach::Ray {
+            let beta = self.accel_scale(s, dv);
+            if beta < 1.0 && beta > 0.0 {
+                let f0 = self.evaluate(s, v, [0.0; 3]);
+                let fc = self.evaluate(s, v, [dv[0] * beta, dv[1] * beta, dv[2] * beta]);
+                if let Some(r) = self.range {
+                    self.outside = r.outside(s, v, dv);
+                }
+                return [0, 1, 2].map(|i| f0[i] + (fc[i] - f0[i]) / beta);
+            }
+        }
+        self.evaluate(s, v, dv)
     }
 
     /// Which inputs of the last [`Mlp::evaluate`] lay outside the training range: bit i for
@@ -318,7 +386,62 @@ mod tests {
     }
 
     #[test]
+    fn a_plan_beyond_the_box_is_extrapolated_along_its_ray() {
+        // A network that saturates: ΔT_h = tanh(ΔV) per axis, trained on ΔV within ±1.
+        let mut w1 = DMatrix::zeros(3, INPUTS);
+        let mut w2 = DMatrix::zeros(3, 3);
+        for i in 0..3 {
+            w1[(i, 6 + i)] = 1.0;
+            w2[(i, i)] = 1.0;
+        }
+        let mut m = Mlp::from_parts(
+            DVector::zeros(INPUTS),
+            DVector::from_element(INPUTS, 1.0),
+            DVector::zeros(3),
+            DVector::from_element(3, 1.0),
+            w1,
+            DVector::zeros(3),
+            w2,
+            DVector::zeros(3),
+        );
+        m.range = Some(unit_box());
+        let s = [0.0, 0.0, 0.15];
+        let inside = [0.5, -0.9, 0.2];
+        let beyond = [4.0, -2.0, 0.0];
+        assert_eq!(m.plan_reach(), PlanReach::Ray, "the default");
+        m.set_plan_reach(PlanReach::Box);
+        assert_eq!(m.plan_scale(s, beyond), 0.25, "scaled into the box");
+        assert_eq!(m.evaluate_plan(s, [0.0; 3], beyond), m.evaluate(s, [0.0; 3], beyond));
+        m.set_plan_reach(PlanReach::Ray);
+        assert_eq!(m.plan_scale(s, beyond), 1.0, "not scaled: extrapolated");
+        // Inside the box: the plain network, bit for bit.
+        let plain = m.evaluate(s, [0.0; 3], inside);
+        assert_eq!(m.evaluate_plan(s, [0.0; 3], inside), plain);
+        // Beyond it: f(0) + (f(βΔV) − f(0))/β, β = 1/4 brings ΔV to the box's edge; the plain
+        // network saturates there instead (tanh 4 ≈ 1, against 4 · tanh 1 ≈ 3.05).
+        let ray = m.evaluate_plan(s, [0.0; 3], beyond);
+        assert!((ray[0] - 4.0 * 1f64.tanh()).abs() < 1e-12, "{ray:?}");
+        assert!((ray[1] + 4.0 * 0.5f64.tanh()).abs() < 1e-12, "{ray:?}");
+        assert_eq!(ray[2], 0.0);
+        assert!(m.forward(s, [0.0; 3], beyond)[0] < 1.0);
+        // Status still names the plan's inputs beyond the box (Δu, Δv).
+        assert_eq!(m.outside(), 0b011 << 6);
+        // An axis of ΔV the box cannot scale to (its interval excludes 0) is left as it is.
+        let mut r = unit_box();
+        r.min[6] = 0.5;
+        m.range = Some(r);
+        assert_eq!(
+            m.evaluate_plan(s, [0.0; 3], [0.1, 0.0, 0.0]),
+            m.evaluate(s, [0.0; 3], [0.1, 0.0, 0.0])
+        );
+    }
+
+    #[test]
     fn extrapolation_names() {
+        for r in [PlanReach::Box, PlanReach::Ray] {
+            let text = serde_json::to_string(&r).unwrap();
+            assert_eq!(text, format!("\"{}\"", r.name()));
+        }
         for e in [
             Extrapolation::Off,
             Extrapolation::Clamp,

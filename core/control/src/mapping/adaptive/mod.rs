@@ -60,9 +60,10 @@
 //! its innovation is gated at `max_nis` (the onset of the object's motion, a velocity step, is
 //! refused; after [`GATE_PERSISTENCE`] refusals in a row the next pair is admitted with its
 //! variance inflated, a plant the prior did not expect). It does not drift with the object, so
-//! the loop may be sped up for it ([`AdaptiveNetwork::learns_online`] false). Where G shrinks
-//! the output, the plan may reach beyond the network's box of ΔV by 1/σ_max(G)
-//! ([`AdaptiveNetwork::plan_scale`], [`AdaptiveNetwork::map`]). `docs/method.md` §11.
+//! the loop may be sped up for it ([`AdaptiveNetwork::learns_online`] false). A plan beyond
+//! the network's box of ΔV is extrapolated along its ray (`mapping.plan_reach = "ray"`, the
+//! default); with `"box"`, where G shrinks the output, it may reach beyond the box by
+//! 1/σ_max(G) ([`AdaptiveNetwork::plan_scale`], [`AdaptiveNetwork::map`]). `docs/method.md` §11.
 //!
 //! **The noise the identification judges against.** The estimator's noise starts at its prior
 //! (an ideal camera's by default) and is measured only while the inputs are quiet, so a noisy
@@ -97,7 +98,7 @@
 
 use super::mat3::{self, Mat3, IDENTITY};
 use super::Observation;
-use crate::network::Mlp;
+use crate::network::{Mlp, PlanReach};
 use handeye_contract::vec3::V3;
 
 mod frame_noise;
@@ -263,7 +264,8 @@ impl AdaptiveNetwork {
     }
 
     /// a = G f(s, V, ΔV), with the network's training range in force (`mapping.extrapolation`).
-    /// A plan beyond the network's box of ΔV (one [`Self::plan_scale`] let through, on a plant
+    /// With `mapping.plan_reach = "ray"` (the default) a plan beyond the box is extrapolated
+    /// along its ray as for the plain network ([`Mlp::evaluate_plan`]). With `"box"`: a plan beyond the network's box of ΔV (one [`Self::plan_scale`] let through, on a plant
     /// where G shrinks the output) is extrapolated along its ray: f(0) + (f(βΔV) − f(0))/β, β
     /// the factor that brings it into the box. Only where the reach is above 1: a plan that
     /// [`Self::plan_scale`] brought to the box's edge reads a β a rounding below 1, and the
@@ -272,6 +274,10 @@ impl AdaptiveNetwork {
     /// the network's without).
     #[inline]
     pub fn map(&mut self, s: V3, v: V3, dv: V3) -> V3 {
+        if self.net.plan_reach() == PlanReach::Ray {
+            let f = self.net.evaluate_plan(s, v, dv);
+            return mat3::mul_vec(&self.applied, f);
+        }
         let beta = self.net.accel_scale(s, dv);
         let f = if self.reach > 1.0 && beta < 1.0 && beta > 0.0 {
             let f0 = self.net.evaluate(s, v, [0.0; 3]);
@@ -289,13 +295,22 @@ impl AdaptiveNetwork {
     /// network's box of ΔV ([`Mlp::accel_scale`]) stretched by 1/σ_max(G) where G shrinks the
     /// output (a shorter stick: the same hand acceleration moves the image further), so that the
     /// hand may accelerate as far as the box allows on the trained plant; the box itself where
-    /// G does not shrink (the trained mount: the plain network's scaling, exactly).
+    /// G does not shrink (the trained mount: the plain network's scaling, exactly). 1 with
+    /// `mapping.plan_reach = "ray"`: [`Self::map`] extrapolates along the ray instead.
     pub fn plan_scale(&self, s: V3, dv: V3) -> f64 {
+        if self.net.plan_reach() == PlanReach::Ray {
+            return 1.0;
+        }
         let beta = self.net.accel_scale(s, dv);
         if beta >= 1.0 {
             return 1.0;
         }
         (beta * self.reach).min(1.0)
+    }
+
+    /// Sets what becomes of a plan beyond the network's box of ΔV (`mapping.plan_reach`).
+    pub fn set_plan_reach(&mut self, r: PlanReach) {
+        self.net.set_plan_reach(r);
     }
 
     /// True while what it learns may still be wrong on a moving object: the first-difference

@@ -455,8 +455,15 @@ fn a_shrinking_correction_lets_the_plan_reach_beyond_the_box_along_its_ray() {
     let mut a = run(mount(0.0, 0.0, 0.0, 0.5), [0.0; 3], 0.0, 3000, sd());
     let (s, v) = ([0.0, 0.0, 0.1], [0.0; 3]);
     let mut net = builtin();
-    // A plan well beyond the trained box of ΔV.
+    // The default: the plan is not scaled, the network is extrapolated along its ray.
     let dv = [50.0, -40.0, 30.0];
+    assert_eq!(a.plan_scale(s, dv), 1.0);
+    let want = mat3::mul_vec(&a.gain(), net.evaluate_plan(s, v, dv));
+    assert_eq!(a.map(s, v, dv), want);
+    // With the plan scaled into the box (`mapping.plan_reach = "box"`):
+    a.set_plan_reach(PlanReach::Box);
+    net.set_plan_reach(PlanReach::Box);
+    // A plan well beyond the trained box of ΔV.
     let beta = net.accel_scale(s, dv);
     assert!(beta < 0.5, "{beta}");
     let sigma = super::update::largest_singular_value(&a.gain());
@@ -478,6 +485,7 @@ fn a_shrinking_correction_lets_the_plan_reach_beyond_the_box_along_its_ray() {
         "{got:?} {want:?}"
     );
     // The trained plant (G ≈ I, σ_max ≥ 1 here or within the box): the network's own scaling.
-    let b = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
+    let mut b = AdaptiveNetwork::new(builtin(), AdaptiveParams::default());
+    b.set_plan_reach(PlanReach::Box);
     assert_eq!(b.plan_scale(s, dv), beta);
 }
