@@ -2,7 +2,13 @@
 """onset_bound.py [V0 AMAX]: a lower bound on the tracking error that a delayed camera forces at
 the onset of Fig. 5(b)'s motion (docs/results.md, "Real cameras").
 
-At t = 5 s the object's velocity steps from 0 to V0 (0.08 m amplitude at 0.1 Hz: 0.0503 m/s).
+At t = 5 s the object's velocity steps from 0 to V0: Fig. 5(b)'s amplitudes (0.08, 0.06, 0.04) m
+at 0.1 Hz give 2*pi*0.1*|(0.08, 0.06, 0.04)| = 0.0676 m/s (session 15; before, the x axis's
+0.0503 m/s alone was taken, which understated the bound by 1.7-1.9x: the error is the 3-D
+norm, and the hand's acceleration limit is on the norm too, so the time-optimal return runs
+along the velocity's direction with the whole 2 m/s^2). The feature error per metre of relative
+position is about 1 here (the ideal camera's trace: the feature's speed just after the onset
+is 0.0677 /s).
 No causal controller can react before a frame showing the motion arrives, `delay` seconds later;
 until then the relative error e grows at V0. From then on, the best any controller can do with
 the acceleration limit AMAX (2 m/s^2) is the time-optimal (bang-bang) return of the double
@@ -14,7 +20,7 @@ the feature error is this over the depth (about 1 m in the scenarios).
 import math
 import sys
 
-V0 = float(sys.argv[1]) if len(sys.argv) > 1 else 0.08 * 2 * math.pi * 0.1
+V0 = float(sys.argv[1]) if len(sys.argv) > 1 else math.hypot(0.08, 0.06, 0.04) * 2 * math.pi * 0.1
 AMAX = float(sys.argv[2]) if len(sys.argv) > 2 else 2.0
 WINDOW_S = 25.0
 DT = 1e-5
@@ -45,7 +51,9 @@ print(f"{'delay [ms]':>10} {'RMS [m]':>10} {'x ideal':>8}")
 for delay_ms, what in [
     (6, "ideal camera: 1 ms cycle + 5 ms (half of 100 Hz)"),
     (56, "30 Hz, 40 ms: 40 + 16.7 (half a frame) ms"),
+    (40, "30 Hz, 40 ms, best phase: a frame captured at the onset"),
     (73, "30 Hz, 40 ms, worst phase: 40 + 33.3 ms"),
+    (74, "5b-30hz-40ms as committed: first moving frame captured at 5.034 s, seen 40 ms later"),
     (108, "60 Hz, 100 ms: 100 + 8.3 ms"),
     (133, "15 Hz, 100 ms: 100 + 33.3 ms"),
 ]:
