@@ -65,6 +65,16 @@ fn inference(c: &mut Criterion) {
         }
     }
     g.finish();
+    // A plan beyond the box of trained accelerations (`mapping.plan_reach = "ray"`): the
+    // network at 0 and at the box's edge, against one plain evaluation inside the box.
+    let mut net = weights("default.json");
+    let (s, v) = ([0.01, -0.02, 0.1], [0.001, 0.002, -0.0001]);
+    c.bench_function("plan/inside-box", |b| {
+        b.iter(|| net.evaluate_plan(black_box(s), black_box(v), black_box([0.1, -0.05, 0.01])))
+    });
+    c.bench_function("plan/beyond-box-ray", |b| {
+        b.iter(|| net.evaluate_plan(black_box(s), black_box(v), black_box([6.0, -3.0, 0.5])))
+    });
 }
 
 fn generator(c: &mut Criterion) {

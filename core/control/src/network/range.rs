@@ -411,7 +411,10 @@ mod tests {
         assert_eq!(m.plan_reach(), PlanReach::Ray, "the default");
         m.set_plan_reach(PlanReach::Box);
         assert_eq!(m.plan_scale(s, beyond), 0.25, "scaled into the box");
-        assert_eq!(m.evaluate_plan(s, [0.0; 3], beyond), m.evaluate(s, [0.0; 3], beyond));
+        assert_eq!(
+            m.evaluate_plan(s, [0.0; 3], beyond),
+            m.evaluate(s, [0.0; 3], beyond)
+        );
         m.set_plan_reach(PlanReach::Ray);
         assert_eq!(m.plan_scale(s, beyond), 1.0, "not scaled: extrapolated");
         // Inside the box: the plain network, bit for bit.
