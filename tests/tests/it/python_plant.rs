@@ -389,7 +389,9 @@ fn python_plant_collects_trains_and_tracks() {
 /// on a short collect, whose box of trained accelerations is narrow, has its noise-driven plans
 /// scaled into that box (docs/method.md §3, "The loop's bandwidth"), and the hand then followed
 /// the object's velocity in depth less well: hand − object up to 1.2 mm/s against this test's
-/// 1 mm/s bound in 3 of 5 runs (session 10; 0 of 5 without the box). Left open in wip/README.md.
+/// 1 mm/s bound in 3 of 5 runs (session 10; 0 of 5 without the box). With the plan extrapolated
+/// along its ray instead (`mapping.plan_reach = "ray"`, the default since session 15) 1 of 3
+/// runs was over (1.2 mm/s in depth, load 0.6). Left open in wip/README.md.
 /// A fixed process noise (`estimator.adapt_process_noise = false`): with the default, the
 /// process noise falls while the object's constant velocity fits the model, and this rough
 /// network's own error then accumulates over the filter's longer memory: constant velocity
