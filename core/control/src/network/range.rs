@@ -252,13 +252,16 @@ mod tests {
 
     fn linear() -> Mlp {
         // A network that is (nearly) linear in ΔV: ΔT_h ≈ c · ΔV through small tanh arguments.
+        diagonal_in_dv(1e-3, 1e3)
+    }
+
+    /// ΔT_h_i = w_out · tanh(w_in · ΔV_i): each output axis from its own ΔV axis alone.
+    fn diagonal_in_dv(w_in: f64, w_out: f64) -> Mlp {
         let mut w1 = DMatrix::zeros(3, INPUTS);
-        for i in 0..3 {
-            w1[(i, 6 + i)] = 1e-3;
-        }
         let mut w2 = DMatrix::zeros(3, 3);
         for i in 0..3 {
-            w2[(i, i)] = 1e3;
+            w1[(i, 6 + i)] = w_in;
+            w2[(i, i)] = w_out;
         }
         Mlp::from_parts(
             DVector::zeros(INPUTS),
@@ -388,22 +391,7 @@ mod tests {
     #[test]
     fn a_plan_beyond_the_box_is_extrapolated_along_its_ray() {
         // A network that saturates: ΔT_h = tanh(ΔV) per axis, trained on ΔV within ±1.
-        let mut w1 = DMatrix::zeros(3, INPUTS);
-        let mut w2 = DMatrix::zeros(3, 3);
-        for i in 0..3 {
-            w1[(i, 6 + i)] = 1.0;
-            w2[(i, i)] = 1.0;
-        }
-        let mut m = Mlp::from_parts(
-            DVector::zeros(INPUTS),
-            DVector::from_element(INPUTS, 1.0),
-            DVector::zeros(3),
-            DVector::from_element(3, 1.0),
-            w1,
-            DVector::zeros(3),
-            w2,
-            DVector::zeros(3),
-        );
+        let mut m = diagonal_in_dv(1.0, 1.0);
         m.range = Some(unit_box());
         let s = [0.0, 0.0, 0.15];
         let inside = [0.5, -0.9, 0.2];
