@@ -117,6 +117,40 @@ fn lockstep_paper_5b_5c_5d_against_the_calibrated_oracle() {
     }
 }
 
+/// A plan beyond the network's box of trained accelerations is extrapolated along its ray
+/// (`mapping.plan_reach = "ray"`, the default since session 15; docs/method.md §3): the rough
+/// network of Fig. 5(d), whose box maps to at most 1.38 m/s², then commands the arm's 2 m/s²
+/// (`limits.max_accel`) at the onset of the motion. Measured (lockstep, deterministic): peak
+/// 2.00 m/s² and RMS 1.11e-4 with the ray, 1.38 m/s² and 1.39e-4 with the plan scaled into the
+/// box (`"box"`, the behaviour before); the calibrated controller 1.09e-4.
+#[test]
+fn lockstep_a_plan_beyond_the_box_reaches_the_arms_limit_along_its_ray() {
+    let inst = Instance::new("lsray");
+    let (ray, _) = lockstep(&inst, "5d", None, "5d-ray");
+    let src = std::fs::read_to_string(repo_root().join("scenarios/paper/5d.toml")).unwrap();
+    assert!(
+        src.contains("[daemon.mapping]\n"),
+        "5d.toml has a mapping table"
+    );
+    let boxed = src.replacen(
+        "[daemon.mapping]\n",
+        "[daemon.mapping]\nplan_reach = \"box\"\n",
+        1,
+    );
+    let file = inst.dir.join("5d-box.toml");
+    std::fs::write(&file, boxed).unwrap();
+    let (bx, _) = lockstep_file(&inst, &file, None, "5d-box");
+    let peak = |m: &serde_json::Value| metric(m, "peak_accel");
+    let rms = |m: &serde_json::Value| metric(m, "rms_error");
+    assert!(peak(&ray) > 1.99, "ray {ray}");
+    assert!(peak(&bx) < 1.6, "box {bx}");
+    assert!(rms(&ray) < 0.9 * rms(&bx), "ray {ray}\nbox {bx}");
+    for m in [&ray, &bx] {
+        assert_eq!(m["metrics"]["stayed_in_view"], true, "{m}");
+        assert_eq!(m["daemon"]["faults"], 0, "{m}");
+    }
+}
+
 /// The circle of 0.1 m at 0.2 Hz (issue 11), network, in lockstep. Measured: RMS 4.24e-4
 /// (goal 3e-4, missed: docs/method.md §3a), steady-state mean 2.47e-4, always in the PI regime
 /// after the onset. Before the switching rules of docs/method.md §3 the loop sat at the d1
