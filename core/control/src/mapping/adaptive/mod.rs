@@ -265,7 +265,8 @@ impl AdaptiveNetwork {
 
     /// a = G f(s, V, ΔV), with the network's training range in force (`mapping.extrapolation`).
     /// With `mapping.plan_reach = "ray"` (the default) a plan beyond the box is extrapolated
-    /// along its ray as for the plain network ([`Mlp::evaluate_plan`]). With `"box"`: a plan beyond the network's box of ΔV (one [`Self::plan_scale`] let through, on a plant
+    /// along its ray as for the plain network ([`Mlp::evaluate_plan`]). With `"box"`: a plan
+    /// beyond the network's box of ΔV (one [`Self::plan_scale`] let through, on a plant
     /// where G shrinks the output) is extrapolated along its ray: f(0) + (f(βΔV) − f(0))/β, β
     /// the factor that brings it into the box. Only where the reach is above 1: a plan that
     /// [`Self::plan_scale`] brought to the box's edge reads a β a rounding below 1, and the
