@@ -6,8 +6,8 @@
 //! ([`lag`]).
 //!
 //! The controller calls it at four points of a cycle only (offer, update, exploration
-//! correction, the lag meter's cycle and measurement), so that its own logic stays as it was. Pure arithmetic, no allocation after
-//! construction.
+//! correction, the lag meter's cycle and measurement), so that its own logic stays as it was.
+//! Pure arithmetic, no allocation after construction.
 
 pub mod drift;
 pub mod gate;

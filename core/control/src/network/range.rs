@@ -167,15 +167,29 @@ impl Mlp {
         if self.plan_reach == PlanReach::Ray {
             let beta = self.accel_scale(s, dv);
             if beta < 1.0 && beta > 0.0 {
-                let f0 = self.evaluate(s, v, [0.0; 3]);
-                let fc = self.evaluate(s, v, [dv[0] * beta, dv[1] * beta, dv[2] * beta]);
+                let f = self.evaluate_along_ray(s, v, dv, beta);
                 if let Some(r) = self.range {
                     self.outside = r.outside(s, v, dv);
                 }
-                return [0, 1, 2].map(|i| f0[i] + (fc[i] - f0[i]) / beta);
+                return f;
             }
         }
         self.evaluate(s, v, dv)
+    }
+
+    /// f(0) + (f(βΔV) − f(0))/β: the network along the ray of `dv`, extrapolated linearly
+    /// from the point β·ΔV (β in (0, 1), inside the box). Allocation-free.
+    #[inline]
+    pub fn evaluate_along_ray(
+        &mut self,
+        s: [f64; 3],
+        v: [f64; 3],
+        dv: [f64; 3],
+        beta: f64,
+    ) -> [f64; 3] {
+        let f0 = self.evaluate(s, v, [0.0; 3]);
+        let fc = self.evaluate(s, v, [dv[0] * beta, dv[1] * beta, dv[2] * beta]);
+        [0, 1, 2].map(|i| f0[i] + (fc[i] - f0[i]) / beta)
     }
 
     /// Which inputs of the last [`Mlp::evaluate`] lay outside the training range: bit i for

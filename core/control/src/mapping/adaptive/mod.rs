@@ -281,11 +281,7 @@ impl AdaptiveNetwork {
         }
         let beta = self.net.accel_scale(s, dv);
         let f = if self.reach > 1.0 && beta < 1.0 && beta > 0.0 {
-            let f0 = self.net.evaluate(s, v, [0.0; 3]);
-            let fc = self
-                .net
-                .evaluate(s, v, [dv[0] * beta, dv[1] * beta, dv[2] * beta]);
-            [0, 1, 2].map(|i| f0[i] + (fc[i] - f0[i]) / beta)
+            self.net.evaluate_along_ray(s, v, dv, beta)
         } else {
             self.net.evaluate(s, v, dv)
         };
